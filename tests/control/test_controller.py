@@ -92,8 +92,13 @@ def test_large_bearing_error_damps_speed():
     assert "heading_damped" in cmd.reason and cmd.v < 0.2 and cmd.w > 0
 
 
-def test_target_behind_turns_on_the_spot():
-    cmd = settle(Controller(CFG), estimate(-2.0, 0.1, 0.0))
+def test_keyframe_behind_with_the_robots_heading_is_passed_not_turned_to():
+    cmd = settle(Controller(CFG), estimate(-0.5, 0.1, 0.1))
+    assert "passed" in cmd.reason and cmd.v > 0.2 and cmd.w > 0  # walks on, turning onto its heading
+
+
+def test_target_behind_and_facing_back_turns_on_the_spot():
+    cmd = settle(Controller(CFG), estimate(-2.0, 0.1, 2.5))
     assert cmd.v == 0.0 and abs(cmd.w) > 0
 
 

@@ -33,7 +33,8 @@ def _estimator(mount=None, **overrides) -> RelativePoseEstimator:
 def test_planar_pose_with_ground_plane_scale(keyframe, pitch_deg):
     mount = CameraMount(height_m=0.4, pitch_deg=pitch_deg)
     pix_cur, pix_kf = two_views(keyframe, mount)
-    est = _estimator(mount).estimate_from_points(pix_cur, pix_kf)
+    # poselib: this near synthetic scene carries the planar vote's known parallax bias (twoview.planar)
+    est = _estimator(mount, solver="poselib").estimate_from_points(pix_cur, pix_kf)
     assert est.valid and est.scale_source is ScaleSource.GROUND_PLANE
     x, y, yaw = keyframe
     assert est.pose.yaw == pytest.approx(yaw, abs=0.01)

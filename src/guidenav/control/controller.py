@@ -42,13 +42,13 @@ class ControllerConfig:
     v_max: float = 0.8  # m/s, relaxed walking pace
     w_max: float = 0.8  # rad/s, ~46 deg/s: a brisk but not jerky turn at walking pace
     k_rho: float = 1.5  # 1/m: v reaches 78% of v_max 1 m from the keyframe
-    # w = k_alpha*alpha + k_beta*beta with beta = yaw - alpha is 0.3*alpha + 1.0*yaw here: the
-    # robot steers mostly by the keyframe's relative yaw. Measured in the simulator: the bearing
-    # (translation direction of the essential matrix) at the ~1 m keyframe baselines of a walk is
-    # noisy (p50 16 deg, p90 74 deg off) while the yaw is within ~1 deg, and the earlier
-    # bearing-led gains (1.2, -0.3) made the robot spin in place on a 60 m route.
-    k_alpha: float = 1.3  # 1/s
-    k_beta: float = 1.0  # 1/s
+    # w = k_alpha*alpha + k_beta*beta with beta = yaw - alpha: here pure pursuit of the subgoal's
+    # position (k_beta = 0). Measured in the simulator: steering by the subgoal's relative yaw
+    # (k_beta 1.0) turned the robot onto the heading of a keyframe 1.5 m round a corner too early
+    # and cut the corner off the sidewalk; with the planar pose solver the bearing is good enough
+    # (p50 ~7 deg) to aim at the keyframe itself. Round corners the pipeline keeps the subgoal close.
+    k_alpha: float = 1.0  # 1/s
+    k_beta: float = 0.0  # 1/s
     # Heuristic 1: reduced speed near the goal (metric rho only).
     near_goal_radius_m: float = 0.6
     near_goal_min_scale: float = 0.3  # never slower than 30% while approaching, so it does not creep
@@ -63,6 +63,9 @@ class ControllerConfig:
     final_align_speed_scale: float = 0.3
     # Rotation-only estimates (translation unobservable): walk on along the keyframe heading.
     heading_only_speed_scale: float = 0.5
+    # A keyframe behind the robot (x < 0) whose heading is within this of the robot's is one
+    # already passed: walk on along its heading rather than turn back.
+    passed_max_yaw_rad: float = 1.2
     # Anticipatory slow-down before a taught turn (yaw change over the next keyframes).
     turn_slowdown_start_rad: float = 0.3  # ~17 deg ahead: start slowing
     turn_slowdown_full_rad: float = 1.2  # ~70 deg ahead: slowest
@@ -150,6 +153,15 @@ class Controller:
             v = cfg.v_max * cfg.heading_only_speed_scale
             w = cfg.final_align_gain * pose.yaw
             alpha = pose.yaw  # the bearing error that the damping below acts on
+        elif pose.x < 0.0 and abs(pose.yaw) < cfg.passed_max_yaw_rad:
+            # The keyframe is behind the robot: it has been passed (the localizer lags a little
+            # behind the robot). Turning back to it would be wrong, and standing would stop the
+            # localizer from ever catching up (it advances with distance driven), so walk on
+            # along the keyframe's heading, as without a translation.
+            tags.append("passed")
+            v = cfg.v_max * cfg.heading_only_speed_scale
+            w = cfg.final_align_gain * pose.yaw
+            alpha = pose.yaw
         elif metric and rho < cfg.final_align_radius_m:
             tags.append("final_align")
             w = cfg.k_alpha * alpha * (rho / cfg.final_align_radius_m) + cfg.final_align_gain * pose.yaw

@@ -324,12 +324,18 @@ def _make_odometry(config: OdometryFilterConfig) -> OdometryFilter:
 
 def node_positions(n: int, distances_m: np.ndarray | None, fallback_spacing_m: float = 1.0) -> np.ndarray:
     """Distance along the route of each node; evenly spaced when the map has no (increasing) odometry."""
-    if distances_m is not None:
-        d = np.asarray(distances_m, dtype=np.float64)
-        if d.shape != (n,):
-            raise GuideNavError(f"distances_m has {d.size} entries for {n} keyframes")
-        if not np.all(np.isfinite(d)):
-            raise GuideNavError("distances_m holds non-finite values")
-        if n > 1 and np.all(np.diff(d) >= 0) and d[-1] > d[0]:
-            return d
+    if has_route_distances(n, distances_m):
+        return np.asarray(distances_m, dtype=np.float64)
     return np.arange(n, dtype=np.float64) * fallback_spacing_m
+
+
+def has_route_distances(n: int, distances_m: np.ndarray | None) -> bool:
+    """Whether ``distances_m`` is a usable distance along the route (teach odometry) for n nodes."""
+    if distances_m is None:
+        return False
+    d = np.asarray(distances_m, dtype=np.float64)
+    if d.shape != (n,):
+        raise GuideNavError(f"distances_m has {d.size} entries for {n} keyframes")
+    if not np.all(np.isfinite(d)):
+        raise GuideNavError("distances_m holds non-finite values")
+    return bool(n > 1 and np.all(np.diff(d) >= 0) and d[-1] > d[0])

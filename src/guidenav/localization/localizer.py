@@ -35,10 +35,16 @@ from typing import Any
 import numpy as np
 
 from guidenav.errors import GuideNavError
-from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions
+from guidenav.localization.bayes_filter import (
+    FILTERS,
+    descriptor_distances,
+    has_route_distances,
+    node_positions,
+)
 from guidenav.types import Belief, LocalizerState
 
 DEFAULT_FILTER = "odometry"
+START_MODES = ("route_start", "anywhere")
 
 
 @dataclass(frozen=True)
@@ -58,7 +64,13 @@ class LocalizerConfig:
     tracking_mix: float = 0.05  # ... and this share while TRACKING (recovery from a wrong lock)
     mix_distance_m: float = 1.0  # with odometry, both shares are per this distance driven, not per frame
     tracking_mix_window_m: float = 10.0  # with odometry while TRACKING, the share goes this far either side
-    lookahead: int = 2  # subgoal = best node + lookahead (clamped to the last node)
+    lookahead: int = 2  # subgoal = best node + at least this many keyframes (clamped to the last node) ...
+    lookahead_m: float = 1.5  # ... and at least this far along the route where the map has odometry
+    # Where the first belief is looked for: "route_start" (a traveller starts a route at its
+    # beginning) or "anywhere" (replaying a recording that starts mid-route). After LOST the
+    # search is always over the whole route.
+    start_at: str = "route_start"
+    start_window_m: float = 4.0  # "route_start": the belief starts within this distance of the first keyframe
     goal_confidence: float = 0.5  # goal reached: TRACKING at the last node with this confidence
     goal_tolerance_nodes: int = 0  # "at the last node" means within this many nodes of it
 
@@ -66,6 +78,12 @@ class LocalizerConfig:
 def _check_config(config: LocalizerConfig) -> None:
     if not isinstance(config.filter_settings, dict):
         raise GuideNavError("localizer: filter_settings must be a mapping of the filter mode's settings")
+    if config.start_at not in START_MODES:
+        raise GuideNavError(
+            f"localizer: start_at {config.start_at!r} is not one of: {', '.join(START_MODES)}"
+        )
+    if not (config.start_window_m > 0.0 and config.lookahead_m >= 0.0):
+        raise GuideNavError("localizer: need start_window_m > 0 and lookahead_m >= 0")
     if config.confidence_window < 0 or config.lookahead < 0 or config.goal_tolerance_nodes < 0:
         raise GuideNavError("localizer: confidence_window, lookahead and goal_tolerance_nodes must be >= 0")
     if config.track_frames < 1 or config.lost_frames < 1:
@@ -124,6 +142,7 @@ class Localizer:
         self.filter = FILTERS.create(self.config.filter, self.config.filter_settings)  # fails early
         spacing = float(getattr(self.filter.config, "fallback_spacing_m", 1.0))
         self.positions_m = node_positions(descriptors.shape[0], distances_m, spacing)
+        self.metric_positions = has_route_distances(descriptors.shape[0], distances_m)
         self.yardstick = familiarity_yardstick(descriptors, self.config.familiarity_sample)
         self.reset()
 
@@ -158,7 +177,10 @@ class Localizer:
         q = self._check_inputs(descriptor, odom_delta_m)
         distances = descriptor_distances(self.map_descriptors, q)
         if self.belief is None or self.state is LocalizerState.LOST:
+            first = self.belief is None
             self.belief = self.filter.start(distances)
+            if first and self.config.start_at == "route_start":
+                self.belief = self._at_route_start(self.belief)
             self.state = LocalizerState.LOCALIZING
             self.familiarity = None
             self._streak = 0
@@ -188,10 +210,43 @@ class Localizer:
             node=node,
             confidence=confidence,
             state=self.state,
-            subgoal=min(node + self.config.lookahead, last),
+            subgoal=self._subgoal(node),
             goal_reached=goal,
             probabilities=self.belief.copy(),
         )
+
+    def _at_route_start(self, belief: np.ndarray) -> np.ndarray:
+        """The first belief, kept to the start of the route.
+
+        A look-alike of the start further along (a repetitive street, the same shop front twice)
+        can win the very first frame, and a robot that then stands still waiting to localise
+        never collects the motion that would undo it: in the simulator it stood 20 s on a node
+        100 keyframes ahead. Starting a route at its beginning is what the traveller does, so the
+        search starts there; ``start_at="anywhere"`` keeps the whole-route search.
+        """
+        if self.metric_positions:
+            near = self.positions_m - self.positions_m[0] <= self.config.start_window_m
+        else:  # no odometry: the first keyframes, as many as a 1 m spacing would give
+            near = np.arange(self.num_nodes) <= self.config.start_window_m
+        near[0] = True
+        restricted = np.where(near, belief, 0.0)
+        total = restricted.sum()
+        return restricted / total if total > 0 else near / near.sum()
+
+    def _subgoal(self, node: int) -> int:
+        """The keyframe to steer to: ``lookahead`` keyframes and ``lookahead_m`` metres ahead.
+
+        A subgoal in metres keeps the baseline of the relative pose long enough for the
+        translation direction to be observable on a dense map (0.5 m keyframes gave bearing
+        errors of tens of degrees at one keyframe ahead), and the same on sparse maps.
+        """
+        last = self.num_nodes - 1
+        if not self.metric_positions:
+            return min(node + self.config.lookahead, last)
+        ahead = self.positions_m >= self.positions_m[node] + self.config.lookahead_m
+        ahead[: node + 1] = False
+        by_distance = int(np.argmax(ahead)) if ahead.any() else last
+        return min(max(node + self.config.lookahead, by_distance), last)
 
     def _mix(self, odom_delta_m: float | None) -> float:
         """Share of the prior spread over the whole map on this frame.

@@ -68,6 +68,13 @@ class AdaptiveConfig:
     novelty: float = 2.0  # required distance to the buffer, in typical frame-to-frame steps, at min_spacing_s
     novelty_decay: float = 1.0  # exponent of the decay of the required novelty towards 0 at max_gap_s
     scale_window: int = 1000  # recent frames whose consecutive distances give the typical step
+    # With odometry: a candidate closer than this to the last keyframe (and turned less than
+    # min_turn_deg from it) is not kept, however novel it looks. Novelty is measured in typical
+    # frame-to-frame steps, i.e. per unit of time, so a slow walk past a varied street kept a
+    # keyframe every 0.45 m in the simulator (30 MB/km, and relative poses at baselines too short
+    # to see translation). 0 turns the rule off; frames without odometry are not affected.
+    min_spacing_m: float = 0.75
+    min_turn_deg: float = 10.0
 
 
 # Float32 cosine similarity of unit vectors resolves about 1e-7; a typical step below this is a
@@ -109,9 +116,12 @@ class AdaptiveSelector:
             raise GuideNavError("selector adaptive: buffer_size and scale_window must be at least 1")
         if config.novelty < 0:
             raise GuideNavError("selector adaptive: novelty must not be negative")
+        if config.min_spacing_m < 0 or config.min_turn_deg < 0:
+            raise GuideNavError("selector adaptive: min_spacing_m and min_turn_deg must not be negative")
         self.config = config
         self._buffer: deque[np.ndarray] = deque(maxlen=config.buffer_size)
         self._last_time: float | None = None
+        self._last_odometry: Odometry | None = None
         self._previous: np.ndarray | None = None
         self._steps = RunningMedian(config.scale_window)
 
@@ -135,7 +145,20 @@ class AdaptiveSelector:
     def _keep(self, candidate: Candidate, reason: str) -> str:
         self._buffer.append(candidate.descriptor)
         self._last_time = candidate.timestamp
+        self._last_odometry = candidate.odometry
         return reason
+
+    def _too_close(self, candidate: Candidate) -> bool:
+        """Odometry says the robot has neither moved ``min_spacing_m`` nor turned since the last keyframe."""
+        a, b = self._last_odometry, candidate.odometry
+        if a is None or b is None or self.config.min_spacing_m == 0:
+            return False
+        moved = math.hypot(b.x - a.x, b.y - a.y)
+        turned = math.degrees(abs(wrap_angle(b.yaw - a.yaw)))
+        if not (math.isfinite(moved) and math.isfinite(turned)):
+            return False
+        c = self.config
+        return moved + DISTANCE_EPS < c.min_spacing_m and turned + DISTANCE_EPS < c.min_turn_deg
 
     def consider(self, candidate: Candidate) -> str | None:
         if self._previous is not None:
@@ -144,7 +167,7 @@ class AdaptiveSelector:
         if self._last_time is None:
             return self._keep(candidate, "first")
         elapsed = candidate.timestamp - self._last_time
-        if elapsed + TIME_EPS_S < self.config.min_spacing_s:
+        if elapsed + TIME_EPS_S < self.config.min_spacing_s or self._too_close(candidate):
             return None
         if elapsed + TIME_EPS_S >= self.config.max_gap_s:
             return self._keep(candidate, "forced")

@@ -31,6 +31,7 @@ from guidenav.perception.features import (
 from guidenav.perception.features import create_matcher as _create_matcher
 from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
+from guidenav.perception.twoview.planar import PlanarConfig, planar_two_view
 from guidenav.perception.twoview.rotation import angular_residuals, fit_rotation, kabsch
 from guidenav.perception.twoview.triangulation import (
     GroundPlaneConfig,
@@ -42,6 +43,7 @@ from guidenav.types import CameraIntrinsics, Pose2D, PoseEstimate, ScaleSource
 
 ROTATION_ONLY = "rotation only: baseline too small for a translation"
 SCALE_SOURCES = ("ground_plane", "odometry")
+POSE_SOLVERS = ("planar", *SOLVERS)
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,9 @@ class PoseConfig:
     extractor_config: dict[str, Any] = field(default_factory=lambda: {"max_keypoints": 1024})
     matcher: str = "mnn"
     matcher_config: dict[str, Any] = field(default_factory=lambda: {"min_similarity": 0.82})
-    solver: str = "poselib"  # poselib | opencv
+    # planar (ours: yaw vote, then the step direction; twoview.planar) | poselib | opencv (essential matrix)
+    solver: str = "planar"
+    planar: PlanarConfig = field(default_factory=PlanarConfig)
     max_epipolar_error_px: float = 1.0
     ransac_iterations: int = 1000  # cap per frame; see twoview.essential
     min_matches: int = 20
@@ -60,6 +64,7 @@ class PoseConfig:
     max_tilt_deg: float = 15.0  # roll/pitch change between two poses of a ground robot
     min_parallax_deg: float = 0.3  # median inlier parallax below which translation is not observable
     scale_sources: tuple[str, ...] = SCALE_SOURCES  # tried in order; unit length when none applies
+    max_scale_ratio: float = 2.0  # ground-plane scale this far (either way) from the teach gap: refused
     ground: GroundPlaneConfig = field(default_factory=GroundPlaneConfig)
     ground_min_depression_deg: float = 3.0  # ground candidates: rays at least this far below the horizon
 
@@ -87,8 +92,10 @@ class RelativePoseEstimator:
         matcher: FeatureMatcher | None = None,
     ) -> None:
         check_intrinsics(intrinsics)
-        if config.solver not in SOLVERS:
-            raise GuideNavError(f"unknown pose solver {config.solver!r}; choose one of: {', '.join(SOLVERS)}")
+        if config.solver not in POSE_SOLVERS:
+            raise GuideNavError(
+                f"unknown pose solver {config.solver!r}; choose one of: {', '.join(POSE_SOLVERS)}"
+            )
         unknown = [s for s in config.scale_sources if s not in SCALE_SOURCES]
         if unknown:
             raise GuideNavError(f"unknown scale source(s) {unknown}; choose from: {', '.join(SCALE_SOURCES)}")
@@ -138,9 +145,12 @@ class RelativePoseEstimator:
             return _invalid("non-finite camera intrinsics", n)
         rays_cur, rays_kf = bearings(points_cur, k), bearings(points_kf, k)
         threshold_rad = c.max_epipolar_error_px / (0.5 * (k.fx + k.fy))
-        geometry = SOLVERS[c.solver](
-            points_cur, points_kf, k, k, c.max_epipolar_error_px, c.ransac_iterations
-        )
+        if c.solver == "planar":
+            geometry = planar_two_view(rays_cur, rays_kf, self.mount, threshold_rad, c.planar)
+        else:
+            geometry = SOLVERS[c.solver](
+                points_cur, points_kf, k, k, c.max_epipolar_error_px, c.ransac_iterations
+            )
         if geometry is not None and geometry.inliers.sum() >= 3:
             # A pure rotation explains a tiny-baseline pair as well as the essential matrix does;
             # how far the E-inliers stray from their best rotation is the parallax that makes
@@ -194,6 +204,20 @@ class RelativePoseEstimator:
             return _invalid("non-finite pose", n, count)
         return PoseEstimate(True, planar, source, count, n, "", R, t * scale)
 
+    def _agrees_with_hint(self, scale: float, scale_hint_m: float | None) -> bool:
+        """A ground-plane scale far from the teach-odometry gap is a failed floor fit, not a fact.
+
+        Triangulated floor points at grazing angles are fragile: in the simulator a few fits put a
+        keyframe 1.6 m ahead at 14-28 m. Where teach odometry says how far the subgoal is, a scale
+        more than ``max_scale_ratio`` away from it is rejected and the next source is tried.
+        """
+        if not math.isfinite(scale) or scale <= 0:
+            return False
+        if scale_hint_m is None or not math.isfinite(scale_hint_m) or scale_hint_m <= 0:
+            return True
+        ratio = scale / scale_hint_m
+        return 1.0 / self.config.max_scale_ratio <= ratio <= self.config.max_scale_ratio
+
     def _scale(
         self,
         R: np.ndarray,
@@ -212,7 +236,9 @@ class RelativePoseEstimator:
                 points, ok = triangulate(rays_cur[below], rays_kf[below], R, t)
                 distance = ground_distance(points[ok], down, self.config.ground)
                 if distance is not None and self.mount.height_m > 0:
-                    return self.mount.height_m / distance, ScaleSource.GROUND_PLANE
+                    scale = self.mount.height_m / distance
+                    if self._agrees_with_hint(scale, scale_hint_m):
+                        return scale, ScaleSource.GROUND_PLANE
             elif scale_hint_m is not None and math.isfinite(scale_hint_m) and scale_hint_m > 0:
                 return float(scale_hint_m), ScaleSource.ODOMETRY
         return 1.0, ScaleSource.UNIT

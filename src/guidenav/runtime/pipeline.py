@@ -23,6 +23,7 @@ from guidenav.config import dataclass_from_dict
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig
 from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, SafetyLayer
 from guidenav.errors import GuideNavError, MapFileError
+from guidenav.geometry import compose, relative_odometry
 from guidenav.localization.localizer import Localizer, LocalizerConfig
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.topomap import TopoMap
@@ -31,7 +32,16 @@ from guidenav.perception.descriptors.base import fingerprint
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.runtime.robots import Robot, create_robot
-from guidenav.types import Belief, CameraIntrinsics, Command, Frame, LocalizerState, PoseEstimate, ScaleSource
+from guidenav.types import (
+    Belief,
+    CameraIntrinsics,
+    Command,
+    Frame,
+    LocalizerState,
+    Odometry,
+    PoseEstimate,
+    ScaleSource,
+)
 
 STAGES = ("descriptor", "localizer", "pose", "control", "total")
 
@@ -63,6 +73,7 @@ class RouteContext:
     distances_m: np.ndarray
     turn_angles_rad: np.ndarray | None
     image_size: tuple[int, int] | None
+    keyframe_odometry: tuple[Odometry, ...] | None = None  # teach odometry per keyframe, None without
 
 
 @dataclass(frozen=True)
@@ -76,6 +87,14 @@ class PipelineConfig:
     # threads that wait on each other made XFeat's p95 several times worse than one (measured
     # on this machine under load: median 88 ms with 1 thread vs 757 ms with 2).
     torch_threads: int = 1
+    # Anchor: the keyframe the image is compared with. With teach odometry and a metric pose, it is
+    # the furthest keyframe up to the subgoal whose taught heading is within anchor_max_turn_rad
+    # of the current node's, and the subgoal's pose follows from it by the taught odometry. Round a
+    # corner the subgoal keyframe looks where the robot does not yet look (a 70-degree lens shares
+    # almost nothing with a view turned 70 degrees) and its relative pose is garbage, while the
+    # keyframe at the corner still overlaps.
+    anchor_max_turn_rad: float = 0.35  # ~20 deg
+    chain_through_anchor: bool = True  # False: compare with the subgoal itself (the paper's way)
 
 
 @dataclass(frozen=True)
@@ -152,13 +171,50 @@ class RepeatPipeline:
         delta = math.hypot(frame.odometry.x - previous.x, frame.odometry.y - previous.y)
         return delta if math.isfinite(delta) else None
 
-    def _scale_hint(self, belief: Belief) -> float | None:
-        """Teach-odometry distance from the current node to the subgoal: the metric scale source."""
+    def _scale_hint(self, node: int, target: int) -> float | None:
+        """Teach-odometry distance from the current node to ``target``: the metric scale source."""
         d = self.route.distances_m
-        if len(d) == 0 or not (0 <= belief.node < len(d) and 0 <= belief.subgoal < len(d)):
+        if len(d) == 0 or not (0 <= node < len(d) and 0 <= target < len(d)):
             return None
-        gap = float(d[belief.subgoal] - d[belief.node])
+        gap = float(d[target] - d[node])
         return gap if math.isfinite(gap) and gap > 1e-3 else None
+
+    def _anchor_and_target(self, belief: Belief) -> tuple[int, int]:
+        """(keyframe to compare the image with, keyframe to steer to); see ``anchor_max_turn_rad``.
+
+        The target is the subgoal, or, where the route turns before it, the first keyframe past
+        the turn limit: round a corner a far target makes the robot cut the corner (it aims across
+        the inside), so the target stays just beyond what the anchor still sees.
+        """
+        odometry = self.route.keyframe_odometry
+        if not self.config.chain_through_anchor or odometry is None:
+            return belief.subgoal, belief.subgoal
+        if not 0 <= belief.node <= belief.subgoal < len(odometry):
+            return belief.subgoal, belief.subgoal
+        here = odometry[belief.node].yaw
+        anchor = belief.node
+        for k in range(belief.node + 1, belief.subgoal + 1):
+            if abs(math.remainder(odometry[k].yaw - here, math.tau)) > self.config.anchor_max_turn_rad:
+                return anchor, k
+            anchor = k
+        return anchor, belief.subgoal
+
+    def _estimate_pose(self, image: np.ndarray, belief: Belief) -> PoseEstimate:
+        """The subgoal's pose in the robot frame, through the anchor keyframe where there is one."""
+        anchor, target = self._anchor_and_target(belief)
+        pose = self.pose_estimator.estimate(image, anchor, self._scale_hint(belief.node, anchor))
+        if anchor == target or not pose.valid or pose.pose is None:
+            return pose
+        odometry = self.route.keyframe_odometry
+        rotation_only = pose.pose.x == 0.0 and pose.pose.y == 0.0
+        if not rotation_only and pose.scale_source == ScaleSource.UNIT:
+            # A unit-length step cannot be chained with metres: steer to the subgoal directly.
+            hint = self._scale_hint(belief.node, belief.subgoal)
+            return self.pose_estimator.estimate(image, belief.subgoal, hint)
+        taught = relative_odometry(odometry[anchor], odometry[target])  # type: ignore[index]
+        subgoal_pose = compose(pose.pose, taught)
+        source = ScaleSource.ODOMETRY if rotation_only else pose.scale_source
+        return PoseEstimate(True, subgoal_pose, source, pose.inliers, pose.matches, f"via keyframe {anchor}")
 
     def _yaw_ahead(self, belief: Belief | None) -> float:
         angles = self.route.turn_angles_rad
@@ -202,7 +258,7 @@ class RepeatPipeline:
         elif localizing:
             pose = _no_pose("localizing")
         else:
-            pose = self.pose_estimator.estimate(image, belief.subgoal, self._scale_hint(belief))
+            pose = self._estimate_pose(image, belief)
         t3 = time.perf_counter()
         memory.belief, memory.pose, memory.frame_index = belief, pose, frame.index
         memory.pose_estimated = belief.state != LocalizerState.LOST and not localizing
@@ -321,7 +377,8 @@ def build_pipeline(
             estimator.cache.get(index)
     robot = robot if robot is not None else create_robot("null", settings.robot)
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
-    context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height))
+    keyframe_odometry = tuple(k.odometry for k in topo.keyframes) if topo.has_odometry else None
+    context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), keyframe_odometry)
     pipeline = RepeatPipeline(
         descriptor, localizer, estimator, Controller(settings.controller), driver, context, settings.pipeline
     )

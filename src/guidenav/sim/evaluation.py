@@ -50,7 +50,14 @@ def default_variants(base_overrides: dict[str, Any]) -> list[Variant]:
     variants = [Variant("selector=distance", selector="distance")]
     if other is not None:
         variants.append(Variant(f"filter={other}", overrides={"localizer": {"filter": other}}))
-    variants.append(Variant("translation=unit", overrides={"pose": {"scale_sources": []}}))
+    # The paper's pose: unit-length translation, straight to the subgoal (no chaining through
+    # a nearer keyframe by teach odometry, which would make it metric again).
+    variants.append(
+        Variant(
+            "translation=unit",
+            overrides={"pose": {"scale_sources": []}, "pipeline": {"chain_through_anchor": False}},
+        )
+    )
     return variants
 
 

@@ -17,7 +17,7 @@ from guidenav.sim.conditions import Lighting
 from guidenav.sim.world import Town
 
 FACADE_TILE_M = 7.0  # one facade texture tile covers this many metres of wall
-PAVING_TILE_M = 2.4
+PAVING_TILE_M = 12.0  # one paving texture covers 12 m x 12 m: no lattice a camera could confuse
 ASPHALT_TILE_M = 6.0
 ZEBRA_PERIOD_M = 0.9  # one white and one dark stripe
 

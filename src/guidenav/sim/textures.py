@@ -89,19 +89,33 @@ def facade(rng: np.random.Generator, size: int = 256) -> np.ndarray:
     return _clip(img)
 
 
-def paving(rng: np.random.Generator, size: int = 256, tiles: int = 4) -> np.ndarray:
-    """Sidewalk slabs: light concrete with joints and stains, so the ground has texture to match."""
+def paving(rng: np.random.Generator, size: int = 1024, tiles: int = 20) -> np.ndarray:
+    """Sidewalk slabs: concrete whose every slab differs in tone, with joints, stains and cracks.
+
+    The texture is large (``PAVING_TILE_M`` of ground, 1 cm per texel) and no two slabs look
+    alike, as on a real, weathered sidewalk. A small texture repeated every couple of metres
+    made the ground a perfect lattice: features on it matched the same spot of the neighbouring
+    repeat as well as their own, and the essential matrix locked onto that wrong shift (bearing
+    errors of tens of degrees in the simulator where KITTI gave under one).
+    """
     base = rng.uniform(150, 190)
-    img = np.full((size, size, 3), base, np.float32)
-    img += _noise(rng, size, 16.0)[..., None] * 18
-    img += rng.normal(0, 6, (size, size, 1))
     step = size // tiles
+    slab_tone = rng.normal(0.0, 9.0, (tiles + 1, tiles + 1)).astype(np.float32)
+    tone = cv2.resize(slab_tone, (size + step, size + step), interpolation=cv2.INTER_NEAREST)[:size, :size]
+    img = np.full((size, size, 3), base, np.float32) + tone[..., None]
+    img += _noise(rng, size, 48.0, octaves=4)[..., None] * 16
+    img += rng.normal(0, 6, (size, size, 1))
     for k in range(0, size, step):
         img[k : k + 2] *= 0.6
         img[:, k : k + 2] *= 0.6
-    for _ in range(6):  # stains
-        cx, cy, r = rng.integers(0, size, 2).tolist() + [int(rng.integers(4, 14))]
-        cv2.circle(img, (cx, cy), r, (base * 0.75,) * 3, -1)
+    for _ in range(160):  # stains of every size, lighter and darker
+        cx, cy = rng.integers(0, size, 2).tolist()
+        axes = (int(rng.integers(3, 24)), int(rng.integers(3, 24)))
+        shade = base * float(rng.uniform(0.65, 1.15))
+        cv2.ellipse(img, (cx, cy), axes, float(rng.uniform(0, 180)), 0, 360, (shade,) * 3, -1)
+    for _ in range(40):  # cracks: short dark polylines
+        points = np.cumsum(rng.normal(0, 9, (int(rng.integers(3, 8)), 2)), axis=0) + rng.integers(0, size, 2)
+        cv2.polylines(img, [points.astype(np.int32)], False, (base * 0.5,) * 3, 1)
     img[..., 2] *= 0.97
     return _clip(img)
 
