@@ -133,3 +133,27 @@ def test_bad_selector_settings_are_user_errors():
         SELECTORS.create("distance", {"min_distanc_m": 1.0})
     with pytest.raises(GuideNavError, match="unknown keyframe selector"):
         SELECTORS.create("random")
+
+
+def test_adaptive_keeps_keyframes_apart_in_metres_when_odometry_says_so():
+    """A slow walk past a varied street: every frame novel, but keyframes stay min_spacing_m apart
+    except where the robot turns."""
+    rng = np.random.default_rng(5)
+    selector = AdaptiveSelector(AdaptiveConfig(min_spacing_s=0.0, novelty=0.0, min_spacing_m=0.75, min_turn_deg=10.0))
+    candidates = []
+    for i in range(60):  # 0.1 m per frame, then a 90-degree turn on the spot over the last 20 frames
+        x = 0.1 * min(i, 40)
+        yaw = math.radians(4.5 * max(0, i - 40))
+        candidates.append(Candidate(i, 0.5 * i, _unit(rng.standard_normal(32)), Odometry(x, 0.0, yaw)))
+    kept = _run(selector, candidates)
+    straight = [i for i, _ in kept if i <= 40]
+    assert all(b - a >= 7 for a, b in zip(straight, straight[1:], strict=False))  # >= 0.7 m apart
+    turning = [i for i, _ in kept if i > 40]
+    assert len(turning) >= 6  # ~every 10 degrees of the turn
+
+
+def test_adaptive_spacing_ignores_frames_without_odometry():
+    rng = np.random.default_rng(6)
+    selector = AdaptiveSelector(AdaptiveConfig(min_spacing_s=0.0, novelty=0.0))
+    candidates = [Candidate(i, 0.5 * i, _unit(rng.standard_normal(32)), None) for i in range(10)]
+    assert len(_run(selector, candidates)) == 10

@@ -40,10 +40,15 @@ class ScriptedPose:
         return self.estimates.pop(0) if len(self.estimates) > 1 else self.estimates[0]
 
 
-def make_pipeline(beliefs=(TRACKING,), estimates=(AHEAD,), turn_angles=None, robot=None, config=None):
+def make_pipeline(
+    beliefs=(TRACKING,), estimates=(AHEAD,), turn_angles=None, robot=None, config=None, keyframe_odometry=None
+):
     robot = robot or NullRobot()
     route = RouteContext(
-        distances_m=np.arange(10, dtype=float) * 1.5, turn_angles_rad=turn_angles, image_size=(32, 24)
+        distances_m=np.arange(10, dtype=float) * 1.5,
+        turn_angles_rad=turn_angles,
+        image_size=(32, 24),
+        keyframe_odometry=keyframe_odometry,
     )
     pipe = RepeatPipeline(
         MeanColour(),
