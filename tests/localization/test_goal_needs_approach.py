@@ -15,7 +15,8 @@ def _route(n: int = 10, dim: int = 64) -> np.ndarray:
 def test_a_first_lock_on_the_last_keyframe_is_not_an_arrival():
     route = _route()
     # "anywhere": a replay that starts mid-route (the default keeps the first belief at the start)
-    loc = Localizer(route, LocalizerConfig(start_at="anywhere"), distances_m=np.arange(len(route), dtype=float))
+    distances = np.arange(len(route), dtype=float)
+    loc = Localizer(route, LocalizerConfig(start_at="anywhere"), distances_m=distances)
     beliefs = [loc.update(route[-1], 0.0) for _ in range(8)]
     assert beliefs[-1].state is LocalizerState.TRACKING and beliefs[-1].node == len(route) - 1
     assert not any(b.goal_reached for b in beliefs)

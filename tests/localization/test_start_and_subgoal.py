@@ -24,6 +24,13 @@ def test_route_start_keeps_the_first_belief_at_the_start_despite_a_far_look_alik
     assert start.node <= 5 and anywhere.node == 40
 
 
+def test_auto_start_searches_the_whole_route_without_odometry():
+    route = _route()
+    query = route[40] + 0.6 * route[1]
+    query /= np.linalg.norm(query)
+    assert Localizer(route).update(query, None).node == 40
+
+
 def test_subgoal_lies_lookahead_m_ahead_on_a_dense_map():
     route = _route()
     loc = Localizer(route, LocalizerConfig(lookahead=2, lookahead_m=1.5), distances_m=np.arange(60) * 0.25)

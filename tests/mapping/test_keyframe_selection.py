@@ -139,7 +139,8 @@ def test_adaptive_keeps_keyframes_apart_in_metres_when_odometry_says_so():
     """A slow walk past a varied street: every frame novel, but keyframes stay min_spacing_m apart
     except where the robot turns."""
     rng = np.random.default_rng(5)
-    selector = AdaptiveSelector(AdaptiveConfig(min_spacing_s=0.0, novelty=0.0, min_spacing_m=0.75, min_turn_deg=10.0))
+    config = AdaptiveConfig(min_spacing_s=0.0, novelty=0.0, min_spacing_m=0.75, min_turn_deg=10.0)
+    selector = AdaptiveSelector(config)
     candidates = []
     for i in range(60):  # 0.1 m per frame, then a 90-degree turn on the spot over the last 20 frames
         x = 0.1 * min(i, 40)

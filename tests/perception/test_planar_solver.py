@@ -62,8 +62,7 @@ def test_planar_solver_recovers_yaw_and_bearing_with_outliers(keyframe):
 
 def test_planar_solver_reads_a_pure_turn_as_rotation_only():
     pix_cur, pix_kf = _street_scene((0.0, 0.0, 0.2), outliers=0.2)
-    est = RelativePoseEstimator(PoseConfig(), K, MOUNT, extractor=create_extractor("orb")).estimate_from_points(
-        pix_cur, pix_kf
-    )
+    estimator = RelativePoseEstimator(PoseConfig(), K, MOUNT, extractor=create_extractor("orb"))
+    est = estimator.estimate_from_points(pix_cur, pix_kf)
     assert est.valid and est.pose.x == 0.0 and est.pose.y == 0.0
     assert abs(est.pose.yaw - 0.2) < math.radians(0.5)

@@ -44,7 +44,7 @@ from guidenav.localization.bayes_filter import (
 from guidenav.types import Belief, LocalizerState
 
 DEFAULT_FILTER = "odometry"
-START_MODES = ("route_start", "anywhere")
+START_MODES = ("auto", "route_start", "anywhere")
 
 
 @dataclass(frozen=True)
@@ -67,9 +67,11 @@ class LocalizerConfig:
     lookahead: int = 2  # subgoal = best node + at least this many keyframes (clamped to the last node) ...
     lookahead_m: float = 1.5  # ... and at least this far along the route where the map has odometry
     # Where the first belief is looked for: "route_start" (a traveller starts a route at its
-    # beginning) or "anywhere" (replaying a recording that starts mid-route). After LOST the
-    # search is always over the whole route.
-    start_at: str = "route_start"
+    # beginning), "anywhere" (replaying a recording that starts mid-route), or "auto": route_start
+    # on a map with teach odometry, anywhere without (there the first keyframes are only counted,
+    # and on Nordland a belief kept to them ran on to the look-alike last keyframe within 8 frames
+    # and announced a false arrival). After LOST the search is always over the whole route.
+    start_at: str = "auto"
     start_window_m: float = 4.0  # "route_start": the belief starts within this distance of the first keyframe
     goal_confidence: float = 0.5  # goal reached: TRACKING at the last node with this confidence
     goal_tolerance_nodes: int = 0  # "at the last node" means within this many nodes of it
@@ -179,7 +181,10 @@ class Localizer:
         if self.belief is None or self.state is LocalizerState.LOST:
             first = self.belief is None
             self.belief = self.filter.start(distances)
-            if first and self.config.start_at == "route_start":
+            start_at = self.config.start_at
+            if start_at == "auto":
+                start_at = "route_start" if self.metric_positions else "anywhere"
+            if first and start_at == "route_start":
                 self.belief = self._at_route_start(self.belief)
             self.state = LocalizerState.LOCALIZING
             self.familiarity = None
