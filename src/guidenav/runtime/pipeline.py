@@ -109,6 +109,7 @@ class StepResult:
     fresh: bool = False
     frame_index: int | None = None
     yaw_ahead_rad: float = 0.0
+    target: int | None = None  # the keyframe whose pose ``pose`` is (the subgoal, or nearer round a turn)
 
 
 def _no_pose(reason: str) -> PoseEstimate:
@@ -125,6 +126,7 @@ class _Memory:
     frame_index: int | None = None
     pose_estimated: bool = False  # the pose stage ran on the latest frame (not skipped: lost/localizing)
     yaw_ahead: float = 0.0  # teach yaw change ahead of the latest belief
+    target: int | None = None  # keyframe the latest pose refers to
 
 
 class RepeatPipeline:
@@ -202,6 +204,7 @@ class RepeatPipeline:
     def _estimate_pose(self, image: np.ndarray, belief: Belief) -> PoseEstimate:
         """The subgoal's pose in the robot frame, through the anchor keyframe where there is one."""
         anchor, target = self._anchor_and_target(belief)
+        self._memory.target = target
         pose = self.pose_estimator.estimate(image, anchor, self._scale_hint(belief.node, anchor))
         if anchor == target or not pose.valid or pose.pose is None:
             return pose
@@ -209,6 +212,7 @@ class RepeatPipeline:
         rotation_only = pose.pose.x == 0.0 and pose.pose.y == 0.0
         if not rotation_only and pose.scale_source == ScaleSource.UNIT:
             # A unit-length step cannot be chained with metres: steer to the subgoal directly.
+            self._memory.target = belief.subgoal
             hint = self._scale_hint(belief.node, belief.subgoal)
             return self.pose_estimator.estimate(image, belief.subgoal, hint)
         taught = relative_odometry(odometry[anchor], odometry[target])  # type: ignore[index]
@@ -247,6 +251,7 @@ class RepeatPipeline:
         """Descriptor, localizer, relative pose and controller for one fresh frame."""
         memory = self._memory
         image = self._prepare(frame.image)
+        memory.target = None  # set by the pose stage when it runs
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]
         t1 = time.perf_counter()
@@ -309,7 +314,15 @@ class RepeatPipeline:
         yaw_ahead = memory.yaw_ahead
         events = decision.events + (self._turn_events(yaw_ahead, belief) if frame is not None else ())
         return StepResult(
-            decision.command, belief, pose, timings, events, frame is not None, memory.frame_index, yaw_ahead
+            decision.command,
+            belief,
+            pose,
+            timings,
+            events,
+            frame is not None,
+            memory.frame_index,
+            yaw_ahead,
+            memory.target,
         )
 
 
