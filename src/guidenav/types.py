@@ -94,6 +94,14 @@ class PoseEstimate:
     translation: np.ndarray | None = None  # (3,), camera frame, scaled per scale_source
 
 
+@dataclass(frozen=True)
+class RoutePosition:
+    """Where a metric relative pose puts the robot along the route: metres, with a 1-sigma spread."""
+
+    distance_m: float
+    sigma_m: float
+
+
 class LocalizerState(str, enum.Enum):
     LOCALIZING = "LOCALIZING"
     TRACKING = "TRACKING"

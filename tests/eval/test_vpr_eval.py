@@ -52,7 +52,7 @@ def test_eval_vpr_writes_rows_for_every_filter_mode(data_root, tmp_path, capsys)
     )
     assert code == 0
     rows = json.loads(out.read_text())["rows"]
-    assert {r["filter"] for r in rows} == {"none", "placenav", "odometry"}
+    assert {r["filter"] for r in rows} == {"single", "placenav", "odometry"}
     for r in rows:
         assert set(r) >= {
             "dataset",
@@ -65,7 +65,7 @@ def test_eval_vpr_writes_rows_for_every_filter_mode(data_root, tmp_path, capsys)
         }
         assert 0.0 <= r["recall_at_1"] <= r["recall_at_5"] <= 1.0
     assert [r["filter"] for r in rows if r["default"]] == ["odometry"]
-    single = next(r for r in rows if r["filter"] == "none")
+    single = next(r for r in rows if r["filter"] == "single")
     assert single["recall_at_1"] == 1.0  # mild noise on distinct places: single frames already succeed
     printed = capsys.readouterr().out
     assert "| nordland_640x360 | thumbnail | odometry | frame spacing |" in printed

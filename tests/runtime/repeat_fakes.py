@@ -24,9 +24,11 @@ class ScriptedLocalizer:
     def __init__(self, beliefs):
         self.beliefs = list(beliefs)
         self.calls = []
+        self.positions = []
 
-    def update(self, descriptor, odom_delta_m=None):
+    def update(self, descriptor, odom_delta_m=None, route_position=None):
         self.calls.append(odom_delta_m)
+        self.positions.append(route_position)
         return self.beliefs.pop(0) if len(self.beliefs) > 1 else self.beliefs[0]
 
 
@@ -41,7 +43,8 @@ class ScriptedPose:
 
 
 def make_pipeline(
-    beliefs=(TRACKING,), estimates=(AHEAD,), turn_angles=None, robot=None, config=None, keyframe_odometry=None
+    beliefs=(TRACKING,), estimates=(AHEAD,), turn_angles=None, robot=None, config=None,
+    keyframe_odometry=None, tracker=None,
 ):
     robot = robot or NullRobot()
     route = RouteContext(
@@ -58,6 +61,7 @@ def make_pipeline(
         SafeDriver(robot, SafetyLayer()),
         route,
         config or PipelineConfig(),
+        tracker,
     )
     return pipe, robot
 

@@ -12,12 +12,6 @@ from guidenav.sim.world import TownConfig
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap (issue 5): one intervention remains on this route, at the first corner, where "
-    "the localizer runs ~1 m ahead of the robot (views entering a turn resemble keyframes further round "
-    "it). strict: this test fails loudly once the loop succeeds.",
-)
 def test_short_route_repeats_without_interventions(tmp_path: Path):
     cfg = ScenarioConfig(
         town=TownConfig(blocks=4, block_m=12.0),

@@ -41,7 +41,7 @@ def register(sub) -> None:
     ev.add_argument(
         "--ablations",
         action="store_true",
-        help="also run: selector=distance, another filter mode, translation=unit",
+        help="also run, one change each: selector=distance, filter=single, translation=unit, tracker=off",
     )
     ev.add_argument("--ablation-routes", type=int, default=2, help="how many of the routes the ablations use")
     ev.add_argument(
@@ -56,6 +56,9 @@ def register(sub) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="repeat setting override, e.g. controller.v_max=0.7 (see guidenav repeat --help)",
+    )
+    ev.add_argument(
+        "--jobs", type=int, default=1, help="routes simulated at once, in worker processes (one per core)"
     )
     ev.add_argument("--work-dir", default=None, help="keep bags and maps here (default: a temporary folder)")
     ev.add_argument("--json", default=None, metavar="OUT", help="write the results as JSON")
@@ -113,6 +116,7 @@ def run_eval(args) -> int:
         work_dir=Path(args.work_dir) if args.work_dir else None,
         progress=not args.quiet,
         on_route=save,
+        jobs=args.jobs,
     )
     default = run.results["default"]
     print(f"closed loop, teach: {cfg.teach_conditions.label}, repeat: {cfg.repeat_conditions.label}")

@@ -42,13 +42,14 @@ class ControllerConfig:
     v_max: float = 0.8  # m/s, relaxed walking pace
     w_max: float = 0.8  # rad/s, ~46 deg/s: a brisk but not jerky turn at walking pace
     k_rho: float = 1.5  # 1/m: v reaches 78% of v_max 1 m from the keyframe
-    # w = k_alpha*alpha + k_beta*beta with beta = yaw - alpha: here pure pursuit of the subgoal's
-    # position (k_beta = 0). Measured in the simulator: steering by the subgoal's relative yaw
-    # (k_beta 1.0) turned the robot onto the heading of a keyframe 1.5 m round a corner too early
-    # and cut the corner off the sidewalk; with the planar pose solver the bearing is good enough
-    # (p50 ~7 deg) to aim at the keyframe itself. Round corners the pipeline keeps the subgoal close.
+    # w = k_alpha*alpha + k_beta*beta with beta = yaw - alpha: mostly pursuit of the target's
+    # position, with a little of its heading. Measured in the simulator: k_beta 1.0 turned the
+    # robot onto the heading of a keyframe round a corner too early and cut the corner off the
+    # sidewalk; k_beta 0 let the robot drift off sideways on a zebra crossing, where repetitive
+    # stripes bias the step direction of the pose but the yaw stays within a few degrees;
+    # k_beta 0.3 took both corners of the 60 m test route and the crossing.
     k_alpha: float = 1.0  # 1/s
-    k_beta: float = 0.0  # 1/s
+    k_beta: float = 0.3  # 1/s
     # Heuristic 1: reduced speed near the goal (metric rho only).
     near_goal_radius_m: float = 0.6
     near_goal_min_scale: float = 0.3  # never slower than 30% while approaching, so it does not creep

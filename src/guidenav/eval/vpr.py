@@ -72,12 +72,6 @@ def describe_with_progress(descriptor, images: list[np.ndarray], bar: tqdm, chun
     return np.concatenate(rows) if rows else descriptor.describe([])
 
 
-def single_frame_recall(map_desc: np.ndarray, query_desc: np.ndarray, ds: VprDataset) -> tuple[float, float]:
-    sims = query_desc @ map_desc.T
-    hits = [recall_hits(s, c, 5) for s, c in zip(sims, ds.correct, strict=True)]
-    return float(np.mean([h[0] for h in hits])), float(np.mean([h[1] for h in hits]))
-
-
 def filtered_recall(mode: str, map_desc: np.ndarray, query_desc: np.ndarray,
                     ds: VprDataset) -> tuple[float, float]:
     """Queries in route order through one filter mode, odometry = the known frame spacing."""
@@ -97,8 +91,6 @@ def filtered_recall(mode: str, map_desc: np.ndarray, query_desc: np.ndarray,
 
 
 def _odometry_note(mode: str) -> str:
-    if mode == "none":
-        return "none"
     return SPACING_NOTE if FILTERS.create(mode).uses_odometry else f"{SPACING_NOTE} (ignored)"
 
 
@@ -115,8 +107,7 @@ def evaluate(root: Path, dataset_names: list[str], specs: list[DescriptorSpec], 
                 map_desc = describe_with_progress(descriptor, map_images, bar)
                 query_desc = describe_with_progress(descriptor, query_images, bar)
             is_default_descriptor = spec.name == DEFAULT_DESCRIPTOR and not spec.overrides
-            results = [("none", *single_frame_recall(map_desc, query_desc, ds))]
-            results += [(mode, *filtered_recall(mode, map_desc, query_desc, ds)) for mode in modes]
+            results = [(mode, *filtered_recall(mode, map_desc, query_desc, ds)) for mode in modes]
             for mode, r1, r5 in results:
                 rows.append({
                     "dataset": ds.name,

@@ -153,6 +153,42 @@ def _make_placenav(config: PlaceNavFilterConfig) -> PlaceNavFilter:
 
 
 # ----------------------------------------------------------------------------------------------
+# single: no temporal filter, each frame on its own (the "filter off" ablation)
+
+
+@dataclass(frozen=True)
+class SingleFrameConfig:
+    delta: float = 10.0  # as PlaceNav: likelihood ratio between the 2.5 % and 97.5 % distance quantiles
+
+
+class SingleFrameFilter:
+    """Each frame's likelihood alone: the prior is flat, so the best match wins, as plain image retrieval."""
+
+    name = "single"
+    uses_odometry = False
+
+    def __init__(self, config: SingleFrameConfig) -> None:
+        if config.delta <= 1.0:
+            raise GuideNavError(f"single filter: delta must be > 1, got {config.delta}")
+        self.config = config
+
+    def start(self, distances: np.ndarray) -> np.ndarray:
+        lam = quantile_lambda(distances, self.config.delta)
+        return normalised(np.exp(-lam * (distances - distances.min())))
+
+    def predict(self, belief: np.ndarray, odom_delta_m: float | None, positions_m: np.ndarray) -> np.ndarray:
+        return np.full(belief.shape, 1.0 / belief.size)
+
+    def weigh(self, prior: np.ndarray, distances: np.ndarray) -> np.ndarray:
+        return normalised(prior * self.start(distances))
+
+
+@FILTERS.register("single", SingleFrameConfig, "no temporal filter: each frame's best match on its own")
+def _make_single(config: SingleFrameConfig) -> SingleFrameFilter:
+    return SingleFrameFilter(config)
+
+
+# ----------------------------------------------------------------------------------------------
 # odometry: our mode: odometry-driven motion, bounded likelihood, a small relocalisation floor
 
 

@@ -25,6 +25,7 @@ from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, Safe
 from guidenav.errors import GuideNavError, MapFileError
 from guidenav.geometry import compose, relative_odometry
 from guidenav.localization.localizer import Localizer, LocalizerConfig
+from guidenav.localization.target_tracker import TargetTracker, TargetTrackerConfig
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import GlobalDescriptor, create_descriptor
@@ -40,6 +41,7 @@ from guidenav.types import (
     LocalizerState,
     Odometry,
     PoseEstimate,
+    RoutePosition,
     ScaleSource,
 )
 
@@ -51,7 +53,10 @@ class DescriptorStage(Protocol):
 
 
 class LocalizerStage(Protocol):
-    def update(self, descriptor: np.ndarray, odom_delta_m: float | None = None) -> Belief: ...
+    def update(
+        self, descriptor: np.ndarray, odom_delta_m: float | None = None,
+        route_position: RoutePosition | None = None,
+    ) -> Belief: ...
 
 
 class PoseStage(Protocol):
@@ -95,6 +100,10 @@ class PipelineConfig:
     # keyframe at the corner still overlaps.
     anchor_max_turn_rad: float = 0.35  # ~20 deg
     chain_through_anchor: bool = True  # False: compare with the subgoal itself (the paper's way)
+    # With a tracked metric target, steer at the taught keyframe at least this far ahead of the
+    # robot (pure pursuit); 0: steer at the target itself.
+    pursuit_lookahead_m: float = 1.2
+    route_position_feedback: bool = True  # the tracked pose tells the localizer where along the route it is
 
 
 @dataclass(frozen=True)
@@ -127,6 +136,7 @@ class _Memory:
     pose_estimated: bool = False  # the pose stage ran on the latest frame (not skipped: lost/localizing)
     yaw_ahead: float = 0.0  # teach yaw change ahead of the latest belief
     target: int | None = None  # keyframe the latest pose refers to
+    route_position: RoutePosition | None = None  # where the tracked pose put the robot on the latest frame
 
 
 class RepeatPipeline:
@@ -139,6 +149,7 @@ class RepeatPipeline:
         driver: SafeDriver,
         route: RouteContext,
         config: PipelineConfig | None = None,
+        tracker: TargetTracker | None = None,
     ) -> None:
         self.descriptor = descriptor
         self.localizer = localizer
@@ -147,6 +158,7 @@ class RepeatPipeline:
         self.driver = driver
         self.route = route
         self.config = config or PipelineConfig()
+        self.tracker = tracker  # None: the visual pose goes to the controller as it is
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
 
@@ -220,6 +232,39 @@ class RepeatPipeline:
         source = ScaleSource.ODOMETRY if rotation_only else pose.scale_source
         return PoseEstimate(True, subgoal_pose, source, pose.inliers, pose.matches, f"via keyframe {anchor}")
 
+    def _pursuit_point(self, pose: PoseEstimate) -> PoseEstimate:
+        """The tracked target, moved on along the taught path until it is ``pursuit_lookahead_m`` away.
+
+        The localizer's node lags the robot by a keyframe or two (it advances with the distance
+        driven and the views that confirm it), so the target it gives can be a few decimetres
+        ahead or already passed. Steering at a point that close turns a small lateral offset
+        into a large bearing and the robot weaves; stopping to turn back to a passed one stalls
+        it. Pure pursuit steers at a point a fixed distance ahead on the path instead; the path
+        beyond the tracked keyframe is the taught odometry, so no other image is needed.
+        """
+        odometry = self.route.keyframe_odometry
+        target = self._memory.target
+        lookahead = self.config.pursuit_lookahead_m
+        if (
+            lookahead <= 0.0
+            or odometry is None
+            or target is None
+            or not pose.valid
+            or pose.pose is None
+            or pose.scale_source == ScaleSource.UNIT
+            or (pose.pose.x == 0.0 and pose.pose.y == 0.0)
+        ):
+            return pose
+        point, k = pose.pose, target
+        while k + 1 < len(odometry) and (point.x < 0.0 or math.hypot(point.x, point.y) < lookahead):
+            k += 1
+            point = compose(pose.pose, relative_odometry(odometry[target], odometry[k]))
+        if k == target:
+            return pose
+        self._memory.target = k
+        return PoseEstimate(True, point, pose.scale_source, pose.inliers, pose.matches,
+                            f"{pose.reason}; pursuit point at keyframe {k}")
+
     def _yaw_ahead(self, belief: Belief | None) -> float:
         angles = self.route.turn_angles_rad
         if belief is None or angles is None or len(angles) == 0:
@@ -245,6 +290,8 @@ class RepeatPipeline:
             reset_localizer()
         self.controller.reset()
         self.driver.safety.reset_route()
+        if self.tracker is not None:
+            self.tracker.reset()
         self._memory = _Memory()
 
     def _perceive_and_control(self, frame: Frame, dt: float | None, timings: dict[str, float]) -> Command:
@@ -255,7 +302,12 @@ class RepeatPipeline:
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]
         t1 = time.perf_counter()
-        belief = self.localizer.update(descriptor, self._odom_delta(frame))
+        delta = self._odom_delta(frame)
+        position = memory.route_position
+        if position is not None:  # moved on by the distance driven since
+            position = RoutePosition(position.distance_m + (delta or 0.0), position.sigma_m)
+        memory.route_position = None
+        belief = self.localizer.update(descriptor, delta, position)
         t2 = time.perf_counter()
         localizing = belief.state == LocalizerState.LOCALIZING and not self.config.move_while_localizing
         if belief.state == LocalizerState.LOST:
@@ -264,6 +316,14 @@ class RepeatPipeline:
             pose = _no_pose("localizing")
         else:
             pose = self._estimate_pose(image, belief)
+        if belief.state == LocalizerState.TRACKING:
+            if self.tracker is not None:
+                pose = self.tracker.update(pose, memory.target, frame.odometry)
+                if self.config.route_position_feedback:
+                    memory.route_position = self.tracker.route_position(self.route.distances_m)
+            pose = self._pursuit_point(pose)
+        elif self.tracker is not None:
+            self.tracker.reset()  # a relocalised belief may point anywhere: start the track afresh
         t3 = time.perf_counter()
         memory.belief, memory.pose, memory.frame_index = belief, pose, frame.index
         memory.pose_estimated = belief.state != LocalizerState.LOST and not localizing
@@ -339,6 +399,7 @@ class RepeatSettings:
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
     pose: PoseConfig = field(default_factory=PoseConfig)
+    tracker: TargetTrackerConfig = field(default_factory=TargetTrackerConfig)
     mount: CameraMount = field(default_factory=CameraMount)
     robot: dict[str, Any] = field(default_factory=dict)  # the chosen robot's settings
 
@@ -392,8 +453,10 @@ def build_pipeline(
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
     keyframe_odometry = tuple(k.odometry for k in topo.keyframes) if topo.has_odometry else None
     context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), keyframe_odometry)
+    tracker = TargetTracker(settings.tracker, keyframe_odometry)
     pipeline = RepeatPipeline(
-        descriptor, localizer, estimator, Controller(settings.controller), driver, context, settings.pipeline
+        descriptor, localizer, estimator, Controller(settings.controller), driver, context, settings.pipeline,
+        tracker,
     )
     pipeline.keyframe_images = images
     return pipeline

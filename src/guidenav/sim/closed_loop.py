@@ -165,21 +165,18 @@ def keyframe_poses(topomap: TopoMap, teach_run: TeachRun) -> np.ndarray:
     return teach_run.poses[idx]
 
 
-def _pose_errors(pose, kf_poses: np.ndarray, belief, st) -> tuple[float, float]:
+def _pose_errors(pose, kf_poses: np.ndarray, target: int | None, st) -> tuple[float, float]:
     """Bearing and yaw error (deg) of a valid relative-pose estimate against the truth; 0 when none.
 
-    The truth is the subgoal keyframe's teach pose seen from the robot's true pose, so the
-    figure mixes both ways the estimate can be wrong: a wrong subgoal and a wrong geometry.
+    The truth is the teach pose of the keyframe the estimate refers to (``StepResult.target``:
+    the subgoal, or nearer round a turn) seen from the robot's true pose, so the figure mixes
+    both ways the estimate can be wrong: a wrong keyframe and a wrong geometry.
     """
-    if (
-        pose is None
-        or not pose.valid
-        or pose.pose is None
-        or belief is None
-        or not 0 <= belief.subgoal < len(kf_poses)
-    ):
+    if pose is None or not pose.valid or pose.pose is None:
         return 0.0, 0.0
-    true = relative_odometry(Odometry(st.x, st.y, st.yaw), Odometry(*kf_poses[belief.subgoal]))
+    if target is None or not 0 <= target < len(kf_poses):
+        return 0.0, 0.0
+    true = relative_odometry(Odometry(st.x, st.y, st.yaw), Odometry(*kf_poses[target]))
     est = pose.pose
     bearing = wrap_angle(math.atan2(est.y, est.x) - math.atan2(true.y, true.x))
     return abs(math.degrees(bearing)), abs(math.degrees(wrap_angle(est.yaw - true.yaw)))
@@ -271,7 +268,7 @@ def run_closed_loop(
             belief = result.belief
             state = belief.state if belief is not None else LocalizerState.LOCALIZING
             gt_node = int(np.argmin(np.abs(log.keyframe_s - proj.s_m)))
-            bearing_err, yaw_err = _pose_errors(result.pose, kf_poses, belief, st)
+            bearing_err, yaw_err = _pose_errors(result.pose, kf_poses, result.target, st)
             _append(
                 rows,
                 t=t,

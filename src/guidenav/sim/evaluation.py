@@ -5,18 +5,20 @@ file), and one repeat per variant. Ablations change exactly one thing against th
 
 - ``selector=distance``: keyframes every metre / 15 deg instead of the adaptive selector
   (the same bag is taught a second time);
-- ``filter=...``: another localizer mode than the default (e.g. PlaceNav's reference filter,
-  or no temporal filter at all where that mode is registered);
-- ``translation=unit``: the paper's unit-length translation instead of a metric one.
+- ``filter=single``: no temporal filter, each frame's best match on its own;
+- ``translation=unit``: the paper's unit-length translation instead of a metric one;
+- ``tracker=off``: the visual pose steers directly, without the odometry-frame target track.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import sys
 import tempfile
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,14 +27,10 @@ from tqdm import tqdm
 
 from guidenav.config import dataclass_from_dict, merge
 from guidenav.errors import GuideNavError
-from guidenav.localization.bayes_filter import FILTERS
 from guidenav.localization.localizer import LocalizerConfig
 from guidenav.runtime.pipeline import settings_from_dict
 from guidenav.sim.metrics import RouteResult, summarise
 from guidenav.sim.scenario import ScenarioConfig, repeat_route, teach_route
-
-# Filter modes tried as the "filter off / other filter" ablation, in order of preference.
-NO_FILTER_MODES = ("none", "single", "single_frame")
 
 
 @dataclass(frozen=True)
@@ -45,11 +43,9 @@ class Variant:
 def default_variants(base_overrides: dict[str, Any]) -> list[Variant]:
     """The ablations the issue asks for, each one change against the default configuration."""
     default_filter = dataclass_from_dict(LocalizerConfig, base_overrides.get("localizer", {})).filter
-    others = [m for m in NO_FILTER_MODES if m in FILTERS.names()]
-    other = others[0] if others else next((m for m in FILTERS.names() if m != default_filter), None)
     variants = [Variant("selector=distance", selector="distance")]
-    if other is not None:
-        variants.append(Variant(f"filter={other}", overrides={"localizer": {"filter": other}}))
+    if default_filter != "single":  # filter off: each frame's best match on its own
+        variants.append(Variant("filter=single", overrides={"localizer": {"filter": "single"}}))
     # The paper's pose: unit-length translation, straight to the subgoal (no chaining through
     # a nearer keyframe by teach odometry, which would make it metric again).
     variants.append(
@@ -58,12 +54,46 @@ def default_variants(base_overrides: dict[str, Any]) -> list[Variant]:
             overrides={"pose": {"scale_sources": []}, "pipeline": {"chain_through_anchor": False}},
         )
     )
+    # Ours on top of the paper: the target tracked in the odometry frame, and the route position it
+    # gives fed back to the localizer.
+    variants.append(Variant("tracker=off", overrides={"tracker": {"enabled": False}}))
     return variants
 
 
 @dataclass
 class EvalRun:
     results: dict[str, list[RouteResult]]  # by variant; "default" first
+
+
+@dataclass(frozen=True)
+class _RouteJob:
+    """One route's work: teach once, repeat with the default and (if ablated) every variant."""
+
+    cfg: ScenarioConfig
+    index: int
+    seed: int
+    base_overrides: dict[str, Any]
+    variants: tuple[Variant, ...]
+    root: Path
+
+
+def _run_route(job: _RouteJob) -> tuple[int, dict[str, RouteResult]]:
+    """Top level, so a worker process can run it; returns (route index, results by variant)."""
+    name = f"route{job.index + 1:02d}"
+    extra = tuple(sorted({v.selector for v in job.variants if v.selector}))
+    taught, extra_maps = teach_route(
+        job.cfg, job.root / name, name, job.seed, progress=False, extra_selectors=extra
+    )
+    results: dict[str, RouteResult] = {}
+    settings = settings_from_dict(job.base_overrides)
+    log, _, _ = repeat_route(job.cfg, taught, settings, job.seed, progress=False)
+    results["default"] = summarise(log, "default", job.cfg.closed_loop)
+    for v in job.variants:
+        target = extra_maps[v.selector] if v.selector else taught
+        settings = settings_from_dict(merge(job.base_overrides, v.overrides))
+        vlog, _, _ = repeat_route(job.cfg, target, settings, job.seed, progress=False)
+        results[v.name] = summarise(vlog, v.name, job.cfg.closed_loop)
+    return job.index, results
 
 
 def evaluate(
@@ -77,47 +107,61 @@ def evaluate(
     work_dir: Path | None = None,
     progress: bool = True,
     on_route: Callable[[EvalRun], None] | None = None,
+    jobs: int = 1,
 ) -> EvalRun:
     """Teach and repeat ``km`` of routes; ``on_route`` gets the partial results after each route,
-    so an evaluation that runs for an hour leaves its figures behind as it goes."""
+    so an evaluation that runs for an hour leaves its figures behind as it goes.
+
+    ``jobs`` > 1 runs that many routes at once in worker processes (each route is independent:
+    its own town, bag and map). The results do not depend on it: every route has its own seed.
+    """
     if km <= 0:
         raise GuideNavError("--km must be positive")
+    if jobs < 1:
+        raise GuideNavError(f"--jobs must be >= 1, got {jobs}")
     n_routes = max(1, math.ceil(km * 1000.0 / cfg.route_length_m - 1e-9))
     variants = default_variants(base_overrides) if ablations else []
-    base = settings_from_dict(base_overrides)
+    settings_from_dict(base_overrides)
     for v in variants:  # fail on a bad ablation setting before an hour of simulation
         settings_from_dict(merge(base_overrides, v.overrides))
-    run = EvalRun({"default": [], **{v.name: [] for v in variants}})
     n_ablated = min(ablation_routes, n_routes) if variants else 0
-    total = n_routes + n_ablated * len(variants)
-    bar = tqdm(total=total, unit="run", desc="sim eval", file=sys.stderr, disable=not progress)
+    done: dict[int, dict[str, RouteResult]] = {}
+    names = ["default", *(v.name for v in variants)]
+
+    def collected() -> EvalRun:
+        results: dict[str, list[RouteResult]] = {name: [] for name in names}
+        for k in sorted(done):
+            for name, result in done[k].items():
+                results[name].append(result)
+        return EvalRun(results)
+
+    bar = tqdm(total=n_routes + n_ablated * len(variants), unit="run", desc="sim eval", file=sys.stderr,
+               disable=not progress)
     with tempfile.TemporaryDirectory(prefix="guidenav-sim-") as tmp:
         root = work_dir or Path(tmp)
-        for k in range(n_routes):
-            name = f"route{k + 1:02d}"
-            rseed = seed * 1000 + k
-            ablate = k < n_ablated
-            extra = tuple(sorted({v.selector for v in variants if v.selector})) if ablate else ()
-            bar.set_postfix_str(f"{name}: teach")
-            taught, extra_maps = teach_route(
-                cfg, root / name, name, rseed, progress=False, extra_selectors=extra
-            )
-            bar.set_postfix_str(f"{name}: repeat")
-            log, topo, town = repeat_route(cfg, taught, base, rseed, progress=False)
-            run.results["default"].append(summarise(log, "default", cfg.closed_loop))
-            bar.update(1)
-            for v in variants if ablate else []:
-                bar.set_postfix_str(f"{name}: {v.name}")
-                target = extra_maps[v.selector] if v.selector else taught
-                vlog, _, _ = repeat_route(
-                    cfg, target, settings_from_dict(merge(base_overrides, v.overrides)), rseed, progress=False
-                )
-                run.results[v.name].append(summarise(vlog, v.name, cfg.closed_loop))
-                bar.update(1)
+        route_jobs = [
+            _RouteJob(cfg, k, seed * 1000 + k, base_overrides, tuple(variants) if k < n_ablated else (), root)
+            for k in range(n_routes)
+        ]
+
+        def finish(index: int, results: dict[str, RouteResult]) -> None:
+            done[index] = results
+            bar.update(len(results))
+            bar.set_postfix_str(f"route{index + 1:02d} done")
             if on_route is not None:
-                on_route(run)
+                on_route(collected())
+
+        if jobs == 1:
+            for job in route_jobs:
+                bar.set_postfix_str(f"route{job.index + 1:02d}")
+                finish(*_run_route(job))
+        else:
+            # spawn, not fork: each worker opens its own renderer and torch, as a fresh process would.
+            with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+                for future in as_completed([pool.submit(_run_route, job) for job in route_jobs]):
+                    finish(*future.result())
     bar.close()
-    return run
+    return collected()
 
 
 def results_json(run: EvalRun, cfg: ScenarioConfig) -> dict:
