@@ -47,8 +47,13 @@ def make_pipeline(
     keyframe_odometry=None, tracker=None,
 ):
     robot = robot or NullRobot()
+    distances = np.arange(10, dtype=float) * 1.5
+    if keyframe_odometry is not None:  # the distance driven along the taught path
+        xy = np.array([(o.x, o.y) for o in keyframe_odometry])
+        steps = np.hypot(*np.diff(xy, axis=0).T)
+        distances = np.concatenate([[0.0], np.cumsum(steps)])
     route = RouteContext(
-        distances_m=np.arange(10, dtype=float) * 1.5,
+        distances_m=distances,
         turn_angles_rad=turn_angles,
         image_size=(32, 24),
         keyframe_odometry=keyframe_odometry,

@@ -20,10 +20,11 @@ YAWS = [0.0, 0.0, 0.0, 0.0, 0.0, math.radians(30), math.radians(60), math.radian
 ODOMETRY = tuple(Odometry(1.5 * i, 0.0, yaw) for i, yaw in enumerate(YAWS))
 AT_3 = Belief(node=3, confidence=0.9, state=LocalizerState.TRACKING, subgoal=7)
 SEEN = PoseEstimate(True, Pose2D(1.5, 0.1, 0.0), ScaleSource.ODOMETRY, inliers=50)  # keyframe 4, seen
+NO_PURSUIT = PipelineConfig(pursuit_lookahead_m=0.0)  # the chained pose itself, not a pursuit point
 
 
 def test_anchor_is_the_last_keyframe_before_the_turn_and_the_target_the_first_past_it():
-    pipe, _ = make_pipeline(beliefs=(AT_3,), estimates=(SEEN,), keyframe_odometry=ODOMETRY)
+    pipe, _ = make_pipeline(beliefs=(AT_3,), estimates=(SEEN,), keyframe_odometry=ODOMETRY, config=NO_PURSUIT)
     result = pipe.step(frame(0, 0.0), 0.0)
     assert pipe.pose_estimator.calls[0][0] == 4  # compared with keyframe 4 (within 20 deg of node 3)
     taught = (1.5 * 5 - 1.5 * 4, 0.0)  # keyframe 5 seen from keyframe 4, by teach odometry

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -26,6 +27,20 @@ def test_a_close_target_is_moved_on_along_the_taught_path():
     assert result.target == 6
     assert (result.pose.pose.x, result.pose.pose.y) == pytest.approx((2.0, 0.1))
     assert "pursuit point at keyframe 6" in result.pose.reason
+
+
+def test_a_target_past_a_corner_is_brought_back_to_the_path_ahead_of_the_robot():
+    # Keyframes 1 m apart, a left turn of 90 deg at keyframe 6. The robot stands on the path 1.5 m
+    # after keyframe 3; the localizer runs ahead and gives keyframe 8, 2 m past the corner.
+    corner = tuple(Odometry(float(i), 0.0, 0.0) for i in range(7))
+    corner += tuple(Odometry(6.0, float(i), math.pi / 2) for i in range(1, 5))
+    ahead = PoseEstimate(True, Pose2D(1.5, 2.0, math.pi / 2), ScaleSource.ODOMETRY, inliers=50)
+    far = Belief(node=6, confidence=0.9, state=LocalizerState.TRACKING, subgoal=8)
+    direct = PipelineConfig(chain_through_anchor=False)  # the estimate refers to keyframe 8 itself
+    pipe, _ = make_pipeline(beliefs=(far,), estimates=(ahead,), keyframe_odometry=corner, config=direct)
+    result = pipe.step(frame(0, 0.0), 0.0)
+    assert result.target == 6  # the corner keyframe, 1.5 m ahead: not the one past the corner
+    assert (result.pose.pose.x, result.pose.pose.y) == pytest.approx((1.5, 0.0))
 
 
 def test_pursuit_off_or_unit_translation_keeps_the_target():

@@ -40,6 +40,7 @@ from guidenav.types import (
     Frame,
     LocalizerState,
     Odometry,
+    Pose2D,
     PoseEstimate,
     RoutePosition,
     ScaleSource,
@@ -103,6 +104,7 @@ class PipelineConfig:
     # With a tracked metric target, steer at the taught keyframe at least this far ahead of the
     # robot (pure pursuit); 0: steer at the target itself.
     pursuit_lookahead_m: float = 1.2
+    pursuit_search_back_m: float = 4.0  # the keyframe nearest the robot is sought this far back of the target
     route_position_feedback: bool = True  # the tracked pose tells the localizer where along the route it is
 
 
@@ -233,14 +235,17 @@ class RepeatPipeline:
         return PoseEstimate(True, subgoal_pose, source, pose.inliers, pose.matches, f"via keyframe {anchor}")
 
     def _pursuit_point(self, pose: PoseEstimate) -> PoseEstimate:
-        """The tracked target, moved on along the taught path until it is ``pursuit_lookahead_m`` away.
+        """The taught keyframe ``pursuit_lookahead_m`` ahead of the robot, beyond the one nearest it.
 
-        The localizer's node lags the robot by a keyframe or two (it advances with the distance
-        driven and the views that confirm it), so the target it gives can be a few decimetres
-        ahead or already passed. Steering at a point that close turns a small lateral offset
-        into a large bearing and the robot weaves; stopping to turn back to a passed one stalls
-        it. Pure pursuit steers at a point a fixed distance ahead on the path instead; the path
-        beyond the tracked keyframe is the taught odometry, so no other image is needed.
+        The localizer's node can lag the robot by a keyframe or two, or run ahead of it round
+        a corner (where the adaptive selector packs keyframes close), so the target it gives
+        can be a few decimetres ahead, already passed, or past the corner. Steering at a
+        point that close turns a small lateral offset into a large bearing and the robot
+        weaves; steering straight at a point past the corner cuts the corner. Pure pursuit
+        steers at the path a fixed distance ahead instead: every keyframe near the target is
+        placed in the robot's frame by the taught odometry from the target's metric pose, the
+        one nearest the robot is found (back as far as ``pursuit_search_back_m``), and the
+        first keyframe from there on that lies the lookahead ahead is the point.
         """
         odometry = self.route.keyframe_odometry
         target = self._memory.target
@@ -249,16 +254,29 @@ class RepeatPipeline:
             lookahead <= 0.0
             or odometry is None
             or target is None
+            or not 0 <= target < len(odometry)
             or not pose.valid
             or pose.pose is None
             or pose.scale_source == ScaleSource.UNIT
             or (pose.pose.x == 0.0 and pose.pose.y == 0.0)
         ):
             return pose
-        point, k = pose.pose, target
+
+        def placed(k: int) -> Pose2D:
+            return compose(pose.pose, relative_odometry(odometry[target], odometry[k]))
+
+        distances = self.route.distances_m
+        nearest, nearest_range = target, math.hypot(pose.pose.x, pose.pose.y)
+        k = target - 1
+        while k >= 0 and distances[target] - distances[k] <= self.config.pursuit_search_back_m:
+            point = placed(k)
+            if math.hypot(point.x, point.y) < nearest_range:
+                nearest, nearest_range = k, math.hypot(point.x, point.y)
+            k -= 1
+        k, point = nearest, placed(nearest)
         while k + 1 < len(odometry) and (point.x < 0.0 or math.hypot(point.x, point.y) < lookahead):
             k += 1
-            point = compose(pose.pose, relative_odometry(odometry[target], odometry[k]))
+            point = placed(k)
         if k == target:
             return pose
         self._memory.target = k
