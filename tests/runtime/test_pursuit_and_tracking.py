@@ -64,3 +64,18 @@ def test_a_confirmed_track_tells_the_localizer_where_the_robot_is():
     assert positions[0] is None  # nothing before the first view
     given = [p for p in positions if p is not None]
     assert given and given[-1].distance_m == pytest.approx(4.5, abs=0.05)
+
+
+def test_releasing_an_estop_starts_the_track_afresh():
+    # While e-stopped the robot may be carried; its odometry would not see it, so the old track is dropped.
+    seen = PoseEstimate(True, Pose2D(3.0, 0.0, 0.0), ScaleSource.ODOMETRY, inliers=50)
+    tracker = TargetTracker(keyframe_odometry=STRAIGHT)
+    pipe, _ = make_pipeline(beliefs=(AT_3,), estimates=(seen,), keyframe_odometry=STRAIGHT, tracker=tracker)
+    image = np.zeros((24, 32, 3), np.uint8)
+    for i in range(5):
+        pipe.step(Frame(image, 0.2 * i, i, Odometry(0.0, 0.0, 0.0)), 0.2 * i)
+    assert tracker.route_position(pipe.route.distances_m) is not None
+    pipe.driver.estop()
+    pipe.release_estop()
+    assert not pipe.driver.safety.estopped
+    assert tracker.route_position(pipe.route.distances_m) is None

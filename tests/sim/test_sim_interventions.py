@@ -1,9 +1,11 @@
 """Interventions and turn success are counted the way a person beside the robot would count them."""
 
+import dataclasses
+
 import numpy as np
 
 from guidenav.sim.closed_loop import ClosedLoopConfig, Intervention, Observer, RepeatLog
-from guidenav.sim.metrics import summarise, totals
+from guidenav.sim.metrics import ablation_table, per_km_text, summarise, totals
 from guidenav.types import LocalizerState
 
 T, L = LocalizerState.TRACKING, LocalizerState.LOST
@@ -71,3 +73,11 @@ def test_totals_per_km():
     t = totals([r, r])
     assert t["interventions_per_km"] == round(2 / (t["distance_m"] / 1000), 3)
     assert t["turn_success_rate"] == 1.0
+
+
+def test_a_variant_that_never_drove_has_no_rate_not_zero():
+    stood = dataclasses.replace(summarise(_log([Intervention(1.0, 0.0, "stuck", 0, 0)], 100.0, False),
+                                          config=CFG), distance_m=0.0)
+    t = totals([stood])
+    assert t["interventions_per_km"] is None and per_km_text(t) == "n/a (0 m driven)"
+    assert "n/a (0 m driven)" in ablation_table({"filter=single": [stood]})

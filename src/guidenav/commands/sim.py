@@ -16,7 +16,7 @@ from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.sim.closed_loop import ClosedLoopConfig
 from guidenav.sim.conditions import KNOBS, parse_conditions
-from guidenav.sim.metrics import ablation_table, markdown_table, totals
+from guidenav.sim.metrics import ablation_table, markdown_table, per_km_text, totals
 from guidenav.sim.scenario import ScenarioConfig
 
 
@@ -124,7 +124,7 @@ def run_eval(args) -> int:
     t = totals(default)
     print(
         f"\nturn success {100 * t['turn_success_rate']:.1f} % ({t['turns_ok']}/{t['turns']}), "
-        f"{t['interventions_per_km']:.2f} interventions/km, {t['collisions']} collisions over "
+        f"{per_km_text(t)} interventions/km, {t['collisions']} collisions over "
         f"{t['distance_m'] / 1000:.2f} km"
     )
     if len(run.results) > 1:

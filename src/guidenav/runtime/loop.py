@@ -139,7 +139,7 @@ class RepeatLoop:
             if cmd == TravellerCommand.ESTOP:
                 self.pipeline.driver.estop()
             elif cmd == TravellerCommand.RESET:
-                self.pipeline.driver.safety.reset_estop()
+                self.pipeline.release_estop()
             elif cmd == TravellerCommand.START:
                 self.announcer.announce("started")
             elif cmd in (TravellerCommand.PAUSE, TravellerCommand.RESUME):

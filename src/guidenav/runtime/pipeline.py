@@ -301,6 +301,21 @@ class RepeatPipeline:
             self._memory.turn_announced = False
         return ()
 
+    def release_estop(self) -> None:
+        """Clear an e-stop, and start the target track afresh.
+
+        While the robot is e-stopped a person may lift or push it (an intervention: back onto
+        the path), and its odometry does not see where it was carried, so the tracked target
+        would sit where it was in the odometry frame and steer the robot to the wrong place
+        until enough views had been set aside. The localizer keeps its belief: it relocalises
+        from the next views by itself.
+        """
+        self.driver.safety.reset_estop()
+        self.controller.reset()
+        if self.tracker is not None:
+            self.tracker.reset()
+        self._memory.route_position = None
+
     def reset(self) -> None:
         """Start the route afresh (a new attempt): localizer, controller and per-route state."""
         reset_localizer = getattr(self.localizer, "reset", None)

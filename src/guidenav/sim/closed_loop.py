@@ -8,7 +8,9 @@ came out of the safety layer. Nothing of the ground truth reaches the pipeline.
 Interventions are counted as an observer would make them: the robot leaves the sidewalk
 (cross-track error from the taught path above ``xte_limit_m``), touches an obstacle, stays
 LOST longer than ``lost_limit_s``, or stands still without progress for ``stuck_limit_s``.
-After each, the robot is put back onto the taught path a little ahead and the run continues.
+After each, the observer e-stops the robot, puts it back onto the taught path a little ahead,
+and releases the e-stop (``RepeatPipeline.release_estop``, as a handler would with the traveller's
+remote); the run continues. Nothing else is reset: the localizer finds its place by itself.
 A turn succeeds when the robot goes through it with no intervention near it.
 """
 
@@ -319,9 +321,12 @@ def run_closed_loop(
             if kind is not None:
                 log.collisions += kind == "collision"
                 log.interventions.append(Intervention(t, proj.s_m, kind, st.x, st.y))
+                # The observer e-stops the robot, puts it back onto the path, and releases it.
+                pipeline.driver.estop()
                 s_reset = min(proj.s_m + cfg.reset_ahead_m, taught.length_m - 0.1)
                 p = taught.point_at(s_reset)
                 robot.place(float(p[0]), float(p[1]), taught.heading_at(s_reset))
+                pipeline.release_estop()
                 s_prev = s_reset
                 observer.reset(t, s_reset)
             for _ in range(cfg.physics_substeps):

@@ -91,12 +91,16 @@ def summarise(
 
 
 def totals(results: list[RouteResult]) -> dict:
+    """Summed over routes. ``interventions_per_km`` is None where there were interventions but the
+    robot drove nowhere (a variant that never moved): no rate, rather than a flattering 0."""
     turns = sum(r.turns for r in results)
     dist = sum(r.distance_m for r in results)
     interventions = sum(r.interventions for r in results)
     return {
         "turn_success_rate": round(sum(r.turns_ok for r in results) / turns, 4) if turns else 0.0,
-        "interventions_per_km": round(interventions / (dist / 1000.0), 3) if dist > 0 else 0.0,
+        "interventions_per_km": (
+            round(interventions / (dist / 1000.0), 3) if dist > 0 else (None if interventions else 0.0)
+        ),
         "collisions": sum(r.collisions for r in results),
         "distance_m": round(dist, 1),
         "turns_ok": sum(r.turns_ok for r in results),
@@ -107,6 +111,11 @@ def totals(results: list[RouteResult]) -> dict:
         "xte_p95_m": round(max((r.xte_p95_m for r in results), default=0.0), 3),
         "loc_err_mean_kf": round(float(np.mean([r.loc_err_mean_kf for r in results])), 2) if results else 0.0,
     }
+
+
+def per_km_text(total: dict) -> str:
+    rate = total["interventions_per_km"]
+    return "n/a (0 m driven)" if rate is None else f"{rate:.2f}"
 
 
 def markdown_table(results: list[RouteResult]) -> str:
@@ -126,7 +135,7 @@ def markdown_table(results: list[RouteResult]) -> str:
     lines.append(
         f"| **total** | {t['turns_ok']}/{t['turns']} ({100 * t['turn_success_rate']:.0f} %) | "
         f"{t['distance_m']:.0f} | {t['collisions']} | {t['interventions']} "
-        f"({t['interventions_per_km']:.2f}/km) | {t['time_s']:.0f} | {t['xte_mean_m']:.2f} / "
+        f"({per_km_text(t)}/km) | {t['time_s']:.0f} | {t['xte_mean_m']:.2f} / "
         f"{t['xte_p95_m']:.2f} | {t['loc_err_mean_kf']:.1f} / - |"
     )
     return "\n".join(lines)
@@ -134,14 +143,15 @@ def markdown_table(results: list[RouteResult]) -> str:
 
 def ablation_table(by_variant: dict[str, list[RouteResult]]) -> str:
     lines = [
-        "| variant | turn success | interventions/km | collisions | XTE mean (m) | loc. err. mean (kf) |",
-        "|---|---|---|---|---|---|",
+        "| variant | turn success | driven (m) | interventions | interventions/km | collisions | "
+        "XTE mean (m) | loc. err. mean (kf) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, results in by_variant.items():
         t = totals(results)
         lines.append(
             f"| {name} | {100 * t['turn_success_rate']:.0f} % ({t['turns_ok']}/{t['turns']}) | "
-            f"{t['interventions_per_km']:.2f} | {t['collisions']} | {t['xte_mean_m']:.2f} | "
-            f"{t['loc_err_mean_kf']:.1f} |"
+            f"{t['distance_m']:.0f} | {t['interventions']} | {per_km_text(t)} | {t['collisions']} | "
+            f"{t['xte_mean_m']:.2f} | {t['loc_err_mean_kf']:.1f} |"
         )
     return "\n".join(lines)
