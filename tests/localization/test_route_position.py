@@ -36,16 +36,34 @@ def test_route_position_pulls_the_belief_to_the_metric_position():
     assert belief.node > kept.node  # without it the look-alike drags the belief ahead
 
 
-def test_a_far_route_position_cannot_zero_the_belief():
-    route = _corridor()
-    loc = Localizer(route, LocalizerConfig(route_position_floor=0.05), distances_m=np.arange(40) * 0.5)
-    for _ in range(8):
-        loc.update(route[0], 0.0)
-    belief = loc.update(route[0], 0.0, RoutePosition(15.0, 0.1))
-    assert np.all(np.isfinite(belief.probabilities)) and belief.probabilities.sum() > 0.99
+def _tracking_at_start(floor: float) -> Localizer:
+    loc = Localizer(_corridor(), LocalizerConfig(route_position_floor=floor), distances_m=np.arange(40) * 0.5)
+    for _ in range(9):
+        loc.update(_corridor()[0], 0.0)
+    assert loc.state is LocalizerState.TRACKING
+    return loc
+
+
+def test_a_far_route_position_cannot_pin_the_belief():
+    # Every view says keyframe 0; a wrong track says 3 m on (keyframe 6). The floor keeps the views' word.
+    wrong = RoutePosition(3.0, 0.2)
+    belief = _tracking_at_start(0.05).update(_corridor()[0], 0.0, wrong)
+    assert belief.node == 0 and belief.probabilities[4:9].sum() < 0.1
+    unfloored = _tracking_at_start(0.0).update(_corridor()[0], 0.0, wrong)
+    assert abs(unfloored.node - 6) <= 1  # without the floor the track alone decides: what the floor is for
+
+
+def _two_updates(loc: Localizer, frame: np.ndarray, position: RoutePosition | None) -> np.ndarray:
+    loc.update(frame, 0.0 if loc.metric_positions else None)
+    return loc.update(frame, 0.0 if loc.metric_positions else None, position).probabilities
 
 
 def test_route_position_is_ignored_without_odometry_or_while_localizing():
-    route = _corridor()
-    plain = Localizer(route).update(route[0], None, RoutePosition(15.0, 0.1))
-    assert plain.node == Localizer(route).update(route[0], None).node
+    route, far = _corridor(), RoutePosition(15.0, 0.1)
+    assert np.array_equal(_two_updates(Localizer(route), route[0], far),
+                          _two_updates(Localizer(route), route[0], None))
+    metric = Localizer(route, distances_m=np.arange(40) * 0.5)
+    with_position = _two_updates(metric, route[0], far)
+    assert metric.state is LocalizerState.LOCALIZING
+    assert np.array_equal(with_position, _two_updates(Localizer(route, distances_m=np.arange(40) * 0.5),
+                                                      route[0], None))

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from guidenav.errors import GuideNavError
 from guidenav.localization.target_tracker import TargetTracker
 from guidenav.runtime.pipeline import PipelineConfig
 from guidenav.types import Belief, Frame, LocalizerState, Odometry, Pose2D, PoseEstimate, ScaleSource
@@ -79,3 +80,9 @@ def test_releasing_an_estop_starts_the_track_afresh():
     pipe.release_estop()
     assert not pipe.driver.safety.estopped
     assert tracker.route_position(pipe.route.distances_m) is None
+
+
+@pytest.mark.parametrize("bad", [{"pursuit_lookahead_m": -1.0}, {"pursuit_search_back_m": float("nan")}])
+def test_bad_pursuit_settings_are_refused(bad):
+    with pytest.raises(GuideNavError, match="pipeline.pursuit"):
+        PipelineConfig(**bad)

@@ -1,7 +1,7 @@
-"""``guidenav eval vpr``: place-recognition Recall@1/@5, single-frame and through every filter mode.
+"""``guidenav eval vpr``: place-recognition Recall@1/@5 through each filter mode asked for.
 
 For each dataset, each descriptor describes the map and the query traversal once; then
-- ``filter = none``: each query alone, Recall@K = a correct map frame among the K most similar;
+- ``filter = single``: each query alone, Recall@K = a correct map frame among the K most similar;
 - ``filter = <mode>``: the queries are fed in order to that Bayes filter mode (the filter alone,
   not the LOST/relocalisation state machine, so the figure is the filter's own accuracy);
   Recall@1 scores the posterior's argmax and Recall@5 the posterior's five most probable nodes.

@@ -31,7 +31,7 @@ from guidenav.types import Odometry, Pose2D, PoseEstimate, RoutePosition, ScaleS
 
 @dataclass(frozen=True)
 class TargetTrackerConfig:
-    enabled: bool = True  # False: the visual pose drives the controller directly (the paper's way)
+    enabled: bool = True  # False: each frame's visual pose is used as it is, with no track
     bearing_sigma_rad: float = 0.17  # ~10 deg: a visual pose's error across the line of sight
     range_sigma_frac: float = 0.3  # its error along the line of sight, a share of the range (scale is a hint)
     min_sigma_m: float = 0.05  # floor of both
@@ -46,7 +46,7 @@ class TargetTrackerConfig:
     transfer_sigma_frac: float = 0.1  # taught odometry error between two keyframes, share of their gap
     gate_chi2: float = 9.21  # 2-dof 99 %: a position innovation beyond this is set aside
     yaw_gate_rad: float = 0.35  # ~20 deg: so is a yaw this far from the track
-    max_rejections: int = 3  # this many set aside in a row: the track is wrong, restart from the view
+    max_rejections: int = 3  # more than this many set aside in a row: the track is wrong, restart
     # A (re)started track gives the localizer a route position only after this many views agreed with
     # it. In the simulator four views in a row had the step's sign flipped (keyframe "behind"), the
     # track restarted from them, and its route position then pushed the belief 3 m ahead.

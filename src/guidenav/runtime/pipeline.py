@@ -101,11 +101,17 @@ class PipelineConfig:
     # keyframe at the corner still overlaps.
     anchor_max_turn_rad: float = 0.35  # ~20 deg
     chain_through_anchor: bool = True  # False: compare with the subgoal itself (the paper's way)
-    # With a tracked metric target, steer at the taught keyframe at least this far ahead of the
-    # robot (pure pursuit); 0: steer at the target itself.
+    # With a metric pose (tracked or not), steer at the taught keyframe at least this far ahead of
+    # the robot (pure pursuit); 0: steer at the target itself.
     pursuit_lookahead_m: float = 1.2
     pursuit_search_back_m: float = 4.0  # the keyframe nearest the robot is sought this far back of the target
     route_position_feedback: bool = True  # the tracked pose tells the localizer where along the route it is
+
+    def __post_init__(self) -> None:
+        for name in ("pursuit_lookahead_m", "pursuit_search_back_m", "anchor_max_turn_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise GuideNavError(f"pipeline.{name} must be a number >= 0, got {value}")
 
 
 @dataclass(frozen=True)
@@ -120,7 +126,7 @@ class StepResult:
     fresh: bool = False
     frame_index: int | None = None
     yaw_ahead_rad: float = 0.0
-    target: int | None = None  # the keyframe whose pose ``pose`` is (the subgoal, or nearer round a turn)
+    target: int | None = None  # the keyframe whose pose ``pose`` is (subgoal, anchor or pursuit point)
 
 
 def _no_pose(reason: str) -> PoseEstimate:

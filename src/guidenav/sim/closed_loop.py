@@ -10,7 +10,8 @@ Interventions are counted as an observer would make them: the robot leaves the s
 LOST longer than ``lost_limit_s``, or stands still without progress for ``stuck_limit_s``.
 After each, the observer e-stops the robot, puts it back onto the taught path a little ahead,
 and releases the e-stop (``RepeatPipeline.release_estop``, as a handler would with the traveller's
-remote); the run continues. Nothing else is reset: the localizer finds its place by itself.
+remote: the target track and the controller start afresh); the run continues. The localizer
+is not reset: it finds its place by itself.
 A turn succeeds when the robot goes through it with no intervention near it.
 """
 
@@ -171,8 +172,9 @@ def _pose_errors(pose, kf_poses: np.ndarray, target: int | None, st) -> tuple[fl
     """Bearing and yaw error (deg) of a valid relative-pose estimate against the truth; 0 when none.
 
     The truth is the teach pose of the keyframe the estimate refers to (``StepResult.target``:
-    the subgoal, or nearer round a turn) seen from the robot's true pose, so the figure mixes
-    both ways the estimate can be wrong: a wrong keyframe and a wrong geometry.
+    subgoal, anchor or pursuit point) seen from the robot's true pose. The estimate is what the
+    controller got (tracked and moved to the pursuit point), so the figure mixes every way it can
+    be wrong: a wrong keyframe, a wrong geometry, a track that followed a bias.
     """
     if pose is None or not pose.valid or pose.pose is None:
         return 0.0, 0.0

@@ -7,7 +7,8 @@ file), and one repeat per variant. Ablations change exactly one thing against th
   (the same bag is taught a second time);
 - ``filter=single``: no temporal filter, each frame's best match on its own;
 - ``translation=unit``: the paper's unit-length translation instead of a metric one;
-- ``tracker=off``: the visual pose steers directly, without the odometry-frame target track.
+- ``tracker=off``: each frame's visual pose (through the pursuit point) steers, without the
+  odometry-frame target track.
 """
 
 from __future__ import annotations
@@ -121,8 +122,8 @@ def evaluate(
         raise GuideNavError(f"--jobs must be >= 1, got {jobs}")
     n_routes = max(1, math.ceil(km * 1000.0 / cfg.route_length_m - 1e-9))
     variants = default_variants(base_overrides) if ablations else []
-    settings_from_dict(base_overrides)
-    for v in variants:  # fail on a bad ablation setting before an hour of simulation
+    settings_from_dict(base_overrides)  # fail on a bad setting before an hour of simulation
+    for v in variants:
         settings_from_dict(merge(base_overrides, v.overrides))
     n_ablated = min(ablation_routes, n_routes) if variants else 0
     done: dict[int, dict[str, RouteResult]] = {}
@@ -158,8 +159,14 @@ def evaluate(
         else:
             # spawn, not fork: each worker opens its own renderer and torch, as a fresh process would.
             with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-                for future in as_completed([pool.submit(_run_route, job) for job in route_jobs]):
-                    finish(*future.result())
+                futures = [pool.submit(_run_route, job) for job in route_jobs]
+                try:
+                    for future in as_completed(futures):
+                        finish(*future.result())
+                except BaseException:
+                    # one route failed (or Ctrl-C): do not sit through the routes still queued
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
     bar.close()
     return collected()
 
