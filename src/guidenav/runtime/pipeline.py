@@ -129,6 +129,11 @@ class StepResult:
     target: int | None = None  # the keyframe whose pose ``pose`` is (subgoal, anchor or pursuit point)
 
 
+def _along_taught(pose_of_a: Pose2D, odometry: tuple[Odometry, ...], a: int, b: int) -> Pose2D:
+    """Keyframe ``b``'s pose in the frame where keyframe ``a`` sits at ``pose_of_a``, by teach odometry."""
+    return compose(pose_of_a, relative_odometry(odometry[a], odometry[b]))
+
+
 def _no_pose(reason: str) -> PoseEstimate:
     return PoseEstimate(valid=False, pose=None, scale_source=ScaleSource.UNIT, reason=reason)
 
@@ -166,7 +171,8 @@ class RepeatPipeline:
         self.driver = driver
         self.route = route
         self.config = config or PipelineConfig()
-        self.tracker = tracker  # None: the visual pose goes to the controller as it is
+        # None: a disabled tracker, which passes the visual pose to the controller as it is
+        self.tracker = tracker or TargetTracker(TargetTrackerConfig(enabled=False))
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
 
@@ -235,8 +241,7 @@ class RepeatPipeline:
             self._memory.target = belief.subgoal
             hint = self._scale_hint(belief.node, belief.subgoal)
             return self.pose_estimator.estimate(image, belief.subgoal, hint)
-        taught = relative_odometry(odometry[anchor], odometry[target])  # type: ignore[index]
-        subgoal_pose = compose(pose.pose, taught)
+        subgoal_pose = _along_taught(pose.pose, odometry, anchor, target)  # type: ignore[arg-type]
         source = ScaleSource.ODOMETRY if rotation_only else pose.scale_source
         return PoseEstimate(True, subgoal_pose, source, pose.inliers, pose.matches, f"via keyframe {anchor}")
 
@@ -268,21 +273,18 @@ class RepeatPipeline:
         ):
             return pose
 
-        def placed(k: int) -> Pose2D:
-            return compose(pose.pose, relative_odometry(odometry[target], odometry[k]))
-
         distances = self.route.distances_m
         nearest, nearest_range = target, math.hypot(pose.pose.x, pose.pose.y)
         k = target - 1
         while k >= 0 and distances[target] - distances[k] <= self.config.pursuit_search_back_m:
-            point = placed(k)
-            if math.hypot(point.x, point.y) < nearest_range:
-                nearest, nearest_range = k, math.hypot(point.x, point.y)
+            point = _along_taught(pose.pose, odometry, target, k)
+            if (reach := math.hypot(point.x, point.y)) < nearest_range:
+                nearest, nearest_range = k, reach
             k -= 1
-        k, point = nearest, placed(nearest)
+        k, point = nearest, _along_taught(pose.pose, odometry, target, nearest)
         while k + 1 < len(odometry) and (point.x < 0.0 or math.hypot(point.x, point.y) < lookahead):
             k += 1
-            point = placed(k)
+            point = _along_taught(pose.pose, odometry, target, k)
         if k == target:
             return pose
         self._memory.target = k
@@ -318,8 +320,7 @@ class RepeatPipeline:
         """
         self.driver.safety.reset_estop()
         self.controller.reset()
-        if self.tracker is not None:
-            self.tracker.reset()
+        self.tracker.reset()
         self._memory.route_position = None
 
     def reset(self) -> None:
@@ -329,8 +330,7 @@ class RepeatPipeline:
             reset_localizer()
         self.controller.reset()
         self.driver.safety.reset_route()
-        if self.tracker is not None:
-            self.tracker.reset()
+        self.tracker.reset()
         self._memory = _Memory()
 
     def _perceive_and_control(self, frame: Frame, dt: float | None, timings: dict[str, float]) -> Command:
@@ -356,12 +356,11 @@ class RepeatPipeline:
         else:
             pose = self._estimate_pose(image, belief)
         if belief.state == LocalizerState.TRACKING:
-            if self.tracker is not None:
-                pose = self.tracker.update(pose, memory.target, frame.odometry)
-                if self.config.route_position_feedback:
-                    memory.route_position = self.tracker.route_position(self.route.distances_m)
+            pose = self.tracker.update(pose, memory.target, frame.odometry)
+            if self.config.route_position_feedback:
+                memory.route_position = self.tracker.route_position(self.route.distances_m)
             pose = self._pursuit_point(pose)
-        elif self.tracker is not None:
+        else:
             self.tracker.reset()  # a relocalised belief may point anywhere: start the track afresh
         t3 = time.perf_counter()
         memory.belief, memory.pose, memory.frame_index = belief, pose, frame.index
