@@ -11,6 +11,7 @@ from guidenav.cli import main
         (["sim", "eval", "--conditions", "evening,fog"], "unknown condition"),
         (["sim", "eval", "--km", "-1"], "--km must be positive"),
         (["sim", "eval", "--xte-limit", "0"], "--xte-limit must be positive"),
+        (["sim", "eval", "--seed", "-1", "--split", "dev"], "--seed must be >= 0"),
         (["sim", "world", "--views", "0"], "--views must be at least 1"),
         (["demo", "--route-length", "5"], "--route-length must be at least 20 m"),
         (["demo", "--conditions", "pedestrians=x"], "expected a number"),
@@ -22,3 +23,10 @@ def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert message in err
     assert len(err.splitlines()) == 1
     assert "Traceback" not in err
+
+
+def test_sim_eval_help_names_the_split_and_its_default(capsys):
+    with pytest.raises(SystemExit):
+        main(["sim", "eval", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--split {dev,test}" in out and "(default: test)" in out

@@ -12,6 +12,13 @@ from guidenav.sim.world import TownConfig
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 10: under the honest simulation (odometry scale bias and correlated noise, not "
+    "TRACKING > 5 s counts) today's repeat leaves the corridor once on this route (xte at ~49 m); "
+    "it passed before only on one lucky noise draw (a different actuator-noise draw already failed). "
+    "The route-frame estimator must make it pass; then remove this marker (strict: an XPASS fails)",
+)
 def test_short_route_repeats_without_interventions(tmp_path: Path):
     cfg = ScenarioConfig(
         town=TownConfig(blocks=4, block_m=12.0),

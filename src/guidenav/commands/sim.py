@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.sim.closed_loop import ClosedLoopConfig
 from guidenav.sim.conditions import KNOBS, parse_conditions
-from guidenav.sim.metrics import ablation_table, markdown_table, per_km_text, totals
+from guidenav.sim.metrics import ablation_table, cause_table, markdown_table, per_km_text, totals
 from guidenav.sim.scenario import ScenarioConfig
 
 
@@ -38,6 +39,13 @@ def register(sub) -> None:
     )
     ev.add_argument("--teach-conditions", default="noon", help="conditions of the teach run")
     ev.add_argument("--seed", type=int, default=0, help="seed of towns, routes and noise")
+    ev.add_argument(
+        "--split",
+        choices=("dev", "test"),
+        default="test",
+        help="route seeds: 'dev' for tuning settings, 'test' for the figures you report; the two never "
+        "share a route. test by default, since reporting is what sim eval is for: tune with --split dev",
+    )
     ev.add_argument(
         "--ablations",
         action="store_true",
@@ -101,10 +109,11 @@ def run_eval(args) -> int:
 
     cfg = scenario_from_args(args)
     overrides = parse_overrides(args.set)
+    stamp = source_commit()  # once: the code that runs is the code at the start
 
     def save(partial) -> None:
         if args.json:
-            _write_json(args.json, partial, cfg)
+            _write_json(args.json, partial, cfg, stamp)
 
     run = evaluate(
         cfg,
@@ -117,16 +126,22 @@ def run_eval(args) -> int:
         progress=not args.quiet,
         on_route=save,
         jobs=args.jobs,
+        split=args.split,
     )
     default = run.results["default"]
-    print(f"closed loop, teach: {cfg.teach_conditions.label}, repeat: {cfg.repeat_conditions.label}")
+    print(
+        f"closed loop, split: {run.split} (seed {args.seed}), teach: {cfg.teach_conditions.label}, "
+        f"repeat: {cfg.repeat_conditions.label}"
+    )
     print(markdown_table(default))
     t = totals(default)
     print(
         f"\nturn success {100 * t['turn_success_rate']:.1f} % ({t['turns_ok']}/{t['turns']}), "
         f"{per_km_text(t)} interventions/km, {t['collisions']} collisions over "
-        f"{t['distance_m'] / 1000:.2f} km"
+        f"{t['distance_m'] / 1000:.2f} km ({run.split} split)"
     )
+    print(f"\ninterventions per km by cause ({run.split} split):")
+    print(cause_table(default))
     if len(run.results) > 1:
         n = max(len(r) for k, r in run.results.items() if k != "default")
         table = {f"default (first {n} routes)": default[:n]}
@@ -134,17 +149,40 @@ def run_eval(args) -> int:
         print("\nablations (same routes, one change each):")
         print(ablation_table(table))
     if args.json:
-        _write_json(args.json, run, cfg)
+        _write_json(args.json, run, cfg, stamp)
         print(f"results written to {args.json}", file=sys.stderr)
     return 0
 
 
-def _write_json(path: str, run, cfg: ScenarioConfig) -> None:
+def source_commit() -> dict:
+    """The git commit of the guidenav sources that ran, so a JSON says what code made its figures.
+
+    ``dirty`` is True when tracked files differ from that commit (untracked files, such as the
+    results being written, do not count). Outside a git checkout, or without git, the commit is
+    "unknown" and ``dirty`` None: a stamp, never a reason to fail."""
+    here = Path(__file__).resolve().parent
+
+    def git(*argv: str) -> str:
+        done = subprocess.run(
+            ["git", "-C", str(here), *argv], capture_output=True, text=True, timeout=10, check=True
+        )
+        return done.stdout.strip()
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": "unknown", "dirty": None}
+    return {"commit": commit or "unknown", "dirty": dirty if commit else None}
+
+
+def _write_json(path: str, run, cfg: ScenarioConfig, stamp: dict) -> None:
     from guidenav.sim.evaluation import results_json
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results_json(run, cfg), indent=2, default=str))
+    data = {**stamp, **results_json(run, cfg)}
+    out.write_text(json.dumps(data, indent=2, default=str))
 
 
 def run_world(args) -> int:

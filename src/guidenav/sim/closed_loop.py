@@ -5,9 +5,13 @@ robot's noisy odometry, as a real base reports it) to ``RepeatPipeline.step`` (t
 object and code a real robot runs), and lets the simulated robot execute whatever command
 came out of the safety layer. Nothing of the ground truth reaches the pipeline.
 
-Interventions are counted as an observer would make them: the robot leaves the sidewalk
-(cross-track error from the taught path above ``xte_limit_m``), touches an obstacle, stays
-LOST longer than ``lost_limit_s``, or stands still without progress for ``stuck_limit_s``.
+Interventions are counted as an observer would make them (``INTERVENTION_KINDS``): the robot
+leaves the sidewalk (``xte``: cross-track error from the taught path above ``xte_limit_m``),
+touches a static obstacle (``collision``) or a pedestrian (``pedestrian``; both are collisions),
+is not TRACKING for longer than ``not_tracking_limit_s`` (``lost``), or stands still without
+progress for ``stuck_limit_s`` (``stuck``). The ``lost`` clock runs through LOCALIZING and LOST
+alike: the localizer announces LOST for one frame and then searches again as LOCALIZING, and a
+person beside a robot that has not known where it is for 5 s steps in whatever it calls that.
 After each, the observer e-stops the robot, puts it back onto the taught path a little ahead,
 and releases the e-stop (``RepeatPipeline.release_estop``, as a handler would with the traveller's
 remote: the target track and the controller start afresh); the run continues. The localizer
@@ -30,7 +34,7 @@ from guidenav.mapping.topomap import TopoMap
 from guidenav.runtime.pipeline import RepeatPipeline
 from guidenav.sim.conditions import Conditions
 from guidenav.sim.paths import Polyline
-from guidenav.sim.pedestrians import Crowd
+from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crowd
 from guidenav.sim.render import CameraConfig, TownRenderer
 from guidenav.sim.robot import RobotConfig, SimRobot
 from guidenav.sim.trainer import TeachRun
@@ -46,24 +50,31 @@ class ClosedLoopConfig:
     start_along_m: float = 0.0  # along the route (ahead of the first keyframes the subgoal would lie behind)
     start_yaw_deg: float = 3.0  # heading error, counter-clockwise
     xte_limit_m: float = 0.75  # beyond this the robot is off the sidewalk's walking corridor
-    lost_limit_s: float = 5.0
+    not_tracking_limit_s: float = 5.0  # LOCALIZING or LOST (anything but TRACKING) this long is "lost"
     stuck_limit_s: float = 20.0  # standing without progress this long is an intervention too
     stuck_progress_m: float = 0.5
     reset_ahead_m: float = 1.0  # where the observer puts the robot back, past the closest taught point
     turn_window_m: float = 6.0  # an intervention this close (along the route) to a corner fails that turn
     goal_tolerance_m: float = 1.5
+    pedestrian_radius_m: float = PEDESTRIAN_RADIUS_M  # a walker's footprint, checked against the robot's
     time_factor: float = 2.0  # the observer calls the run off after twice the teach run's duration
     snapshot_every_s: float = 1.0  # GIF frames for the report
     belief_every: int = 5  # store the belief over nodes every this many ticks
+
+
+# Why an observer stepped in; "collision" (a static obstacle) and "pedestrian" are both collisions.
+INTERVENTION_KINDS = ("xte", "collision", "pedestrian", "lost", "stuck")
+CONTACT_KINDS = ("collision", "pedestrian")
 
 
 @dataclass(frozen=True)
 class Intervention:
     t_s: float
     s_m: float
-    kind: str  # xte, collision, lost, stuck
+    kind: str  # one of INTERVENTION_KINDS
     x: float
     y: float
+    cause: str = ""  # what exactly: the prop touched, the pedestrian, the state, the offset
 
 
 @dataclass(frozen=True)
@@ -89,7 +100,7 @@ class RepeatLog:
     keyframe_s: np.ndarray  # each keyframe's position along the taught path
     ticks: dict[str, np.ndarray] = field(default_factory=dict)
     interventions: list[Intervention] = field(default_factory=list)
-    collisions: int = 0
+    collisions: int = 0  # contacts with static obstacles and pedestrians
     completed: bool = False
     beliefs: np.ndarray | None = None  # (T', nodes) every ``belief_every`` ticks
     belief_ticks: np.ndarray | None = None
@@ -120,34 +131,38 @@ class Observer:
     """The person beside the robot: decides when to step in, from what they can see.
 
     ``judge`` is called once per tick with the progress along and distance from the taught
-    path, the localizer's state (the robot announces LOST) and whether it touched something.
+    path, the localizer's state (the robot announces it) and what it touched, if anything.
     """
 
     def __init__(self, config: ClosedLoopConfig) -> None:
         self.config = config
-        self._lost_since: float | None = None
+        self._not_tracking_since: float | None = None
         self._best_s = 0.0
         self._best_at = 0.0
 
     def reset(self, t: float, s_m: float) -> None:
-        """The robot was just put back at ``s_m``."""
-        self._lost_since, self._best_s, self._best_at = None, s_m, t
+        """The robot was just put back at ``s_m``: every clock starts afresh."""
+        self._not_tracking_since, self._best_s, self._best_at = None, s_m, t
 
     def judge(
-        self, t: float, s_m: float, lateral_m: float, state: LocalizerState, collided: bool
+        self, t: float, s_m: float, lateral_m: float, state: LocalizerState, contact: str | None = None
     ) -> str | None:
+        """The intervention kind due at ``t``, or None. ``contact`` is ``"collision"`` (a static
+        obstacle) or ``"pedestrian"`` when the footprint touches one this tick."""
         cfg = self.config
-        if state == LocalizerState.LOST:
-            self._lost_since = t if self._lost_since is None else self._lost_since
+        if state != LocalizerState.TRACKING:  # LOST and LOCALIZING alike: it does not know where it is
+            self._not_tracking_since = t if self._not_tracking_since is None else self._not_tracking_since
         else:
-            self._lost_since = None
+            self._not_tracking_since = None
         if s_m > self._best_s + cfg.stuck_progress_m:
             self._best_s, self._best_at = s_m, t
-        if collided:
-            return "collision"
+        if contact is not None:
+            if contact not in CONTACT_KINDS:
+                raise ValueError(f"contact must be one of {CONTACT_KINDS}, got {contact!r}")
+            return contact
         if abs(lateral_m) > cfg.xte_limit_m:
             return "xte"
-        if self._lost_since is not None and t - self._lost_since > cfg.lost_limit_s:
+        if self._not_tracking_since is not None and t - self._not_tracking_since > cfg.not_tracking_limit_s:
             return "lost"
         if t - self._best_at > cfg.stuck_limit_s:
             return "stuck"
@@ -219,7 +234,11 @@ def run_closed_loop(
     )
     robot = SimRobot(robot_config or RobotConfig(), *start_pose(taught, cfg), seed=seed + 11)
     pipeline = make_pipeline(SimRobotLink(robot))
-    crowd = Crowd(taught, conditions.pedestrians, seed + 12) if conditions.pedestrians else None
+    crowd = (
+        Crowd(taught, conditions.pedestrians, seed + 12, radius_m=cfg.pedestrian_radius_m)
+        if conditions.pedestrians
+        else None
+    )
     dt = 1.0 / cfg.control_hz
     limit_s = cfg.time_factor * float(teach_run.times_s[-1]) + 30.0
     intr = camera.intrinsics()
@@ -264,9 +283,8 @@ def run_closed_loop(
             st = robot.state
             proj = taught.project(st.x, st.y, (s_prev - 2.0, s_prev + 4.0))
             s_prev = proj.s_m
-            image = renderer.render(
-                st.x, st.y, st.yaw, yaw_rate=st.w, pedestrians=crowd.positions(t) if crowd else None
-            )
+            walkers = crowd.positions(t) if crowd else None
+            image = renderer.render(st.x, st.y, st.yaw, yaw_rate=st.w, pedestrians=walkers)
             frame = Frame(image, t, k, robot.odometry(), intr)
             result = pipeline.step(frame, t)
             belief = result.belief
@@ -318,11 +336,16 @@ def run_closed_loop(
                 break
             if t > limit_s:
                 break
-            collided = town.collision(st.x, st.y, robot.config.footprint_radius_m) is not None
-            kind = observer.judge(t, proj.s_m, proj.lateral_m, state, collided)
+            contact, touched = _contact(town, crowd, walkers, st.x, st.y, robot.config.footprint_radius_m)
+            kind = observer.judge(t, proj.s_m, proj.lateral_m, state, contact)
             if kind is not None:
-                log.collisions += kind == "collision"
-                log.interventions.append(Intervention(t, proj.s_m, kind, st.x, st.y))
+                log.collisions += kind in CONTACT_KINDS
+                cause = {
+                    "xte": f"lateral {proj.lateral_m:+.2f} m",
+                    "lost": f"not TRACKING for > {cfg.not_tracking_limit_s:g} s, now {state.value}",
+                    "stuck": f"< {cfg.stuck_progress_m:g} m progress in {cfg.stuck_limit_s:g} s",
+                }.get(kind, touched)
+                log.interventions.append(Intervention(t, proj.s_m, kind, st.x, st.y, cause))
                 # The observer e-stops the robot, puts it back onto the path, and releases it.
                 pipeline.driver.estop()
                 s_reset = min(proj.s_m + cfg.reset_ahead_m, taught.length_m - 0.1)
@@ -339,6 +362,22 @@ def run_closed_loop(
     if beliefs and len({b.shape for b in beliefs}) == 1:
         log.beliefs, log.belief_ticks = np.stack(beliefs), np.asarray(belief_ticks)
     return log
+
+
+def _contact(
+    town: Town, crowd: Crowd | None, walkers: np.ndarray | None, x: float, y: float, radius_m: float
+) -> tuple[str | None, str]:
+    """What the robot's footprint touches this tick: (kind, what), kind None when nothing.
+
+    Static obstacles first, then the pedestrians at their positions this tick."""
+    prop = town.collision(x, y, radius_m)
+    if prop is not None:
+        return "collision", prop.kind
+    if crowd is not None and walkers is not None:
+        k = crowd.contact(walkers, x, y, radius_m)
+        if k is not None:
+            return "pedestrian", f"pedestrian {k}"
+    return None, ""
 
 
 def _append(rows: dict[str, list], **values) -> None:

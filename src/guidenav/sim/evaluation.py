@@ -9,6 +9,12 @@ file), and one repeat per variant. Ablations change exactly one thing against th
 - ``translation=unit``: the paper's unit-length translation instead of a metric one;
 - ``tracker=off``: each frame's visual pose (through the pursuit point) steers, without the
   odometry-frame target track.
+
+Routes come in two disjoint seed splits (``route_seed``): ``dev`` for tuning and ``test`` for the
+figures we report, so a setting tuned on the routes it is measured on cannot flatter itself.
+``dev`` keeps the seeds every earlier evaluation used (route k of ``--seed S`` is ``S*1000 + k``),
+so earlier tuning stays on ``dev``; ``test`` is ``S*1000 + 500 + k``. ``guidenav demo`` (seed 0)
+repeats dev route 0 of seed 0.
 """
 
 from __future__ import annotations
@@ -61,9 +67,27 @@ def default_variants(base_overrides: dict[str, Any]) -> list[Variant]:
     return variants
 
 
+SPLITS = ("dev", "test")
+SPLIT_ROUTES = 500  # routes per seed and split: up to 150 km of 300 m routes
+
+
+def route_seed(seed: int, split: str, k: int) -> int:
+    """The seed of route ``k`` of ``--seed seed`` in ``split``; no seed is in both splits, whatever
+    ``seed`` (dev takes the lower 500 of each thousand, test the upper)."""
+    if seed < 0:
+        raise GuideNavError(f"--seed must be >= 0, got {seed}")
+    if split not in SPLITS:
+        raise GuideNavError(f"unknown split {split!r}: choose from {', '.join(SPLITS)}")
+    if not 0 <= k < SPLIT_ROUTES:
+        raise GuideNavError(f"a split has {SPLIT_ROUTES} routes per seed; route {k} is beyond it")
+    return seed * 1000 + (SPLIT_ROUTES if split == "test" else 0) + k
+
+
 @dataclass
 class EvalRun:
     results: dict[str, list[RouteResult]]  # by variant; "default" first
+    split: str = "dev"
+    seeds: list[int] = field(default_factory=list)  # route seeds, in route order
 
 
 @dataclass(frozen=True)
@@ -109,18 +133,21 @@ def evaluate(
     progress: bool = True,
     on_route: Callable[[EvalRun], None] | None = None,
     jobs: int = 1,
+    split: str = "dev",
 ) -> EvalRun:
     """Teach and repeat ``km`` of routes; ``on_route`` gets the partial results after each route,
     so an evaluation that runs for an hour leaves its figures behind as it goes.
 
     ``jobs`` > 1 runs that many routes at once in worker processes (each route is independent:
     its own town, bag and map). The results do not depend on it: every route has its own seed.
+    ``split`` picks the seed split (``route_seed``): ``dev`` for tuning, ``test`` for reporting.
     """
     if km <= 0:
         raise GuideNavError("--km must be positive")
     if jobs < 1:
         raise GuideNavError(f"--jobs must be >= 1, got {jobs}")
     n_routes = max(1, math.ceil(km * 1000.0 / cfg.route_length_m - 1e-9))
+    seeds = [route_seed(seed, split, k) for k in range(n_routes)]  # fails on a bad split first
     variants = default_variants(base_overrides) if ablations else []
     settings_from_dict(base_overrides)  # fail on a bad setting before an hour of simulation
     for v in variants:
@@ -134,14 +161,14 @@ def evaluate(
         for k in sorted(done):
             for name, result in done[k].items():
                 results[name].append(result)
-        return EvalRun(results)
+        return EvalRun(results, split, seeds)
 
     bar = tqdm(total=n_routes + n_ablated * len(variants), unit="run", desc="sim eval", file=sys.stderr,
                disable=not progress)
     with tempfile.TemporaryDirectory(prefix="guidenav-sim-") as tmp:
         root = work_dir or Path(tmp)
         route_jobs = [
-            _RouteJob(cfg, k, seed * 1000 + k, base_overrides, tuple(variants) if k < n_ablated else (), root)
+            _RouteJob(cfg, k, seeds[k], base_overrides, tuple(variants) if k < n_ablated else (), root)
             for k in range(n_routes)
         ]
 
@@ -194,6 +221,8 @@ def results_json(run: EvalRun, cfg: ScenarioConfig) -> dict:
 
     default = run.results["default"]
     return {
+        "split": run.split,
+        "route_seeds": run.seeds,
         "routes": rows(default),
         "total": totals(default),
         "conditions": {"teach": cfg.teach_conditions.label, "repeat": cfg.repeat_conditions.label},

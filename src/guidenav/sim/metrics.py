@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from guidenav.sim.closed_loop import ClosedLoopConfig, RepeatLog
+from guidenav.sim.closed_loop import INTERVENTION_KINDS, ClosedLoopConfig, RepeatLog
 
 RESET_JUMP_M = 0.5  # a position step longer than this in one tick is a reset, not driving
 
@@ -19,7 +19,7 @@ class RouteResult:
     turns_ok: int
     turns: int
     distance_m: float
-    collisions: int
+    collisions: int  # static obstacles and pedestrians touched
     interventions: int
     time_s: float
     xte_mean_m: float
@@ -27,12 +27,14 @@ class RouteResult:
     loc_err_mean_kf: float  # |believed node - true nearest node|, while localised
     loc_err_p95_kf: float
     completed: bool
-    intervention_kinds: dict[str, int]
+    intervention_kinds: dict[str, int]  # count by kind (INTERVENTION_KINDS), only kinds that occurred
     latency_p50_ms: float
     latency_p95_ms: float
     pose_valid_frac: float  # ticks with a valid relative pose
     bearing_err_p50_deg: float  # of valid estimates, against the true subgoal keyframe pose
     yaw_err_p50_deg: float
+    # every intervention: t_s, s_m, kind, cause (the prop or pedestrian touched, the state, the offset)
+    intervention_log: list[dict] = field(default_factory=list)
 
     def as_json(self) -> dict:
         return asdict(self)
@@ -87,20 +89,35 @@ def summarise(
         pose_valid_frac=round(float(valid.mean()) if valid.size else 0.0, 3),
         bearing_err_p50_deg=round(_p(bearing, 50), 1),
         yaw_err_p50_deg=round(_p(yaw, 50), 1),
+        intervention_log=[
+            {"t_s": round(i.t_s, 1), "s_m": round(i.s_m, 1), "kind": i.kind, "cause": i.cause}
+            for i in log.interventions
+        ],
     )
+
+
+def _per_km(count: int, dist_m: float) -> float | None:
+    return round(count / (dist_m / 1000.0), 3) if dist_m > 0 else (None if count else 0.0)
 
 
 def totals(results: list[RouteResult]) -> dict:
     """Summed over routes. ``interventions_per_km`` is None where there were interventions but the
-    robot drove nowhere (a variant that never moved): no rate, rather than a flattering 0."""
+    robot drove nowhere (a variant that never moved): no rate, rather than a flattering 0.
+
+    ``interventions_by_cause`` / ``interventions_per_km_by_cause`` give every kind of
+    ``INTERVENTION_KINDS``, zeros included, so tables of different runs line up."""
     turns = sum(r.turns for r in results)
     dist = sum(r.distance_m for r in results)
     interventions = sum(r.interventions for r in results)
+    by_cause = {kind: 0 for kind in INTERVENTION_KINDS}
+    for r in results:
+        for kind, n in r.intervention_kinds.items():
+            by_cause[kind] = by_cause.get(kind, 0) + n
     return {
         "turn_success_rate": round(sum(r.turns_ok for r in results) / turns, 4) if turns else 0.0,
-        "interventions_per_km": (
-            round(interventions / (dist / 1000.0), 3) if dist > 0 else (None if interventions else 0.0)
-        ),
+        "interventions_per_km": _per_km(interventions, dist),
+        "interventions_by_cause": by_cause,
+        "interventions_per_km_by_cause": {kind: _per_km(n, dist) for kind, n in by_cause.items()},
         "collisions": sum(r.collisions for r in results),
         "distance_m": round(dist, 1),
         "turns_ok": sum(r.turns_ok for r in results),
@@ -138,6 +155,17 @@ def markdown_table(results: list[RouteResult]) -> str:
         f"({per_km_text(t)}/km) | {t['time_s']:.0f} | {t['xte_mean_m']:.2f} / "
         f"{t['xte_p95_m']:.2f} | {t['loc_err_mean_kf']:.1f} / - |"
     )
+    return "\n".join(lines)
+
+
+def cause_table(results: list[RouteResult]) -> str:
+    """Interventions per km by cause, summed over ``results``, as a table to paste."""
+    t = totals(results)
+    lines = ["| cause | interventions | per km |", "|---|---|---|"]
+    for kind, n in t["interventions_by_cause"].items():
+        rate = t["interventions_per_km_by_cause"][kind]
+        lines.append(f"| {kind} | {n} | {'n/a' if rate is None else f'{rate:.2f}'} |")
+    lines.append(f"| **all** | {t['interventions']} | {per_km_text(t)} |")
     return "\n".join(lines)
 
 

@@ -2,8 +2,27 @@
 
 A controller that only ever meets a perfect integrator looks better than it is. This robot
 executes a command only after ``latency_s``, approaches it with a first-order lag, adds
-actuator noise and a slow yaw drift, and reports odometry that drifts as wheel odometry does.
+actuator noise and a slow yaw drift, and reports odometry that is wrong the way a real base's is.
 The true pose is what the renderer and the metrics use; the controller never sees it.
+
+Odometry errors, and why each is there:
+
+- a **scale bias** per run, drawn once per robot within ``±odom_scale_bias_max``: a legged or
+  wheeled base is off by a few per cent, and differently on the teach day and the repeat day
+  (gait, load, floor), so the teach odometry and the repeat odometry disagree on what a metre is;
+- **correlated noise** on the distance scale and on the yaw rate, each a first-order
+  Gauss-Markov (Ornstein-Uhlenbeck) process with time constant ``odom_noise_tau_s``: slip and
+  gyro bias wander over seconds, so over 10 m the error does not average out as white noise
+  drawn fresh every 0.1 s does (2 % white noise leaves ~0.1 % over 10 m; this leaves ~its std);
+- small **white jitter** per step on top (``odom_noise_frac``, ``odom_yaw_noise_std``);
+- the **unobserved yaw drift** (``yaw_drift_rad_s``) acts on the true motion only.
+
+Every robot draws its errors from its own ``seed``. The teach run (``record_teach``: route seed
++ 1) and the closed-loop repeat (``run_closed_loop``: route seed + 11) use different seeds, so
+teach and repeat odometry are drawn independently. (Route k's repeat seed equals route k+10's
+teach seed; that ties two different routes' robots, never a route's teach to its own repeat.)
+The odometry errors come from a generator of their own, so switching them off leaves the
+actuator noise, and with it the true motion, exactly as it was.
 """
 
 from __future__ import annotations
@@ -27,8 +46,12 @@ class RobotConfig:
     w_noise_std: float = 0.02  # rad/s
     yaw_drift_rad_s: float = 0.01  # constant bias on the executed yaw rate (uneven wheels, terrain)
     footprint_radius_m: float = 0.3
-    odom_noise_frac: float = 0.02  # odometry distance error, std as a fraction of distance
-    odom_yaw_noise_std: float = 0.005  # rad per metre travelled
+    odom_scale_bias_max: float = 0.03  # per-run distance scale bias, uniform in +-this
+    odom_scale_noise_std: float = 0.01  # correlated distance scale error, stationary std (fraction)
+    odom_yaw_rate_noise_std: float = 0.005  # correlated yaw-rate error, stationary std (rad/s)
+    odom_noise_tau_s: float = 15.0  # time constant of both correlated errors
+    odom_noise_frac: float = 0.02  # white distance jitter, std as a fraction of each step
+    odom_yaw_noise_std: float = 0.005  # white yaw jitter, rad per metre of each step
     odometry: bool = True  # offer (noisy) odometry to the stack at all
 
 
@@ -41,12 +64,34 @@ class RobotState:
     w: float = 0.0
 
 
+class GaussMarkov:
+    """First-order Gauss-Markov (Ornstein-Uhlenbeck) process with stationary std ``std``.
+
+    Exact discretisation, so the statistics do not depend on the step length; it starts from
+    the stationary distribution, so the error is there from the first metre.
+    """
+
+    def __init__(self, std: float, tau_s: float, rng: np.random.Generator) -> None:
+        self.std, self.tau_s, self.rng = std, tau_s, rng
+        self.value = std * float(rng.standard_normal())
+
+    def step(self, dt: float) -> float:
+        a = math.exp(-dt / self.tau_s) if self.tau_s > 0 else 0.0
+        self.value = a * self.value + self.std * math.sqrt(1.0 - a * a) * float(self.rng.standard_normal())
+        return self.value
+
+
 class SimRobot:
-    """Integrates commands into a true pose and a separately drifting odometry estimate."""
+    """Integrates commands into a true pose and a separately erring odometry estimate."""
 
     def __init__(self, config: RobotConfig, x: float, y: float, yaw: float, seed: int = 0) -> None:
         self.config = config
         self.rng = np.random.default_rng(seed)
+        odom_rng = np.random.default_rng([seed, 1])  # its own stream: see the module docstring
+        self._odom_rng = odom_rng
+        self.odom_scale_bias = float(odom_rng.uniform(-1.0, 1.0)) * config.odom_scale_bias_max
+        self._scale_err = GaussMarkov(config.odom_scale_noise_std, config.odom_noise_tau_s, odom_rng)
+        self._yaw_rate_err = GaussMarkov(config.odom_yaw_rate_noise_std, config.odom_noise_tau_s, odom_rng)
         self.state = RobotState(x, y, yaw)
         self._odom = Odometry(0.0, 0.0, 0.0)
         self._pending: deque[tuple[float, Command]] = deque()
@@ -79,14 +124,20 @@ class SimRobot:
         s.x += dx
         s.y += dy
         s.yaw = wrap_angle(s.yaw + w_true * dt)
-        self._integrate_odometry(s.v * dt, s.w * dt)
+        self._integrate_odometry(s.v * dt, s.w * dt, dt)
         self._time += dt
 
-    def _integrate_odometry(self, ds: float, dyaw: float) -> None:
-        """Wheel odometry: the commanded-axis motion with scale and heading errors, no drift bias seen."""
-        cfg = self.config
-        ds_meas = ds * (1.0 + cfg.odom_noise_frac * self.rng.standard_normal())
-        dyaw_meas = dyaw + cfg.odom_yaw_noise_std * abs(ds) * self.rng.standard_normal()
+    def _integrate_odometry(self, ds: float, dyaw: float, dt: float) -> None:
+        """Wheel/leg odometry of the commanded-axis motion: scale bias, correlated and white errors;
+        the drift bias of the true motion is not seen."""
+        cfg, rng = self.config, self._odom_rng
+        scale = 1.0 + self.odom_scale_bias + self._scale_err.step(dt)
+        ds_meas = ds * (scale + cfg.odom_noise_frac * rng.standard_normal())
+        dyaw_meas = (
+            dyaw
+            + self._yaw_rate_err.step(dt) * dt
+            + cfg.odom_yaw_noise_std * abs(ds) * rng.standard_normal()
+        )
         o = self._odom
         mid = o.yaw + 0.5 * dyaw_meas
         self._odom = Odometry(
