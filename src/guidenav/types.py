@@ -94,14 +94,6 @@ class PoseEstimate:
     translation: np.ndarray | None = None  # (3,), camera frame, scaled per scale_source
 
 
-@dataclass(frozen=True)
-class RoutePosition:
-    """Where a metric relative pose puts the robot along the route: metres, with a 1-sigma spread."""
-
-    distance_m: float
-    sigma_m: float
-
-
 class LocalizerState(str, enum.Enum):
     LOCALIZING = "LOCALIZING"
     TRACKING = "TRACKING"
@@ -133,6 +125,25 @@ class Command:
         return Command(0.0, 0.0, reason)
 
 
+@dataclass(frozen=True)
+class KeyframePoints:
+    """Metric 3D points seen by one keyframe, built at teach time from its neighbours.
+
+    ``xyz`` (N, 3) float32: metres, in this keyframe's camera optical frame (x right, y down,
+    z forward). ``keypoints`` (N, 2) float32: where each point lies in the keyframe image
+    (pixels of the stored image). ``descriptors`` (N, D) float32 unit rows: the local
+    descriptor of the keypoint, so a live frame can be matched to the points directly.
+    Repeat solves PnP of a live frame against them: a metric pose with no scale ambiguity.
+    """
+
+    xyz: np.ndarray
+    keypoints: np.ndarray
+    descriptors: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
+
+
 @dataclass
 class Keyframe:
     """One node of a taught route."""
@@ -146,3 +157,8 @@ class Keyframe:
     odometry: Odometry | None = None
     source_index: int = 0  # index of the frame in the teach stream
     annotations: dict[str, Any] = field(default_factory=dict)
+    # The keyframe's planar pose (robot base) on the taught path, refined visually at teach time
+    # with the teach odometry as a prior; None where no structure was built. Used locally only:
+    # the path follower and the route-frame estimator need neighbouring keyframes' relative poses.
+    path_pose: Odometry | None = None
+    points: KeyframePoints | None = None

@@ -56,6 +56,8 @@ def test_ls_info_annotate_show_drop_export(bag_map, tmp_path, capsys):
     keyframes = int(info["keyframes"])
     assert keyframes >= 3 and info["length"] == "5.8 m" and info["MB/km"].endswith("MB/km")
     assert info["descriptor"].startswith("thumbnail")
+    # no camera info in this bag: no 3D points, and map info says why
+    assert info["scale"] == "none (no camera intrinsics)" and info["points"].startswith("0 per keyframe")
 
     assert main(["map", "annotate", str(bag_map), "walk", "1", "--landmark", "door", "--note", "glass"]) == 0
     assert main(["map", "annotate", str(bag_map), "walk", "1", "--landmark", "turn"]) == 0
@@ -73,6 +75,7 @@ def test_ls_info_annotate_show_drop_export(bag_map, tmp_path, capsys):
     rows = list(csv.DictReader((export / "keyframes.csv").open()))
     assert len(rows) == keyframes - 1 and [r["index"] for r in rows] == [str(i) for i in range(keyframes - 1)]
     assert rows[0]["landmarks"] == "door(glass);turn" and rows[0]["x"] != ""
+    assert rows[0]["points"] == "0" and rows[0]["path_x"] == ""
     assert cv2.imread(str(export / rows[-1]["file"])) is not None
 
 

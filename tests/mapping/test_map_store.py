@@ -8,10 +8,16 @@ import numpy as np
 import pytest
 
 from guidenav.errors import MapFileError
-from guidenav.mapping.map_store import STAGING_PREFIX, KeyframeImageConfig, MapStore, encode_keyframe_image
+from guidenav.mapping.map_store import (
+    SCHEMA_VERSION,
+    STAGING_PREFIX,
+    KeyframeImageConfig,
+    MapStore,
+    encode_keyframe_image,
+)
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.perception.descriptors.base import fingerprint
-from guidenav.types import CameraIntrinsics, Keyframe, Odometry
+from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry
 
 DIM = 8
 
@@ -212,3 +218,154 @@ def test_keyframe_jpeg_size_for_a_robot_camera_frame():
 def test_creating_in_a_missing_folder_says_so(tmp_path):
     with pytest.raises(MapFileError, match="no folder"):
         MapStore(tmp_path / "no" / "such.gnav", create=True)
+
+
+# -- schema 2: the route's metric structure ---------------------------------------------------
+
+
+def _points(rng, n: int = 40, dim: int = 64) -> KeyframePoints:
+    desc = rng.normal(size=(n, dim)).astype(np.float32)
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    xyz = np.column_stack([rng.uniform(-5, 5, n), rng.uniform(-2, 1, n), rng.uniform(0.5, 30, n)])
+    return KeyframePoints(xyz.astype(np.float32), rng.uniform(0, 319.9, (n, 2)).astype(np.float32), desc)
+
+
+def _with_structure(path, encoding="int8", seed=3):
+    rng = np.random.default_rng(seed)
+    points = [_points(rng, 10 * (i + 1)) for i in range(5)]
+    points[2] = None  # a keyframe where nothing survived
+    poses = [Odometry(2.0 * i + 0.01, 0.02 * i, 0.05 * i) for i in range(5)]
+    with MapStore(path) as store:
+        store.set_structure("home", "odometry", poses, points, {"extractor": "xfeat"}, encoding)
+    return poses, points
+
+
+@pytest.mark.parametrize("encoding", ["int8", "float16"])
+def test_points_and_path_poses_round_trip(store_path, encoding):
+    poses, points = _with_structure(store_path, encoding)
+    with MapStore(store_path) as store:
+        topo = store.load_route("home")
+        info = store.route_info("home")
+    assert topo.scale_source == "odometry" and topo.structure["extractor"] == "xfeat" and topo.has_points
+    assert topo.structure["descriptor_encoding"] == encoding
+    for kf, pose, pts in zip(topo.keyframes, poses, points, strict=True):
+        assert kf.path_pose == pose
+        if pts is None:
+            assert kf.points is None
+            continue
+        assert kf.points.xyz.dtype == np.float32 and len(kf.points) == len(pts)
+        np.testing.assert_allclose(kf.points.xyz, pts.xyz, rtol=1e-3, atol=1e-3)  # float16
+        np.testing.assert_allclose(kf.points.keypoints, pts.keypoints, atol=1 / 16 + 1e-6)  # 1/8 px
+        cos = np.einsum("ij,ij->i", kf.points.descriptors, pts.descriptors)
+        assert cos.min() > (0.995 if encoding == "int8" else 0.9999)
+        np.testing.assert_allclose(np.linalg.norm(kf.points.descriptors, axis=1), 1.0, atol=1e-5)
+    assert info.scale_source == "odometry" and info.points == 10 + 20 + 40 + 50
+    assert info.keyframes_with_points == 4 and info.mean_points == pytest.approx(24.0)
+    per_point = 6 + 4 + 64 * (1 if encoding == "int8" else 2)
+    assert info.points_bytes == info.points * per_point
+    with MapStore(store_path) as store:  # the points count in the size (and so in MB/km)
+        store.set_structure("home", "none", [None] * 5, [None] * 5)
+        assert store.route_info("home").stored_bytes == info.stored_bytes - info.points_bytes
+
+
+def test_structure_must_fit_the_route(store_path):
+    rng = np.random.default_rng(0)
+    with MapStore(store_path) as store:
+        with pytest.raises(MapFileError, match="5 keyframes but the structure has 4"):
+            store.set_structure("home", "odometry", [None] * 4, [None] * 4)
+        with pytest.raises(MapFileError, match="scale source must be one of"):
+            store.set_structure("home", "lidar", [None] * 5, [None] * 5)
+        bad = _points(rng, 3)
+        bad.xyz[0, 0] = np.nan
+        with pytest.raises(MapFileError, match="finite"):
+            store.set_structure("home", "odometry", [None] * 5, [bad] + [None] * 4)
+        assert store.load_route("home").scale_source == "none"  # nothing of the failed writes landed
+
+
+def test_dropping_a_keyframe_keeps_the_others_points(store_path):
+    poses, points = _with_structure(store_path)
+    with MapStore(store_path) as store:
+        store.drop_keyframes("home", [1])
+        topo = store.load_route("home")
+    kept = [0, 2, 3, 4]
+    assert [k.path_pose for k in topo.keyframes] == [poses[i] for i in kept]
+    assert [None if k.points is None else len(k.points) for k in topo.keyframes] == [10, None, 40, 50]
+
+
+def _downgrade_to_schema_1(path) -> None:
+    """The file as GuideNav 0.x (schema 1) wrote it: no structure table, no route columns."""
+    db = sqlite3.connect(path)
+    db.execute("DROP TABLE keyframe_structure")
+    db.execute("ALTER TABLE routes DROP COLUMN scale_source")
+    db.execute("ALTER TABLE routes DROP COLUMN structure")
+    db.execute("UPDATE schema_version SET version=1")
+    db.commit()
+    db.close()
+
+
+def _schema_version(path) -> int:
+    db = sqlite3.connect(path)
+    try:
+        return db.execute("SELECT version FROM schema_version").fetchone()[0]
+    finally:
+        db.close()
+
+
+def test_schema_1_file_reads_without_structure_and_upgrades_on_write(store_path):
+    _downgrade_to_schema_1(store_path)
+    with MapStore(store_path) as store:
+        topo = store.load_route("home")
+        info = store.route_info("home")
+    assert len(topo) == 5 and topo.scale_source == "none" and not topo.has_points
+    assert all(k.points is None and k.path_pose is None for k in topo.keyframes)
+    assert info.scale_source == "none" and "schema-1" in info.structure["reason"]
+    assert _schema_version(store_path) == 1  # reading changes nothing
+    with MapStore(store_path) as store:
+        store.annotate("home", 0, "door")  # the first write upgrades, in its own transaction
+    assert _schema_version(store_path) == SCHEMA_VERSION == 2
+    _with_structure(store_path)
+    with MapStore(store_path) as store:
+        topo = store.load_route("home")
+    assert topo.scale_source == "odometry" and topo.keyframes[0].annotations["landmarks"] == [
+        {"type": "door"}
+    ]
+    assert len(topo.keyframes[4].points) == 50
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        "UPDATE keyframe_structure SET xyz = x'0011'",
+        "UPDATE keyframe_structure SET point_count = point_count + 1",
+        "UPDATE keyframe_structure SET descriptors = zeroblob(LENGTH(descriptors))",
+        "UPDATE keyframe_structure SET xyz = CAST('text' AS TEXT)",
+        "UPDATE keyframe_structure SET path_x = 'x'",
+        """UPDATE routes SET structure = '{"descriptor_encoding": "int4"}'""",
+        "UPDATE routes SET structure = 'not json'",
+    ],
+)
+def test_damaged_points_are_one_line_map_file_errors(store_path, damage):
+    _with_structure(store_path)
+    db = sqlite3.connect(store_path)
+    db.execute(damage)
+    db.commit()
+    db.close()
+    with pytest.raises(MapFileError) as info, MapStore(store_path) as store:
+        store.load_route("home")
+    assert "\n" not in str(info.value) and str(store_path) in str(info.value)
+
+
+def test_float16_nan_in_points_is_damage(store_path):
+    _with_structure(store_path)
+    db = sqlite3.connect(store_path)
+    blob = bytearray(db.execute("SELECT xyz FROM keyframe_structure LIMIT 1").fetchone()[0])
+    blob[0:2] = np.array([np.nan], "<f2").tobytes()
+    db.execute(
+        "UPDATE keyframe_structure SET xyz=? "
+        "WHERE keyframe_id=(SELECT MIN(keyframe_id) FROM keyframe_structure)",
+        (bytes(blob),),
+    )
+    db.commit()
+    db.close()
+    with pytest.raises(MapFileError, match="3D points are damaged"), MapStore(store_path) as store:
+        store.load_route("home")

@@ -11,6 +11,7 @@ import pytest
 from guidenav.errors import SourceError
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import SELECTORS
+from guidenav.mapping.structure import StructureConfig
 from guidenav.mapping.teach import TeachConfig, teach
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.sources import FrameListSource, open_source
@@ -173,3 +174,56 @@ def test_distance_selector_on_odometry(tmp_path):
         34,
         35,
     ]
+
+
+def _fake_structure(calls):
+    """A stand-in for mapping.structure.build_structure that records what it was given."""
+    from guidenav.mapping.structure import RouteStructure
+    from guidenav.types import KeyframePoints
+
+    def build(keyframes, intrinsics, config, **kw):
+        calls.append((len(keyframes), intrinsics, keyframes[0].image.shape))
+        rng = np.random.default_rng(0)
+        desc = rng.normal(size=(7, 64)).astype(np.float32)
+        points = KeyframePoints(
+            rng.uniform(1, 5, (7, 3)).astype(np.float32),
+            rng.uniform(0, 40, (7, 2)).astype(np.float32),
+            desc / np.linalg.norm(desc, axis=1, keepdims=True),
+        )
+        poses = [Odometry(float(i), 0.0, 0.0) for i in range(len(keyframes))]
+        return RouteStructure("odometry", poses, [points] * len(keyframes), {"seconds": {"ba_s": 0.1}})
+
+    return build
+
+
+def test_teach_builds_the_structure_from_the_stored_keyframes_before_completing(tmp_path, monkeypatch):
+    import guidenav.mapping.teach as teach_module
+
+    calls = []
+    monkeypatch.setattr(teach_module, "build_structure", _fake_structure(calls))
+    with MapStore(tmp_path / "m.gnav", create=True) as store:
+        result = _teach(_frames(), store)
+        topo = store.load_route("r")
+    assert calls == [(len(topo), topo.intrinsics, (48, 64, 3))]
+    assert topo.complete and topo.scale_source == "odometry"
+    assert all(len(k.points) == 7 for k in topo.keyframes)
+    assert [k.path_pose.x for k in topo.keyframes] == list(range(len(topo)))
+    assert result.scale_source == "odometry" and result.mean_points == 7 and result.structure_seconds == 0.1
+
+
+def test_a_structure_failure_keeps_the_old_route_of_an_overwrite(tmp_path, monkeypatch):
+    import guidenav.mapping.teach as teach_module
+
+    with MapStore(tmp_path / "m.gnav", create=True) as store:
+        _teach(_frames(), store, config=TeachConfig(structure=StructureConfig(enabled=False)))
+        before = store.load_route("r")
+        assert before.scale_source == "none" and before.structure["reason"] == "disabled"
+
+        def broken(*args, **kw):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(teach_module, "build_structure", broken)
+        with pytest.raises(KeyboardInterrupt):
+            _teach(_frames(), store, selector="distance", overwrite=True)
+        after = store.load_route("r")
+        assert len(after) == len(before) and store.staging_routes() == [] and after.complete

@@ -24,11 +24,9 @@ class ScriptedLocalizer:
     def __init__(self, beliefs):
         self.beliefs = list(beliefs)
         self.calls = []
-        self.positions = []
 
-    def update(self, descriptor, odom_delta_m=None, route_position=None):
+    def update(self, descriptor, odom_delta_m=None):
         self.calls.append(odom_delta_m)
-        self.positions.append(route_position)
         return self.beliefs.pop(0) if len(self.beliefs) > 1 else self.beliefs[0]
 
 
@@ -44,19 +42,13 @@ class ScriptedPose:
 
 def make_pipeline(
     beliefs=(TRACKING,), estimates=(AHEAD,), turn_angles=None, robot=None, config=None,
-    keyframe_odometry=None, tracker=None,
 ):
     robot = robot or NullRobot()
     distances = np.arange(10, dtype=float) * 1.5
-    if keyframe_odometry is not None:  # the distance driven along the taught path
-        xy = np.array([(o.x, o.y) for o in keyframe_odometry])
-        steps = np.hypot(*np.diff(xy, axis=0).T)
-        distances = np.concatenate([[0.0], np.cumsum(steps)])
     route = RouteContext(
         distances_m=distances,
         turn_angles_rad=turn_angles,
         image_size=(32, 24),
-        keyframe_odometry=keyframe_odometry,
     )
     pipe = RepeatPipeline(
         MeanColour(),
@@ -66,7 +58,6 @@ def make_pipeline(
         SafeDriver(robot, SafetyLayer()),
         route,
         config or PipelineConfig(),
-        tracker,
     )
     return pipe, robot
 

@@ -12,13 +12,6 @@ from guidenav.sim.world import TownConfig
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 10: under the honest simulation (odometry scale bias and correlated noise, not "
-    "TRACKING > 5 s counts) today's repeat leaves the corridor once on this route (xte at ~49 m); "
-    "it passed before only on one lucky noise draw (a different actuator-noise draw already failed). "
-    "The route-frame estimator must make it pass; then remove this marker (strict: an XPASS fails)",
-)
 def test_short_route_repeats_without_interventions(tmp_path: Path):
     cfg = ScenarioConfig(
         town=TownConfig(blocks=4, block_m=12.0),
@@ -31,6 +24,9 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
     assert taught.teach_result.keyframes >= 10
     log, _, _ = repeat_route(cfg, taught, RepeatSettings(), seed=3, progress=False)
     result = summarise(log, config=cfg.closed_loop)
+    # The route-frame stack ran: PnP fixes against the taught points, not the two-view fallback.
+    fixes = list(log.ticks["fix"])
+    assert fixes.count("pnp") > 0.5 * len(fixes), {k: fixes.count(k) for k in set(fixes)}
     assert result.turns == 2
     assert result.interventions == 0, log.interventions
     assert result.collisions == 0

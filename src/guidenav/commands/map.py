@@ -123,6 +123,8 @@ def run_info(args) -> int:
             f"{info.megabytes:.3f} MB ({info.megabytes / max(info.keyframes, 1) * 1000:.1f} kB per keyframe)",
         ),
         ("MB/km", per_km),
+        ("scale", _scale_line(info)),
+        ("points", _points_line(info)),
         ("descriptor", f"{info.descriptor_name} {json.dumps(info.descriptor_config, sort_keys=True)}"),
         ("fingerprint", info.fingerprint),
         ("selector", info.selector_name),
@@ -138,6 +140,24 @@ def run_info(args) -> int:
     for key, value in rows:
         print(f"{key:12s} {value}")
     return 0
+
+
+def _scale_line(info) -> str:
+    """Where the 3D points' metres come from."""
+    if info.scale_source == "none":
+        return f"none ({info.structure.get('reason') or 'no 3D points'})"
+    return {
+        "odometry": "odometry (teach odometry step lengths)",
+        "ground_plane": "ground_plane (camera height)",
+    }.get(info.scale_source, info.scale_source)
+
+
+def _points_line(info) -> str:
+    """3D points per keyframe and what they cost (already part of size and MB/km)."""
+    return (
+        f"{info.mean_points:.0f} per keyframe (mean; {info.keyframes_with_points}/{info.keyframes} keyframes "
+        f"have points), {info.points_bytes / 1e6:.3f} MB of the size"
+    )
 
 
 def contact_sheet(topo: TopoMap, columns: int, thumb_width: int) -> np.ndarray:
@@ -230,6 +250,10 @@ def run_export(args) -> int:
                 "distance_m",
                 "quality",
                 "landmarks",
+                "path_x",
+                "path_y",
+                "path_yaw",
+                "points",
             ]
         )
         for kf, blob in zip(topo.keyframes, blobs, strict=True):
@@ -250,6 +274,12 @@ def run_export(args) -> int:
                     f"{kf.distance_m:.3f}",
                     f"{kf.quality:.4f}",
                     marks,
+                    *(
+                        (f"{kf.path_pose.x:.4f}", f"{kf.path_pose.y:.4f}", f"{kf.path_pose.yaw:.5f}")
+                        if kf.path_pose
+                        else ("", "", "")
+                    ),
+                    len(kf.points) if kf.points is not None else 0,
                 ]
             )
     print(f"{len(topo.keyframes)} keyframes -> {out}/ (keyframes.csv)")

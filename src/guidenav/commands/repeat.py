@@ -10,9 +10,12 @@ from contextlib import ExitStack
 from guidenav.commands import add_parser
 from guidenav.config import describe_defaults, load_yaml, merge, parse_overrides
 from guidenav.control.controller import ControllerConfig
+from guidenav.control.path_follower import PathFollowerConfig
 from guidenav.control.safety import SafetyConfig
 from guidenav.errors import GuideNavError
 from guidenav.localization.localizer import LocalizerConfig
+from guidenav.localization.route_frame import RouteFrameConfig
+from guidenav.localization.route_measurement import MeasurementConfig
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.runtime.announcer import ANNOUNCERS, Announcer, create_announcer
 from guidenav.runtime.loop import LoopConfig, RepeatLoop
@@ -33,6 +36,9 @@ def _epilog() -> str:
             f"  safety.*: {describe_defaults(SafetyConfig)}",
             f"  pipeline.*: {describe_defaults(PipelineConfig)}",
             f"  localizer.*: {describe_defaults(LocalizerConfig)}",
+            f"  route_frame.*: {describe_defaults(RouteFrameConfig)}",
+            f"  measurement.*: {describe_defaults(MeasurementConfig)}",
+            f"  follower.*: {describe_defaults(PathFollowerConfig)}",
             f"  mount.*: {describe_defaults(CameraMount)}",
             "  pose.*: the relative pose stage's settings (guidenav.perception.relative_pose)",
             "  robot.*: the chosen robot's settings (null: log_path=FILE.jsonl)",

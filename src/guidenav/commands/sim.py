@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -48,9 +49,17 @@ def register(sub) -> None:
     )
     ev.add_argument(
         "--ablations",
-        action="store_true",
-        help="also run, one change each: selector=distance, filter=single, translation=unit, tracker=off",
+        nargs="?",
+        const="route",
+        default="",
+        choices=("route", "all"),
+        help="also run, one change each: pnp=off, odometry=off, heading_only, controller=polar "
+        "('all' adds selector=distance and filter=single)",
     )
+    ev.add_argument("--start-lateral", type=float, default=ClosedLoopConfig.start_lateral_m,
+                    help="start this far left of the route (m; negative: right)")
+    ev.add_argument("--start-yaw", type=float, default=ClosedLoopConfig.start_yaw_deg,
+                    help="start turned this far counter-clockwise from the route (deg)")
     ev.add_argument("--ablation-routes", type=int, default=2, help="how many of the routes the ablations use")
     ev.add_argument(
         "--xte-limit",
@@ -68,7 +77,11 @@ def register(sub) -> None:
     ev.add_argument(
         "--jobs", type=int, default=1, help="routes simulated at once, in worker processes (one per core)"
     )
-    ev.add_argument("--work-dir", default=None, help="keep bags and maps here (default: a temporary folder)")
+    ev.add_argument(
+        "--work-dir",
+        default=None,
+        help="keep bags, maps and a route-frame trace PNG per repeat here (default: a temporary folder)",
+    )
     ev.add_argument("--json", default=None, metavar="OUT", help="write the results as JSON")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=run_eval)
@@ -101,6 +114,13 @@ def scenario_from_args(args) -> ScenarioConfig:
         cfg = dataclasses.replace(
             cfg, closed_loop=dataclasses.replace(cfg.closed_loop, xte_limit_m=args.xte_limit)
         )
+    if getattr(args, "start_lateral", None) is not None:
+        if not (math.isfinite(args.start_lateral) and math.isfinite(args.start_yaw)):
+            raise GuideNavError("--start-lateral and --start-yaw must be numbers")
+        if abs(args.start_lateral) > 0.7 or abs(args.start_yaw) > 45:
+            raise GuideNavError("--start-lateral must lie within 0.7 m and --start-yaw within 45 deg")
+        cfg = dataclasses.replace(cfg, closed_loop=dataclasses.replace(
+            cfg.closed_loop, start_lateral_m=args.start_lateral, start_yaw_deg=args.start_yaw))
     return cfg
 
 
@@ -142,6 +162,13 @@ def run_eval(args) -> int:
     )
     print(f"\ninterventions per km by cause ({run.split} split):")
     print(cause_table(default))
+    acc = t["route_frame_error"]
+    print(
+        f"\nroute-frame localization vs ground truth, p50 / p95 over {acc['ticks']} tracking ticks: "
+        f"along-track {acc['along_m'][0]:.3f} / {acc['along_m'][1]:.3f} m, "
+        f"lateral {acc['lateral_m'][0]:.3f} / {acc['lateral_m'][1]:.3f} m, "
+        f"heading {acc['heading_deg'][0]:.2f} / {acc['heading_deg'][1]:.2f} deg"
+    )
     if len(run.results) > 1:
         n = max(len(r) for k, r in run.results.items() if k != "default")
         table = {f"default (first {n} routes)": default[:n]}

@@ -12,6 +12,7 @@ from guidenav.errors import GuideNavError
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import QualityConfig
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
+from guidenav.mapping.structure import StructureConfig
 from guidenav.mapping.teach import RecordConfig, TeachConfig, teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.sources import SCHEMES, open_source
@@ -25,6 +26,7 @@ def _epilog() -> str:
     lines.append(f"  quality.*: {describe_defaults(QualityConfig)}")
     lines.append(f"  keyframe_images.*: {describe_defaults(KeyframeImageConfig)}")
     lines.append(f"  record.*: {describe_defaults(RecordConfig)}")
+    lines.append(f"  structure.*: {describe_defaults(StructureConfig)}")
     plain = [
         f"{f.name}={f.default}"
         for f in dataclasses.fields(TeachConfig)
@@ -130,6 +132,14 @@ def run(args) -> int:
         f"route {result.route!r}: {result.keyframes} keyframes from {result.frames} frames{length} "
         f"({kept}; rejected: {rejected}) in {result.seconds:.1f} s ({result.fps:.0f} frames/s) -> {args.out}"
     )
+    if result.scale_source == "none":
+        print(f"3D points: none ({result.structure_reason or 'no scale source'})")
+    else:
+        print(
+            f"3D points: {result.mean_points:.0f} per keyframe on "
+            f"{result.keyframes_with_points}/{result.keyframes} keyframes, metric scale from "
+            f"{result.scale_source.replace('_', ' ')} ({result.structure_seconds:.1f} s)"
+        )
     if args.record:
         bag = bag_directory(args.record)
         odom = f" --odom-topic {RECORD_ODOM_TOPIC}" if result.has_odometry else ""

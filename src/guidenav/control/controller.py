@@ -113,7 +113,7 @@ def polar_coordinates(x: float, y: float, yaw: float) -> tuple[float, float, flo
     return rho, alpha, wrap_angle(yaw - alpha)
 
 
-def _ramp(value: float, start: float, stop: float, low: float) -> float:
+def ramp(value: float, start: float, stop: float, low: float) -> float:
     """1 below ``start``, ``low`` beyond ``stop``, linear between."""
     if value <= start:
         return 1.0
@@ -173,11 +173,11 @@ class Controller:
             if metric and rho < cfg.near_goal_radius_m:
                 tags.append("near_goal")
                 v *= max(cfg.near_goal_min_scale, rho / cfg.near_goal_radius_m)
-        damping = _ramp(abs(alpha), cfg.heading_damping_start_rad, cfg.heading_damping_stop_rad, 0.0)
+        damping = ramp(abs(alpha), cfg.heading_damping_start_rad, cfg.heading_damping_stop_rad, 0.0)
         if damping < 1.0:
             tags.append("heading_damped")
             v *= damping
-        turn = _ramp(
+        turn = ramp(
             abs(context.yaw_ahead_rad),
             cfg.turn_slowdown_start_rad,
             cfg.turn_slowdown_full_rad,

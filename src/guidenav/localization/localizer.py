@@ -29,7 +29,6 @@ Per frame: one similarity scan ``map_descriptors @ q`` plus O(N) vector operatio
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,7 +41,7 @@ from guidenav.localization.bayes_filter import (
     has_route_distances,
     node_positions,
 )
-from guidenav.types import Belief, LocalizerState, RoutePosition
+from guidenav.types import Belief, LocalizerState
 
 DEFAULT_FILTER = "odometry"
 START_MODES = ("auto", "route_start", "anywhere")
@@ -74,9 +73,6 @@ class LocalizerConfig:
     # and announced a false arrival). After LOST the search is always over the whole route.
     start_at: str = "auto"
     start_window_m: float = 4.0  # "route_start": the belief starts within this distance of the first keyframe
-    # A metric route position (from the tracked relative pose) weighs the belief while TRACKING by a
-    # Gaussian in metres, never below this share of its peak: a wrong track cannot pin the belief.
-    route_position_floor: float = 0.05
     goal_confidence: float = 0.5  # goal reached: TRACKING at the last node with this confidence
     goal_tolerance_nodes: int = 0  # "at the last node" means within this many nodes of it
 
@@ -102,8 +98,6 @@ def _check_config(config: LocalizerConfig) -> None:
         raise GuideNavError("localizer: need finite lost_familiarity <= track_familiarity")
     if config.familiarity_sample < 2:
         raise GuideNavError("localizer: familiarity_sample must be >= 2")
-    if not 0.0 <= config.route_position_floor <= 1.0:
-        raise GuideNavError("localizer: route_position_floor must lie in [0, 1]")
     if not (0.0 <= config.search_mix < 1.0 and 0.0 <= config.tracking_mix < 1.0):
         raise GuideNavError("localizer: search_mix and tracking_mix must lie in [0, 1)")
     if not config.tracking_mix_window_m > 0.0:
@@ -180,10 +174,13 @@ class Localizer:
             raise GuideNavError(f"odometry delta must be finite, got {odom_delta_m}")
         return q
 
-    def update(self, descriptor: np.ndarray, odom_delta_m: float | None = None,
-               route_position: RoutePosition | None = None) -> Belief:
-        """Fold in one frame's descriptor, the distance driven since the previous frame, and where a
-        metric relative pose puts the robot along the route (used while TRACKING on a metric map)."""
+    def relocalize(self) -> None:
+        """Search the whole route again from the next frame (the fine stage lost the robot)."""
+        if self.belief is not None:
+            self.state = LocalizerState.LOST
+
+    def update(self, descriptor: np.ndarray, odom_delta_m: float | None = None) -> Belief:
+        """Fold in one frame's descriptor and the distance driven since the previous frame."""
         q = self._check_inputs(descriptor, odom_delta_m)
         distances = descriptor_distances(self.map_descriptors, q)
         if self.belief is None or self.state is LocalizerState.LOST:
@@ -202,8 +199,6 @@ class Localizer:
             mix = self._mix(odom_delta_m)
             prior = (1.0 - mix) * prior + mix * self._mix_target(odom_delta_m)
             self.belief = self.filter.weigh(prior, distances)
-            if route_position is not None and self.state is LocalizerState.TRACKING:
-                self.belief = self._weigh_position(self.belief, route_position)
         best_cos = 1.0 - 0.5 * float(distances.min()) ** 2
         median, spread = self.yardstick
         score = (best_cos - median) / spread
@@ -229,19 +224,6 @@ class Localizer:
             goal_reached=goal,
             probabilities=self.belief.copy(),
         )
-
-    def _weigh_position(self, belief: np.ndarray, position: RoutePosition) -> np.ndarray:
-        """The belief times a Gaussian in metres around ``position``, floored; unchanged without odometry."""
-        floor = self.config.route_position_floor
-        if not self.metric_positions or floor >= 1.0:
-            return belief
-        finite = math.isfinite(position.distance_m) and math.isfinite(position.sigma_m)
-        if not finite or position.sigma_m <= 0:
-            return belief
-        z = (self.positions_m - position.distance_m) / position.sigma_m
-        weighted = belief * np.maximum(np.exp(-0.5 * z * z), floor)
-        total = float(weighted.sum())
-        return weighted / total if total > 0 and math.isfinite(total) else belief
 
     def _at_route_start(self, belief: np.ndarray) -> np.ndarray:
         """The first belief, kept to the start of the route.

@@ -8,6 +8,15 @@ little-endian blobs, everything else plain columns or JSON text.
 Every way a file can be wrong (missing, truncated, garbage, a newer schema, an unknown
 route, keyframes built by another descriptor configuration) is a one-line MapFileError.
 
+Schema 2 adds the route's metric structure (built at the end of teach, see mapping.structure):
+per keyframe its refined path pose and its 3D points, in the table ``keyframe_structure`` (one
+row per keyframe, deleted with it), and per route the scale source and how the structure was
+built. Points are stored compactly: xyz float16 metres (optical frame of their keyframe),
+keypoints uint16 in 1/8 pixel, local descriptors int8 (each row scaled to +-127 and
+renormalised on load: the scale cancels in the cosine). A schema-1 file opens as it is (its
+routes have no structure and say so) and is upgraded in place by the first write, in the same
+transaction as that write.
+
 Overwriting a route is atomic: ``begin_route(..., overwrite=True)`` on an existing name teaches
 into a hidden *staging* route, and ``finish_route`` swaps it in and drops the old one in one
 transaction. A teach killed midway thus leaves the old route as it was; its staging route stays
@@ -19,7 +28,7 @@ from __future__ import annotations
 import json
 import platform
 import sqlite3
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -31,9 +40,11 @@ from guidenav import __version__
 from guidenav.errors import MapFileError
 from guidenav.mapping.topomap import TopoMap
 from guidenav.registry import config_hash
-from guidenav.types import CameraIntrinsics, Keyframe, Odometry
+from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+KEYPOINT_UNITS = 8  # stored keypoints are uint16 in 1/8 pixel: images up to 8191 pixels wide
+DESCRIPTOR_ENCODINGS = ("int8", "float16")
 SQLITE_MAGIC = b"SQLite format 3\x00"
 LANDMARKS = ("curb", "crossing", "turn", "door", "destination")
 # Staging routes of an overwrite are stored as STAGING_PREFIX + name; users cannot pick such names.
@@ -54,7 +65,9 @@ CREATE TABLE routes (
     descriptor_dim INTEGER NOT NULL,
     selector_name TEXT NOT NULL,
     selector_config TEXT NOT NULL,
-    fx REAL, fy REAL, cx REAL, cy REAL, camera_width INTEGER, camera_height INTEGER
+    fx REAL, fy REAL, cx REAL, cy REAL, camera_width INTEGER, camera_height INTEGER,
+    scale_source TEXT NOT NULL DEFAULT 'none',
+    structure TEXT NOT NULL DEFAULT '{}'
 );
 CREATE TABLE keyframes (
     id INTEGER PRIMARY KEY,
@@ -70,15 +83,38 @@ CREATE TABLE keyframes (
     annotations TEXT NOT NULL DEFAULT '{}',
     UNIQUE (route_id, idx)
 );
+CREATE TABLE keyframe_structure (
+    keyframe_id INTEGER PRIMARY KEY REFERENCES keyframes(id) ON DELETE CASCADE,
+    path_x REAL, path_y REAL, path_yaw REAL,
+    point_count INTEGER NOT NULL,
+    descriptor_dim INTEGER NOT NULL,
+    xyz BLOB NOT NULL,
+    keypoints BLOB NOT NULL,
+    descriptors BLOB NOT NULL
+);
 """
+_STRUCTURE_TABLE = _SCHEMA[_SCHEMA.index("CREATE TABLE keyframe_structure") :].strip().rstrip(";")
+# schema 1 -> 2: the structure table and the two route columns; old routes have no structure
+_MIGRATE_1_TO_2 = [
+    (_STRUCTURE_TABLE, ()),
+    ("ALTER TABLE routes ADD COLUMN scale_source TEXT NOT NULL DEFAULT 'none'", ()),
+    ("ALTER TABLE routes ADD COLUMN structure TEXT NOT NULL DEFAULT '{}'", ()),
+    ("UPDATE schema_version SET version=2", ()),
+]
 
 
 @dataclass(frozen=True)
 class KeyframeImageConfig:
-    """How keyframe images are stored: just large enough for repeat's feature matching."""
+    """How keyframe images are stored: just large enough for repeat's feature matching.
+
+    Quality 60 (was 80): on the demo route's keyframes 8.3 kB instead of 11.6 kB per image, for
+    2 % fewer XFeat essential-matrix inliers against frames 0.4-1 m away (q95 +1 %, q40 -5 %).
+    Point descriptors as int8: 99 % of the float32 mutual-NN matches, as many inliers (4-bit
+    kept 84 % of them, 2 % fewer inliers; float16 doubles their bytes for nothing)."""
 
     max_width: int = 320
-    jpeg_quality: int = 80
+    jpeg_quality: int = 60
+    descriptor_encoding: str = "int8"  # of the 3D points' local descriptors: int8 | float16
 
 
 @dataclass(frozen=True)
@@ -86,7 +122,7 @@ class RouteInfo:
     name: str
     keyframes: int
     length_m: float
-    stored_bytes: int  # JPEG + descriptor blobs of this route
+    stored_bytes: int  # JPEG + descriptor + 3D point blobs of this route
     has_odometry: bool
     complete: bool
     created_at: str
@@ -96,6 +132,16 @@ class RouteInfo:
     fingerprint: str
     selector_name: str
     landmarks: int
+    scale_source: str = "none"  # of the 3D points: odometry | ground_plane | none
+    keyframes_with_points: int = 0
+    points: int = 0  # 3D points over all keyframes
+    points_bytes: int = 0  # of which the 3D points take this many bytes
+    structure: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mean_points(self) -> float:
+        """3D points per keyframe, over all keyframes."""
+        return self.points / self.keyframes if self.keyframes else 0.0
 
     @property
     def megabytes(self) -> float:
@@ -130,6 +176,57 @@ def _decode_jpeg(blob: bytes, where: str) -> np.ndarray:
     if bgr is None:
         raise MapFileError(f"{where}: keyframe image is damaged")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def encode_points(points: KeyframePoints, encoding: str = "int8") -> tuple[int, int, bytes, bytes, bytes]:
+    """(count, descriptor dim, xyz, keypoints, descriptors) blobs of one keyframe's 3D points."""
+    if encoding not in DESCRIPTOR_ENCODINGS:
+        raise MapFileError(
+            f"descriptor_encoding must be one of {', '.join(DESCRIPTOR_ENCODINGS)}, got {encoding!r}"
+        )
+    xyz = np.asarray(points.xyz, np.float32)
+    uv = np.asarray(points.keypoints, np.float32)
+    desc = np.asarray(points.descriptors, np.float32)
+    n = len(xyz)
+    dim = int(desc.shape[1]) if desc.ndim == 2 else 0
+    if xyz.shape != (n, 3) or uv.shape != (n, 2) or desc.shape[0] != n or desc.ndim != 2:
+        raise MapFileError(
+            f"3D points need xyz (N, 3), keypoints (N, 2), descriptors (N, D); got {xyz.shape}, {uv.shape}, "
+            f"{desc.shape}"
+        )
+    if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(uv)) and np.all(np.isfinite(desc))):
+        raise MapFileError("3D points must be finite")
+    if np.any(np.abs(xyz) > 60000.0):
+        raise MapFileError("3D points lie beyond the float16 range of the map file")
+    fixed = np.round(uv * KEYPOINT_UNITS)
+    if np.any(fixed < 0) or np.any(fixed > np.iinfo(np.uint16).max):
+        raise MapFileError(f"keypoints must lie in 0..{np.iinfo(np.uint16).max / KEYPOINT_UNITS:.0f} pixels")
+    if encoding == "int8":
+        peak = np.maximum(np.abs(desc).max(axis=1, keepdims=True), 1e-12) if n else np.ones((0, 1))
+        coded = np.round(desc / peak * 127.0).astype(np.int8).tobytes()
+    else:
+        coded = desc.astype("<f2").tobytes()
+    return n, dim, xyz.astype("<f2").tobytes(), fixed.astype("<u2").tobytes(), coded
+
+
+def decode_points(
+    count: int, dim: int, xyz: bytes, keypoints: bytes, descriptors: bytes, encoding: str, where: str
+) -> KeyframePoints:
+    """The inverse of ``encode_points``; anything inconsistent is a one-line MapFileError."""
+    width = {"int8": 1, "float16": 2}.get(encoding)
+    if width is None:
+        raise MapFileError(f"{where}: 3D points use an unknown descriptor encoding {encoding!r}")
+    sizes = (len(xyz), len(keypoints), len(descriptors))
+    if count < 0 or dim < 0 or sizes != (6 * count, 4 * count, width * dim * count):
+        raise MapFileError(f"{where}: 3D points are damaged (blob sizes {sizes} for {count} points)")
+    points = np.frombuffer(xyz, "<f2").astype(np.float32).reshape(count, 3)
+    uv = np.frombuffer(keypoints, "<u2").astype(np.float32).reshape(count, 2) / KEYPOINT_UNITS
+    raw = np.frombuffer(descriptors, np.int8 if encoding == "int8" else "<f2").astype(np.float32)
+    desc = raw.reshape(count, dim)
+    norms = np.linalg.norm(desc, axis=1, keepdims=True)
+    if not (np.all(np.isfinite(points)) and np.all(np.isfinite(norms))) or np.any(norms <= 0):
+        raise MapFileError(f"{where}: 3D points are damaged (non-finite or empty values)")
+    return KeyframePoints(points, uv, desc / norms)
 
 
 def _now() -> str:
@@ -178,6 +275,8 @@ class MapStore:
         self._db.execute("INSERT INTO creation_info VALUES (?, ?, ?)", (__version__, _now(), platform.node()))
         self._db.execute("COMMIT")
 
+    version = SCHEMA_VERSION
+
     def _check(self) -> None:
         problems = [row[0] for row in self._db.execute("PRAGMA quick_check")]
         if problems != ["ok"]:
@@ -191,6 +290,7 @@ class MapStore:
                 f"{self.path} has map schema {version}, newer than this GuideNav's {SCHEMA_VERSION}; "
                 "upgrade guidenav"
             )
+        self.version = int(version)
         self._use_wal()
 
     def _use_wal(self) -> None:
@@ -206,7 +306,12 @@ class MapStore:
             raise MapFileError(f"{self.path} is damaged ({exc})") from exc
 
     def _write(self, statements: list[tuple[str, tuple]]) -> None:
-        """Run ``statements`` as one transaction: all of them land, or none."""
+        """Run ``statements`` as one transaction: all of them land, or none.
+
+        The first write to a schema-1 file upgrades it to schema 2 in the same transaction."""
+        migrate = self.version < SCHEMA_VERSION
+        if migrate:
+            statements = _MIGRATE_1_TO_2 + statements
         try:
             self._db.execute("BEGIN IMMEDIATE")
             try:
@@ -218,6 +323,13 @@ class MapStore:
             self._db.execute("COMMIT")
         except sqlite3.DatabaseError as exc:
             raise MapFileError(f"cannot write {self.path} ({exc})") from exc
+        if migrate:
+            self.version = SCHEMA_VERSION
+
+    @property
+    def has_structure_tables(self) -> bool:
+        """False for a schema-1 file not yet written to: its routes were taught without 3D points."""
+        return self.version >= 2
 
     def creation_info(self) -> dict[str, str]:
         rows = self._query("SELECT guidenav_version, created_at, host FROM creation_info")
@@ -389,11 +501,26 @@ class MapStore:
             "COUNT(x) FROM keyframes WHERE route_id=?",
             (route_id,),
         )[0]
+        scale_source, structure = "none", {}
+        with_points = points = points_bytes = 0
+        if self.has_structure_tables:
+            scale_source, structure_text = self._query(
+                "SELECT scale_source, structure FROM routes WHERE id=?", (route_id,)
+            )[0]
+            structure = self._structure_json(structure_text, name)
+            with_points, points, points_bytes = self._query(
+                "SELECT COALESCE(SUM(s.point_count > 0), 0), COALESCE(SUM(s.point_count), 0), "
+                "COALESCE(SUM(LENGTH(s.xyz) + LENGTH(s.keypoints) + LENGTH(s.descriptors)), 0) "
+                "FROM keyframe_structure s JOIN keyframes k ON k.id = s.keyframe_id WHERE k.route_id=?",
+                (route_id,),
+            )[0]
+        else:
+            structure = {"reason": "schema-1 map file: taught before 3D points existed"}
         return RouteInfo(
             name=name,
             keyframes=count,
             length_m=float((last_d or 0.0) - (first_d or 0.0)),
-            stored_bytes=int(size),
+            stored_bytes=int(size) + int(points_bytes),
             has_odometry=count > 0 and odom_count == count,
             complete=bool(complete),
             created_at=created_at,
@@ -403,7 +530,21 @@ class MapStore:
             fingerprint=fp,
             selector_name=selector,
             landmarks=self._count_landmarks(route_id),
+            scale_source=scale_source,
+            keyframes_with_points=int(with_points),
+            points=int(points),
+            points_bytes=int(points_bytes),
+            structure=structure,
         )
+
+    def _structure_json(self, text: str, route: str) -> dict[str, Any]:
+        try:
+            structure = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise MapFileError(f"{self.path}: route {route!r} has a damaged structure description") from exc
+        if not isinstance(structure, dict):
+            raise MapFileError(f"{self.path}: route {route!r} has a damaged structure description")
+        return structure
 
     def _count_landmarks(self, route_id: int) -> int:
         marked = self._query(
@@ -446,14 +587,16 @@ class MapStore:
                 "or use the same descriptor settings"
             )
         rows = self._query(
-            "SELECT idx, timestamp, source_index, jpeg, descriptor, x, y, yaw, distance_m, quality, "
+            "SELECT id, idx, timestamp, source_index, jpeg, descriptor, x, y, yaw, distance_m, quality, "
             "annotations "
             "FROM keyframes WHERE route_id=? ORDER BY idx",
             (route_id,),
         )
+        scale_source, structure, structure_rows = self._structure_rows(route_id, name)
+        encoding = str(structure.get("descriptor_encoding", "int8"))
         keyframes: list[Keyframe] = []
         descriptors = np.zeros((len(rows), dim), dtype=np.float32)
-        for row_no, (idx, stamp, src, jpeg, blob, x, y, yaw, dist, quality, notes) in enumerate(rows):
+        for row_no, (kf_id, idx, stamp, src, jpeg, blob, x, y, yaw, dist, quality, notes) in enumerate(rows):
             where = f"{self.path}: route {name!r} keyframe {idx}"
             if len(blob) != 2 * dim:
                 raise MapFileError(f"{where}: descriptor has {len(blob) // 2} values, expected {dim}")
@@ -466,6 +609,17 @@ class MapStore:
                 annotations = json.loads(notes)
             except json.JSONDecodeError as exc:
                 raise MapFileError(f"{where}: annotations are damaged") from exc
+            path_pose, points = None, None
+            if kf_id in structure_rows:
+                px, py, pyaw, count, pdim, xyz, uv, desc = structure_rows[kf_id]
+                if px is not None:
+                    if not all(isinstance(v, (int, float)) and np.isfinite(v) for v in (px, py, pyaw)):
+                        raise MapFileError(f"{where}: path pose is damaged")
+                    path_pose = Odometry(float(px), float(py), float(pyaw))
+                if not all(isinstance(b, bytes) for b in (xyz, uv, desc)):
+                    raise MapFileError(f"{where}: 3D points are damaged (not blobs)")
+                points = decode_points(int(count), int(pdim), xyz, uv, desc, encoding, where)
+                points = points if len(points) else None
             keyframes.append(
                 Keyframe(
                     index=idx,
@@ -477,6 +631,8 @@ class MapStore:
                     odometry=Odometry(x, y, yaw) if x is not None else None,
                     source_index=src,
                     annotations=annotations,
+                    path_pose=path_pose,
+                    points=points,
                 )
             )
         intrinsics = None
@@ -485,7 +641,95 @@ class MapStore:
             if keyframes:
                 height, width = keyframes[0].image.shape[:2]
                 intrinsics = intrinsics.scaled(width, height)
-        return TopoMap(name, keyframes, descriptors, d_name, d_config, fp, intrinsics, bool(complete))
+        return TopoMap(
+            name,
+            keyframes,
+            descriptors,
+            d_name,
+            d_config,
+            fp,
+            intrinsics,
+            bool(complete),
+            scale_source=scale_source,
+            structure=structure,
+        )
+
+    def _structure_rows(self, route_id: int, name: str) -> tuple[str, dict[str, Any], dict[int, tuple]]:
+        """The route's scale source, structure description, and its structure rows by keyframe id."""
+        if not self.has_structure_tables:
+            return "none", {"reason": "schema-1 map file: taught before 3D points existed"}, {}
+        scale_source, text = self._query(
+            "SELECT scale_source, structure FROM routes WHERE id=?", (route_id,)
+        )[0]
+        rows = self._query(
+            "SELECT s.keyframe_id, s.path_x, s.path_y, s.path_yaw, s.point_count, s.descriptor_dim, s.xyz, "
+            "s.keypoints, s.descriptors FROM keyframe_structure s JOIN keyframes k ON k.id = s.keyframe_id "
+            "WHERE k.route_id=?",
+            (route_id,),
+        )
+        return str(scale_source), self._structure_json(text, name), {r[0]: r[1:] for r in rows}
+
+    def set_structure(
+        self,
+        route: str,
+        scale_source: str,
+        path_poses: list[Odometry | None],
+        points: list[KeyframePoints | None],
+        info: dict[str, Any] | None = None,
+        encoding: str = "int8",
+    ) -> None:
+        """Store a route's structure (one entry per keyframe, in index order) in one transaction,
+        replacing any it had."""
+        from guidenav.mapping.structure import SCALE_SOURCES
+
+        if scale_source not in SCALE_SOURCES:
+            raise MapFileError(
+                f"scale source must be one of {', '.join(SCALE_SOURCES)}, got {scale_source!r}"
+            )
+        route_id = self._route_row(route)[0]
+        ids = [
+            r[0] for r in self._query("SELECT id FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,))
+        ]
+        if len(path_poses) != len(ids) or len(points) != len(ids):
+            raise MapFileError(
+                f"route {route!r} has {len(ids)} keyframes but the structure has {len(path_poses)} poses "
+                f"and {len(points)} point sets"
+            )
+        description = {**(info or {}), "descriptor_encoding": encoding}
+        statements: list[tuple[str, tuple]] = [
+            (
+                "DELETE FROM keyframe_structure "
+                "WHERE keyframe_id IN (SELECT id FROM keyframes WHERE route_id=?)",
+                (route_id,),
+            ),
+            (
+                "UPDATE routes SET scale_source=?, structure=? WHERE id=?",
+                (scale_source, json.dumps(description, sort_keys=True), route_id),
+            ),
+        ]
+        for kf_id, pose, pts in zip(ids, path_poses, points, strict=True):
+            if pose is None and pts is None:
+                continue
+            if pose is not None and not all(np.isfinite(v) for v in (pose.x, pose.y, pose.yaw)):
+                raise MapFileError("path poses must be finite")
+            empty = KeyframePoints(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 0)))
+            n, dim, xyz, uv, desc = encode_points(pts if pts is not None else empty, encoding)
+            statements.append(
+                (
+                    "INSERT INTO keyframe_structure (keyframe_id, path_x, path_y, path_yaw, point_count, "
+                    "descriptor_dim, xyz, keypoints, descriptors) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        kf_id,
+                        *((pose.x, pose.y, pose.yaw) if pose else (None, None, None)),
+                        n,
+                        dim,
+                        xyz,
+                        uv,
+                        desc,
+                    ),
+                )
+            )
+        self._write(statements)
 
     def keyframe_indices(self, route: str) -> list[int]:
         route_id = self._route_row(route)[0]

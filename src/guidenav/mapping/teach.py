@@ -5,8 +5,11 @@ what makes learned descriptors fast), but selection stays strictly sequential so
 does not depend on the batch size. Each keyframe is committed to the map file as soon as it
 is chosen: an interrupted teach leaves a valid, incomplete route holding every keyframe
 chosen so far. The last usable frame is always kept, because the end of a route is the
-traveller's destination. Re-teaching an existing route (``overwrite``) goes through a hidden
-staging route that replaces the old one only when the new teach has finished (see map_store).
+traveller's destination. Once every keyframe is chosen, the route's metric structure (refined
+keyframe poses and 3D points, mapping.structure) is built from the keyframes as the map file
+stores them and written in one transaction; only then is the route marked complete. Re-teaching
+an existing route (``overwrite``) goes through a hidden staging route that replaces the old one
+only when the new teach has finished (see map_store).
 
 ``record`` keeps the raw stream as a rosbag2 directory: each frame as a JPEG
 ``sensor_msgs/msg/CompressedImage`` (~50 kB at 640x360 instead of 690 kB raw rgb8), odometry
@@ -30,6 +33,7 @@ from guidenav.errors import GuideNavError, SourceError
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import FrameQuality, QualityConfig, assess
 from guidenav.mapping.selection import Candidate, KeyframeSelector
+from guidenav.mapping.structure import StructureConfig, build_structure
 from guidenav.perception.descriptors.base import GlobalDescriptor, fingerprint
 from guidenav.sources import FrameSource
 from guidenav.sources.recording import bag_directory
@@ -48,6 +52,7 @@ class TeachConfig:
     quality: QualityConfig = field(default_factory=QualityConfig)
     keyframe_images: KeyframeImageConfig = field(default_factory=KeyframeImageConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    structure: StructureConfig = field(default_factory=StructureConfig)
     batch_size: int = 16  # frames per descriptor call
     keep_last_frame: bool = True  # the route's end (the destination) is always a keyframe
 
@@ -62,6 +67,11 @@ class TeachResult:
     seconds: float
     length_m: float  # 0 without odometry
     has_odometry: bool  # some frame carried odometry (so a --record bag has an /odom topic)
+    scale_source: str = "none"  # of the 3D points (mapping.structure): odometry | ground_plane | none
+    keyframes_with_points: int = 0
+    mean_points: float = 0.0  # 3D points per keyframe, over all keyframes
+    structure_seconds: float = 0.0
+    structure_reason: str = ""  # why there are no 3D points, where there are none
 
     @property
     def fps(self) -> float:
@@ -255,6 +265,12 @@ def teach(
             raise SourceError(f"source {source_spec or '(in memory)'} gave no frames")
         reasons = ", ".join(f"{n} {r}" for r, n in sorted(run.rejected.items()))
         raise SourceError(f"every one of the {run.frames} frames failed the quality gate ({reasons})")
+    try:
+        structure = _build_structure(store, target, route, config, progress)
+    except BaseException:
+        if staging:
+            store.delete_route(target)
+        raise
     store.finish_route(target)
     return TeachResult(
         route=route,
@@ -265,4 +281,26 @@ def teach(
         seconds=time.perf_counter() - start,
         length_m=run.distance_m,
         has_odometry=run.prev_odometry is not None,
+        scale_source=structure.scale_source,
+        keyframes_with_points=structure.keyframes_with_points,
+        mean_points=structure.mean_points,
+        structure_seconds=float(sum(structure.info.get("seconds", {}).values())),
+        structure_reason=str(structure.info.get("reason", "")),
     )
+
+
+def _build_structure(store: MapStore, target: str, route: str, config: TeachConfig, progress: bool):
+    """Structure of the taught keyframes, from their stored (decoded) images, written in one go."""
+    topo = store.load_route(target)
+    structure = build_structure(
+        topo.keyframes, topo.intrinsics, config.structure, progress=progress, label=f"structure {route}"
+    )
+    store.set_structure(
+        target,
+        structure.scale_source,
+        structure.path_poses,
+        structure.points,
+        structure.info,
+        config.keyframe_images.descriptor_encoding,
+    )
+    return structure

@@ -1,13 +1,21 @@
-"""The one per-frame code path of repeat: descriptor -> localizer -> relative pose -> controller -> safety.
+"""The one per-frame code path of repeat: perceive -> localize -> follow -> safety.
 
 ``RepeatPipeline.step(frame, now)`` is called by the live loop, the benchmark and the
 simulator alike, so what is measured is what drives the robot. The pipeline holds a
 ``SafeDriver``, never a bare robot: every command it produces has passed the safety layer
 and has been sent by the time ``step`` returns.
+
+On a route with a metric taught path (teach odometry, and the keyframes' 3D points where
+teach built them), the stages are: the global descriptor and the Bayes filter (coarse: which
+keyframe), the route-frame estimator corrected by PnP against the keyframes' points (fine:
+along-track, lateral, heading; ``localization.fine_localizer``), and the path follower on the
+taught path (``control.path_follower``). A route with no odometry has no metric path: there the
+paper's way remains, the relative pose of the subgoal keyframe steered at by the polar law.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -21,15 +29,25 @@ from tqdm import tqdm
 
 from guidenav.config import dataclass_from_dict
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig
+from guidenav.control.path_follower import PathFollower, PathFollowerConfig
 from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, SafetyLayer
 from guidenav.errors import GuideNavError, MapFileError
-from guidenav.geometry import compose, relative_odometry
+from guidenav.geometry import relative_odometry
+from guidenav.localization.fine_localizer import FineLocalizer, Localization
 from guidenav.localization.localizer import Localizer, LocalizerConfig
-from guidenav.localization.target_tracker import TargetTracker, TargetTrackerConfig
+from guidenav.localization.route_frame import (
+    RouteFrameConfig,
+    RouteFrameEstimator,
+    RouteFrameState,
+    in_frame_of,
+)
+from guidenav.localization.route_measurement import MeasurementConfig, MeasurementReport, RouteMeasurer
+from guidenav.localization.taught_path import TaughtPath
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import GlobalDescriptor, create_descriptor
 from guidenav.perception.descriptors.base import fingerprint
+from guidenav.perception.features.base import FeatureExtractor
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.runtime.robots import Robot, create_robot
@@ -42,7 +60,6 @@ from guidenav.types import (
     Odometry,
     Pose2D,
     PoseEstimate,
-    RoutePosition,
     ScaleSource,
 )
 
@@ -54,10 +71,7 @@ class DescriptorStage(Protocol):
 
 
 class LocalizerStage(Protocol):
-    def update(
-        self, descriptor: np.ndarray, odom_delta_m: float | None = None,
-        route_position: RoutePosition | None = None,
-    ) -> Belief: ...
+    def update(self, descriptor: np.ndarray, odom_delta_m: float | None = None) -> Belief: ...
 
 
 class PoseStage(Protocol):
@@ -79,39 +93,41 @@ class RouteContext:
     distances_m: np.ndarray
     turn_angles_rad: np.ndarray | None
     image_size: tuple[int, int] | None
-    keyframe_odometry: tuple[Odometry, ...] | None = None  # teach odometry per keyframe, None without
+
+
+@dataclass
+class RouteNavigation:
+    """The metric stages of a route with a taught path: features, fine localizer, follower."""
+
+    extractor: FeatureExtractor
+    fine: FineLocalizer
+    follower: PathFollower
+
+    @property
+    def path(self) -> TaughtPath:
+        return self.follower.path
 
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    turn_lookahead_keyframes: int = 4  # route heading change summed over this many keyframes past the subgoal
+    turn_lookahead_keyframes: int = 4  # without a metric path: route heading change over this many keyframes
+    turn_lookahead_m: float = 4.0  # with one: the path's heading change this far ahead
     announce_turn_rad: float = 0.6  # ~35 deg ahead: tell the traveller a turn is coming
     move_while_localizing: bool = False  # wait, standing, until the localizer knows where it is
     warm_features: bool = True  # extract every keyframe's features at load, not on first use in the loop
+    # Repeat odometry predicts the route-frame state; off, the commanded motion does (vision only).
+    use_odometry: bool = True
     # torch intra-op threads (0: torch's default). One thread, because on a 2-core robot computer
     # the capture thread, the ROS/DDS stack and other processes share the cores, and two torch
     # threads that wait on each other made XFeat's p95 several times worse than one (measured
     # on this machine under load: median 88 ms with 1 thread vs 757 ms with 2).
     torch_threads: int = 1
-    # Anchor: the keyframe the image is compared with. With teach odometry and a metric pose, it is
-    # the furthest keyframe up to the subgoal whose taught heading is within anchor_max_turn_rad
-    # of the current node's, and the subgoal's pose follows from it by the taught odometry. Round a
-    # corner the subgoal keyframe looks where the robot does not yet look (a 70-degree lens shares
-    # almost nothing with a view turned 70 degrees) and its relative pose is garbage, while the
-    # keyframe at the corner still overlaps.
-    anchor_max_turn_rad: float = 0.35  # ~20 deg
-    chain_through_anchor: bool = True  # False: compare with the subgoal itself (the paper's way)
-    # With a metric pose (tracked or not), steer at the taught keyframe at least this far ahead of
-    # the robot (pure pursuit); 0: steer at the target itself.
-    pursuit_lookahead_m: float = 1.2
-    pursuit_search_back_m: float = 4.0  # the keyframe nearest the robot is sought this far back of the target
-    route_position_feedback: bool = True  # the tracked pose tells the localizer where along the route it is
 
     def __post_init__(self) -> None:
-        for name in ("pursuit_lookahead_m", "pursuit_search_back_m", "anchor_max_turn_rad"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise GuideNavError(f"pipeline.{name} must be a number >= 0, got {value}")
+        if not (math.isfinite(self.turn_lookahead_m) and self.turn_lookahead_m >= 0):
+            raise GuideNavError(
+                f"pipeline.turn_lookahead_m must be a number >= 0, got {self.turn_lookahead_m}"
+            )
 
 
 @dataclass(frozen=True)
@@ -126,30 +142,38 @@ class StepResult:
     fresh: bool = False
     frame_index: int | None = None
     yaw_ahead_rad: float = 0.0
-    target: int | None = None  # the keyframe whose pose ``pose`` is (subgoal, anchor or pursuit point)
-
-
-def _along_taught(pose_of_a: Pose2D, odometry: tuple[Odometry, ...], a: int, b: int) -> Pose2D:
-    """Keyframe ``b``'s pose in the frame where keyframe ``a`` sits at ``pose_of_a``, by teach odometry."""
-    return compose(pose_of_a, relative_odometry(odometry[a], odometry[b]))
+    target: int | None = None  # the keyframe whose pose ``pose`` is (the subgoal)
+    route: RouteFrameState | None = None  # the fine estimate, on a route with a metric path
+    measurement: MeasurementReport | None = None  # what corrected the fine estimate on this frame
 
 
 def _no_pose(reason: str) -> PoseEstimate:
     return PoseEstimate(valid=False, pose=None, scale_source=ScaleSource.UNIT, reason=reason)
 
 
+def _commanded_motion(command: Command, dt: float | None) -> Pose2D | None:
+    """The motion a command makes in ``dt``: what a robot without odometry knows of its own motion."""
+    if dt is None or not math.isfinite(dt) or dt <= 0:
+        return None
+    dt = min(dt, 0.5)
+    turn = command.w * dt
+    return Pose2D(command.v * dt * math.cos(0.5 * turn), command.v * dt * math.sin(0.5 * turn), turn)
+
+
 @dataclass
 class _Memory:
     belief: Belief | None = None
     pose: PoseEstimate | None = None
+    route: RouteFrameState | None = None
+    measurement: MeasurementReport | None = None
     last_now: float | None = None
-    last_odometry: Any = None
+    last_odometry: Odometry | None = None
+    last_command: Command = field(default_factory=lambda: Command.stop("start"))
     turn_announced: bool = False
     frame_index: int | None = None
     pose_estimated: bool = False  # the pose stage ran on the latest frame (not skipped: lost/localizing)
-    yaw_ahead: float = 0.0  # teach yaw change ahead of the latest belief
+    yaw_ahead: float = 0.0  # taught heading change ahead of the robot
     target: int | None = None  # keyframe the latest pose refers to
-    route_position: RoutePosition | None = None  # where the tracked pose put the robot on the latest frame
 
 
 class RepeatPipeline:
@@ -162,7 +186,7 @@ class RepeatPipeline:
         driver: SafeDriver,
         route: RouteContext,
         config: PipelineConfig | None = None,
-        tracker: TargetTracker | None = None,
+        navigation: RouteNavigation | None = None,
     ) -> None:
         self.descriptor = descriptor
         self.localizer = localizer
@@ -171,12 +195,11 @@ class RepeatPipeline:
         self.driver = driver
         self.route = route
         self.config = config or PipelineConfig()
-        # None: a disabled tracker, which passes the visual pose to the controller as it is
-        self.tracker = tracker or TargetTracker(TargetTrackerConfig(enabled=False))
+        self.navigation = navigation  # None: no metric path, the paper's subgoal steering
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
 
-    def _prepare(self, image: np.ndarray) -> np.ndarray:
+    def prepare(self, image: np.ndarray) -> np.ndarray:
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise GuideNavError(f"repeat expects RGB uint8 (H, W, 3) frames, got {image.dtype} {image.shape}")
         if self.route.image_size is None:
@@ -192,12 +215,15 @@ class RepeatPipeline:
             )
         return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
 
-    def _odom_delta(self, frame: Frame) -> float | None:
+    def _motion(self, frame: Frame, dt: float | None) -> Pose2D | None:
+        """The robot's motion since the previous frame: repeat odometry, or else the last command."""
         previous, self._memory.last_odometry = self._memory.last_odometry, frame.odometry
-        if frame.odometry is None or previous is None:
+        if self.config.use_odometry and frame.odometry is not None and previous is not None:
+            motion = relative_odometry(previous, frame.odometry)
+            if all(math.isfinite(v) for v in (motion.x, motion.y, motion.yaw)):
+                return motion
             return None
-        delta = math.hypot(frame.odometry.x - previous.x, frame.odometry.y - previous.y)
-        return delta if math.isfinite(delta) else None
+        return _commanded_motion(self._memory.last_command, dt)
 
     def _scale_hint(self, node: int, target: int) -> float | None:
         """Teach-odometry distance from the current node to ``target``: the metric scale source."""
@@ -207,91 +233,10 @@ class RepeatPipeline:
         gap = float(d[target] - d[node])
         return gap if math.isfinite(gap) and gap > 1e-3 else None
 
-    def _anchor_and_target(self, belief: Belief) -> tuple[int, int]:
-        """(keyframe to compare the image with, keyframe to steer to); see ``anchor_max_turn_rad``.
-
-        The target is the subgoal, or, where the route turns before it, the first keyframe past
-        the turn limit: round a corner a far target makes the robot cut the corner (it aims across
-        the inside), so the target stays just beyond what the anchor still sees.
-        """
-        odometry = self.route.keyframe_odometry
-        if not self.config.chain_through_anchor or odometry is None:
-            return belief.subgoal, belief.subgoal
-        if not 0 <= belief.node <= belief.subgoal < len(odometry):
-            return belief.subgoal, belief.subgoal
-        here = odometry[belief.node].yaw
-        anchor = belief.node
-        for k in range(belief.node + 1, belief.subgoal + 1):
-            if abs(math.remainder(odometry[k].yaw - here, math.tau)) > self.config.anchor_max_turn_rad:
-                return anchor, k
-            anchor = k
-        return anchor, belief.subgoal
-
-    def _estimate_pose(self, image: np.ndarray, belief: Belief) -> PoseEstimate:
-        """The subgoal's pose in the robot frame, through the anchor keyframe where there is one."""
-        anchor, target = self._anchor_and_target(belief)
-        self._memory.target = target
-        pose = self.pose_estimator.estimate(image, anchor, self._scale_hint(belief.node, anchor))
-        if anchor == target or not pose.valid or pose.pose is None:
-            return pose
-        odometry = self.route.keyframe_odometry
-        rotation_only = pose.pose.x == 0.0 and pose.pose.y == 0.0
-        if not rotation_only and pose.scale_source == ScaleSource.UNIT:
-            # A unit-length step cannot be chained with metres: steer to the subgoal directly.
-            self._memory.target = belief.subgoal
-            hint = self._scale_hint(belief.node, belief.subgoal)
-            return self.pose_estimator.estimate(image, belief.subgoal, hint)
-        subgoal_pose = _along_taught(pose.pose, odometry, anchor, target)  # type: ignore[arg-type]
-        source = ScaleSource.ODOMETRY if rotation_only else pose.scale_source
-        return PoseEstimate(True, subgoal_pose, source, pose.inliers, pose.matches, f"via keyframe {anchor}")
-
-    def _pursuit_point(self, pose: PoseEstimate) -> PoseEstimate:
-        """The taught keyframe ``pursuit_lookahead_m`` ahead of the robot, beyond the one nearest it.
-
-        The localizer's node can lag the robot by a keyframe or two, or run ahead of it round
-        a corner (where the adaptive selector packs keyframes close), so the target it gives
-        can be a few decimetres ahead, already passed, or past the corner. Steering at a
-        point that close turns a small lateral offset into a large bearing and the robot
-        weaves; steering straight at a point past the corner cuts the corner. Pure pursuit
-        steers at the path a fixed distance ahead instead: every keyframe near the target is
-        placed in the robot's frame by the taught odometry from the target's metric pose, the
-        one nearest the robot is found (back as far as ``pursuit_search_back_m``), and the
-        first keyframe from there on that lies the lookahead ahead is the point.
-        """
-        odometry = self.route.keyframe_odometry
-        target = self._memory.target
-        lookahead = self.config.pursuit_lookahead_m
-        if (
-            lookahead <= 0.0
-            or odometry is None
-            or target is None
-            or not 0 <= target < len(odometry)
-            or not pose.valid
-            or pose.pose is None
-            or pose.scale_source == ScaleSource.UNIT
-            or (pose.pose.x == 0.0 and pose.pose.y == 0.0)
-        ):
-            return pose
-
-        distances = self.route.distances_m
-        nearest, nearest_range = target, math.hypot(pose.pose.x, pose.pose.y)
-        k = target - 1
-        while k >= 0 and distances[target] - distances[k] <= self.config.pursuit_search_back_m:
-            point = _along_taught(pose.pose, odometry, target, k)
-            if (reach := math.hypot(point.x, point.y)) < nearest_range:
-                nearest, nearest_range = k, reach
-            k -= 1
-        k, point = nearest, _along_taught(pose.pose, odometry, target, nearest)
-        while k + 1 < len(odometry) and (point.x < 0.0 or math.hypot(point.x, point.y) < lookahead):
-            k += 1
-            point = _along_taught(pose.pose, odometry, target, k)
-        if k == target:
-            return pose
-        self._memory.target = k
-        return PoseEstimate(True, point, pose.scale_source, pose.inliers, pose.matches,
-                            f"{pose.reason}; pursuit point at keyframe {k}")
-
     def _yaw_ahead(self, belief: Belief | None) -> float:
+        route = self._memory.route
+        if self.navigation is not None and route is not None:
+            return self.navigation.path.heading_change(route.projection.along_m, self.config.turn_lookahead_m)
         angles = self.route.turn_angles_rad
         if belief is None or angles is None or len(angles) == 0:
             return 0.0
@@ -310,18 +255,18 @@ class RepeatPipeline:
         return ()
 
     def release_estop(self) -> None:
-        """Clear an e-stop, and start the target track afresh.
+        """Clear an e-stop; the route-frame estimate widens, for the robot may have been carried.
 
         While the robot is e-stopped a person may lift or push it (an intervention: back onto
-        the path), and its odometry does not see where it was carried, so the tracked target
-        would sit where it was in the odometry frame and steer the robot to the wrong place
-        until enough views had been set aside. The localizer keeps its belief: it relocalises
-        from the next views by itself.
+        the path), and its odometry does not see where it was carried. The estimate keeps its
+        place but widens its spread, so the next views can pull it to where the robot now is.
         """
         self.driver.safety.reset_estop()
         self.controller.reset()
-        self.tracker.reset()
-        self._memory.route_position = None
+        self._memory.last_command = Command.stop("estop released")
+        if self.navigation is not None:
+            self.navigation.follower.reset()
+            self.navigation.fine.carried()
 
     def reset(self) -> None:
         """Start the route afresh (a new attempt): localizer, controller and per-route state."""
@@ -330,49 +275,95 @@ class RepeatPipeline:
             reset_localizer()
         self.controller.reset()
         self.driver.safety.reset_route()
-        self.tracker.reset()
+        if self.navigation is not None:
+            self.navigation.fine.reset()
+            self.navigation.follower.reset()
         self._memory = _Memory()
 
-    def _perceive_and_control(self, frame: Frame, dt: float | None, timings: dict[str, float]) -> Command:
-        """Descriptor, localizer, relative pose and controller for one fresh frame."""
+    def _subgoal_steering(
+        self, image: np.ndarray, belief: Belief, dt: float | None
+    ) -> tuple[PoseEstimate, Command]:
+        """The paper's way, for a route with no metric path: the subgoal's relative pose, the polar law."""
         memory = self._memory
-        image = self._prepare(frame.image)
-        memory.target = None  # set by the pose stage when it runs
+        localizing = belief.state == LocalizerState.LOCALIZING and not self.config.move_while_localizing
+        if belief.state == LocalizerState.LOST:
+            return _no_pose("lost"), Command.stop("lost")
+        if localizing:
+            self.controller.reset()
+            return _no_pose("localizing"), Command.stop("localizing")
+        memory.target = belief.subgoal
+        pose = self.pose_estimator.estimate(
+            image, belief.subgoal, self._scale_hint(belief.node, belief.subgoal)
+        )
+        memory.pose_estimated = True
+        proposal = self.controller.command(pose, ControlContext(dt_s=dt, yaw_ahead_rad=memory.yaw_ahead))
+        return pose, proposal
+
+    def _route_steering(
+        self,
+        navigation: RouteNavigation,
+        image: np.ndarray,
+        belief: Belief,
+        motion: Pose2D | None,
+        dt: float | None,
+    ) -> tuple[Belief, PoseEstimate, Command]:
+        """Fine localization on the taught path and the path follower; the belief's state is theirs."""
+        memory = self._memory
+        fine = navigation.fine
+        if belief.state is LocalizerState.TRACKING or fine.estimator.status.value != "uninitialised":
+            features = navigation.extractor.extract(image)
+            localization = fine.update(belief, features, motion, dt if dt is not None else 0.0)
+            memory.pose_estimated = True
+        else:
+            localization = Localization(
+                belief.state if belief.state is LocalizerState.LOST else LocalizerState.LOCALIZING, None, None
+            )
+        if localization.state is LocalizerState.LOST and belief.state is not LocalizerState.LOST:
+            relocalize = getattr(self.localizer, "relocalize", None)
+            if relocalize is not None:
+                relocalize()  # the coarse stage searches the whole route again
+        route = localization.route
+        memory.route = route if localization.state is not LocalizerState.LOST else None
+        memory.measurement = localization.measurement
+        follower = navigation.follower
+        tracking = localization.state is LocalizerState.TRACKING and route is not None
+        goal = tracking and follower.done(route.projection.along_m)  # type: ignore[union-attr]
+        combined = dataclasses.replace(belief, state=localization.state, goal_reached=goal)
+        if not tracking:
+            follower.reset()
+            reason = "lost" if localization.state is LocalizerState.LOST else "localizing"
+            return combined, _no_pose(reason), Command.stop(reason)
+        assert route is not None
+        command = follower.command(route.pose, route.projection.along_m, dt)
+        # The subgoal keyframe as the estimate places it, for telemetry and the simulator's checks.
+        target = follower.path.nearest_keyframe(follower.target(route.pose, route.projection.along_m).along_m)
+        memory.target = target
+        seen = in_frame_of(route.pose, follower.path.pose(target))
+        pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {route.measurement}")
+        combined = dataclasses.replace(combined, subgoal=target)
+        return combined, pose, command
+
+    def _perceive_and_control(self, frame: Frame, dt: float | None, timings: dict[str, float]) -> Command:
+        """Perceive, localize and steer for one fresh frame."""
+        memory = self._memory
+        image = self.prepare(frame.image)
+        memory.target = None  # set by the steering stage when it runs
+        memory.measurement = None
+        memory.pose_estimated = False
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]
         t1 = time.perf_counter()
-        delta = self._odom_delta(frame)
-        position = memory.route_position
-        if position is not None:  # moved on by the distance driven since
-            position = RoutePosition(position.distance_m + (delta or 0.0), position.sigma_m)
-        memory.route_position = None
-        belief = self.localizer.update(descriptor, delta, position)
+        motion = self._motion(frame, dt)
+        delta = math.hypot(motion.x, motion.y) if motion is not None else None
+        belief = self.localizer.update(descriptor, delta)
         t2 = time.perf_counter()
-        localizing = belief.state == LocalizerState.LOCALIZING and not self.config.move_while_localizing
-        if belief.state == LocalizerState.LOST:
-            pose = _no_pose("lost")
-        elif localizing:
-            pose = _no_pose("localizing")
+        if self.navigation is not None:
+            belief, pose, proposal = self._route_steering(self.navigation, image, belief, motion, dt)
         else:
-            pose = self._estimate_pose(image, belief)
-        if belief.state == LocalizerState.TRACKING:
-            pose = self.tracker.update(pose, memory.target, frame.odometry)
-            if self.config.route_position_feedback:
-                memory.route_position = self.tracker.route_position(self.route.distances_m)
-            pose = self._pursuit_point(pose)
-        else:
-            self.tracker.reset()  # a relocalised belief may point anywhere: start the track afresh
+            pose, proposal = self._subgoal_steering(image, belief, dt)
         t3 = time.perf_counter()
         memory.belief, memory.pose, memory.frame_index = belief, pose, frame.index
-        memory.pose_estimated = belief.state != LocalizerState.LOST and not localizing
         memory.yaw_ahead = self._yaw_ahead(belief)
-        if localizing:
-            self.controller.reset()
-            proposal = Command.stop("localizing")
-        else:
-            proposal = self.controller.command(
-                pose, ControlContext(dt_s=dt, yaw_ahead_rad=memory.yaw_ahead)
-            )
         t4 = time.perf_counter()
         timings.update(
             descriptor=(t1 - t0) * 1e3,
@@ -401,12 +392,13 @@ class RepeatPipeline:
             fresh_frame=frame is not None,
             localizer_state=belief.state if belief is not None else None,
             goal_reached=bool(belief.goal_reached) if belief is not None else False,
-            pose_valid=pose.valid if estimated else True,
+            pose_valid=pose.valid if estimated and pose is not None else True,
             paused=paused,
         )
         t_safety = time.perf_counter()
         decision = self.driver.drive(proposal, inputs, now)
         t_end = time.perf_counter()
+        memory.last_command = decision.command
         timings["control"] += (t_end - t_safety) * 1e3  # controller + safety + send
         timings["total"] = (t_end - t_start) * 1e3
         yaw_ahead = memory.yaw_ahead
@@ -421,6 +413,8 @@ class RepeatPipeline:
             memory.frame_index,
             yaw_ahead,
             memory.target,
+            memory.route,
+            memory.measurement if frame is not None else None,
         )
 
 
@@ -437,7 +431,9 @@ class RepeatSettings:
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
     pose: PoseConfig = field(default_factory=PoseConfig)
-    tracker: TargetTrackerConfig = field(default_factory=TargetTrackerConfig)
+    route_frame: RouteFrameConfig = field(default_factory=RouteFrameConfig)
+    measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
+    follower: PathFollowerConfig = field(default_factory=PathFollowerConfig)
     mount: CameraMount = field(default_factory=CameraMount)
     robot: dict[str, Any] = field(default_factory=dict)  # the chosen robot's settings
 
@@ -489,15 +485,52 @@ def build_pipeline(
             estimator.cache.get(index)
     robot = robot if robot is not None else create_robot("null", settings.robot)
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
-    keyframe_odometry = tuple(k.odometry for k in topo.keyframes) if topo.has_odometry else None
-    context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), keyframe_odometry)
-    tracker = TargetTracker(settings.tracker, keyframe_odometry)
+    context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height))
     pipeline = RepeatPipeline(
-        descriptor, localizer, estimator, Controller(settings.controller), driver, context, settings.pipeline,
-        tracker,
+        descriptor,
+        localizer,
+        estimator,
+        Controller(settings.controller),
+        driver,
+        context,
+        settings.pipeline,
+        _route_navigation(topo, settings, estimator, intrinsics),
     )
     pipeline.keyframe_images = images
     return pipeline
+
+
+def taught_path_poses(topo: TopoMap) -> np.ndarray | None:
+    """(N, 3) keyframe poses of the taught path: refined at teach time, else the teach odometry."""
+    if all(k.path_pose is not None for k in topo.keyframes):
+        return np.array([(k.path_pose.x, k.path_pose.y, k.path_pose.yaw) for k in topo.keyframes])  # type: ignore[union-attr]
+    if topo.has_odometry:
+        return np.array([(k.odometry.x, k.odometry.y, k.odometry.yaw) for k in topo.keyframes])  # type: ignore[union-attr]
+    return None
+
+
+def _route_navigation(
+    topo: TopoMap, settings: RepeatSettings, estimator: RelativePoseEstimator, intrinsics: CameraIntrinsics
+) -> RouteNavigation | None:
+    """The metric stages, where the route has a taught path to localize on; None where it has not."""
+    poses = taught_path_poses(topo)
+    if poses is None or estimator.cache is None:
+        return None
+    path = TaughtPath(poses)
+    measurer = RouteMeasurer(
+        settings.measurement,
+        path,
+        [k.points for k in topo.keyframes],
+        intrinsics,
+        settings.mount,
+        estimator.matcher,
+        estimator.cache,
+        two_view=estimator,
+    )
+    fine = FineLocalizer(RouteFrameEstimator(path, settings.route_frame), measurer)
+    return RouteNavigation(
+        estimator.extractor, fine, PathFollower(path, settings.follower, settings.controller)
+    )
 
 
 def _set_torch_threads(count: int) -> None:

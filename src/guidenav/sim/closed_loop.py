@@ -184,12 +184,10 @@ def keyframe_poses(topomap: TopoMap, teach_run: TeachRun) -> np.ndarray:
 
 
 def _pose_errors(pose, kf_poses: np.ndarray, target: int | None, st) -> tuple[float, float]:
-    """Bearing and yaw error (deg) of a valid relative-pose estimate against the truth; 0 when none.
+    """Bearing and yaw error (deg) of the subgoal's pose as the robot believes it; 0 when none.
 
-    The truth is the teach pose of the keyframe the estimate refers to (``StepResult.target``:
-    subgoal, anchor or pursuit point) seen from the robot's true pose. The estimate is what the
-    controller got (tracked and moved to the pursuit point), so the figure mixes every way it can
-    be wrong: a wrong keyframe, a wrong geometry, a track that followed a bias.
+    The truth is the teach pose of the keyframe the estimate refers to (``StepResult.target``)
+    seen from the robot's true pose.
     """
     if pose is None or not pose.valid or pose.pose is None:
         return 0.0, 0.0
@@ -199,6 +197,47 @@ def _pose_errors(pose, kf_poses: np.ndarray, target: int | None, st) -> tuple[fl
     est = pose.pose
     bearing = wrap_angle(math.atan2(est.y, est.x) - math.atan2(true.y, true.x))
     return abs(math.degrees(bearing)), abs(math.degrees(wrap_angle(est.yaw - true.yaw)))
+
+
+def route_frame_errors(route, kf_poses: np.ndarray, st) -> tuple[float, float, float]:
+    """Along-track, lateral (m) and heading (deg) error of the fine estimate; NaN when it has none.
+
+    Measured where the estimator works, in the frame of the keyframe nearest the robot: the
+    estimated robot pose in that keyframe's (refined) frame against the true robot pose in the
+    keyframe's true teach pose. A global comparison would charge the estimator for the map's
+    own scale drift over hundreds of metres, which the robot never needs.
+    """
+    nan = (math.nan, math.nan, math.nan)
+    if route is None or route.status.value != "tracking" or not 0 <= route.keyframe < len(kf_poses):
+        return nan
+    true = relative_odometry(Odometry(*kf_poses[route.keyframe]), Odometry(st.x, st.y, st.yaw))
+    est = route.pose_in_keyframe
+    return est.x - true.x, est.y - true.y, math.degrees(wrap_angle(est.yaw - true.yaw))
+
+
+def _fix_errors(result, kf_poses: np.ndarray, st) -> dict[str, float]:
+    """The raw position fix of this frame against the truth, in the nearest keyframe's frame (NaN: none)."""
+    m, route = result.measurement, result.route
+    out = {"fix_along_err_m": math.nan, "fix_lateral_err_m": math.nan, "fix_sigma_along_m": math.nan}
+    if m is None or m.pose is None or route is None or not 0 <= route.keyframe < len(kf_poses):
+        return out
+    from guidenav.localization.route_frame import in_frame_of
+
+    est = in_frame_of(_origin_of(route), m.pose)  # the fix in the frame the estimate is read in
+    true = relative_odometry(Odometry(*kf_poses[route.keyframe]), Odometry(st.x, st.y, st.yaw))
+    out["fix_along_err_m"] = est.x - true.x
+    out["fix_lateral_err_m"] = est.y - true.y
+    if m.covariance is not None:
+        out["fix_sigma_along_m"] = float(math.sqrt(max(0.0, m.covariance[0, 0])))
+    return out
+
+
+def _origin_of(route):
+    """The nearest keyframe's pose in the path frame, recovered from the estimate and its offset."""
+    from guidenav.geometry import compose
+    from guidenav.localization.route_measurement import inverse
+
+    return compose(route.pose, inverse(route.pose_in_keyframe))
 
 
 def start_pose(taught: Polyline, cfg: ClosedLoopConfig) -> tuple[float, float, float]:
@@ -262,6 +301,16 @@ def run_closed_loop(
             "subgoal",
             "bearing_err_deg",
             "yaw_err_deg",
+            "along_err_m",
+            "lateral_err_m",
+            "heading_err_deg",
+            "fix",
+            "fix_inliers",
+            "fix_matches",
+            "fix_note",
+            "fix_along_err_m",
+            "fix_lateral_err_m",
+            "fix_sigma_along_m",
         )
     }
     kf_poses = keyframe_poses(topomap, teach_run)
@@ -291,6 +340,7 @@ def run_closed_loop(
             state = belief.state if belief is not None else LocalizerState.LOCALIZING
             gt_node = int(np.argmin(np.abs(log.keyframe_s - proj.s_m)))
             bearing_err, yaw_err = _pose_errors(result.pose, kf_poses, result.target, st)
+            along_err, lateral_err, heading_err = route_frame_errors(result.route, kf_poses, st)
             _append(
                 rows,
                 t=t,
@@ -310,6 +360,14 @@ def run_closed_loop(
                 subgoal=belief.subgoal if belief else -1,
                 bearing_err_deg=bearing_err,
                 yaw_err_deg=yaw_err,
+                along_err_m=along_err,
+                lateral_err_m=lateral_err,
+                heading_err_deg=heading_err,
+                fix=result.route.measurement if result.route is not None else "none",
+                fix_inliers=result.measurement.inliers if result.measurement is not None else 0,
+                fix_matches=result.measurement.matches if result.measurement is not None else 0,
+                fix_note=result.measurement.reason if result.measurement is not None else "",
+                **_fix_errors(result, kf_poses, st),
             )
             if belief is not None and belief.probabilities is not None and k % cfg.belief_every == 0:
                 beliefs.append(np.asarray(belief.probabilities, np.float32))

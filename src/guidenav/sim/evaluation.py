@@ -1,14 +1,8 @@
 """Closed-loop evaluation over many simulated routes, with ablations run on the same teach recordings.
 
 Every route gets its own town (seeded), one teach run (recorded once, taught into one map
-file), and one repeat per variant. Ablations change exactly one thing against the default:
-
-- ``selector=distance``: keyframes every metre / 15 deg instead of the adaptive selector
-  (the same bag is taught a second time);
-- ``filter=single``: no temporal filter, each frame's best match on its own;
-- ``translation=unit``: the paper's unit-length translation instead of a metric one;
-- ``tracker=off``: each frame's visual pose (through the pursuit point) steers, without the
-  odometry-frame target track.
+file), and one repeat per variant. Ablations change exactly one thing against the default
+(``default_variants``; ``extra_variants`` with ``ablations="all"``).
 
 Routes come in two disjoint seed splits (``route_seed``): ``dev`` for tuning and ``test`` for the
 figures we report, so a setting tuned on the routes it is measured on cannot flatter itself.
@@ -48,22 +42,28 @@ class Variant:
 
 
 def default_variants(base_overrides: dict[str, Any]) -> list[Variant]:
-    """The ablations the issue asks for, each one change against the default configuration."""
+    """The ablations of the route-frame stack, each one change against the default configuration.
+
+    ``pnp=off``: each frame's two-view pose of one keyframe (scale from the state), the pose
+    stage before PnP; ``odometry=off``: the commanded motion predicts instead of repeat
+    odometry (vision only); ``heading_only``: BearNav's heading correction alone;
+    ``controller=polar``: the paper's polar law at the same path point. ``--ablations all``
+    adds the earlier ones: the distance selector and the filter switched off.
+    """
+    return [
+        Variant("pnp=off", overrides={"measurement": {"mode": "two_view"}}),
+        Variant("odometry=off", overrides={"pipeline": {"use_odometry": False}}),
+        Variant("heading_only", overrides={"measurement": {"mode": "heading_only"}}),
+        Variant("controller=polar", overrides={"follower": {"law": "polar"}}),
+    ]
+
+
+def extra_variants(base_overrides: dict[str, Any]) -> list[Variant]:
+    """The teach-side and filter ablations of the closed-loop issue before the route-frame work."""
     default_filter = dataclass_from_dict(LocalizerConfig, base_overrides.get("localizer", {})).filter
     variants = [Variant("selector=distance", selector="distance")]
     if default_filter != "single":  # filter off: each frame's best match on its own
         variants.append(Variant("filter=single", overrides={"localizer": {"filter": "single"}}))
-    # The paper's pose: unit-length translation, straight to the subgoal (no chaining through
-    # a nearer keyframe by teach odometry, which would make it metric again).
-    variants.append(
-        Variant(
-            "translation=unit",
-            overrides={"pose": {"scale_sources": []}, "pipeline": {"chain_through_anchor": False}},
-        )
-    )
-    # Ours on top of the paper: the target tracked in the odometry frame, and the route position it
-    # gives fed back to the localizer.
-    variants.append(Variant("tracker=off", overrides={"tracker": {"enabled": False}}))
     return variants
 
 
@@ -100,6 +100,19 @@ class _RouteJob:
     base_overrides: dict[str, Any]
     variants: tuple[Variant, ...]
     root: Path
+    plots: bool = False  # write each repeat's route-frame trace as a PNG next to its map
+
+
+def _save_trace(job: _RouteJob, name: str, variant: str, log) -> None:
+    """The route-frame trace of one repeat as a PNG, for the failure analysis (``--work-dir``)."""
+    if not job.plots:
+        return
+    import base64
+
+    from guidenav.sim.report import plot_route_frame
+
+    png = base64.b64decode(plot_route_frame(log, job.cfg.closed_loop.xte_limit_m))
+    (job.root / name / f"trace_{variant.replace('=', '-')}.png").write_bytes(png)
 
 
 def _run_route(job: _RouteJob) -> tuple[int, dict[str, RouteResult]]:
@@ -113,11 +126,13 @@ def _run_route(job: _RouteJob) -> tuple[int, dict[str, RouteResult]]:
     settings = settings_from_dict(job.base_overrides)
     log, _, _ = repeat_route(job.cfg, taught, settings, job.seed, progress=False)
     results["default"] = summarise(log, "default", job.cfg.closed_loop)
+    _save_trace(job, name, "default", log)
     for v in job.variants:
         target = extra_maps[v.selector] if v.selector else taught
         settings = settings_from_dict(merge(job.base_overrides, v.overrides))
         vlog, _, _ = repeat_route(job.cfg, target, settings, job.seed, progress=False)
         results[v.name] = summarise(vlog, v.name, job.cfg.closed_loop)
+        _save_trace(job, name, v.name, vlog)
     return job.index, results
 
 
@@ -127,7 +142,7 @@ def evaluate(
     km: float,
     seed: int,
     base_overrides: dict[str, Any],
-    ablations: bool,
+    ablations: bool | str,
     ablation_routes: int,
     work_dir: Path | None = None,
     progress: bool = True,
@@ -141,6 +156,8 @@ def evaluate(
     ``jobs`` > 1 runs that many routes at once in worker processes (each route is independent:
     its own town, bag and map). The results do not depend on it: every route has its own seed.
     ``split`` picks the seed split (``route_seed``): ``dev`` for tuning, ``test`` for reporting.
+    ``ablations``: False / "" none, True / "route" the route-frame ablations, "all" those and the
+    earlier teach-side and filter ones.
     """
     if km <= 0:
         raise GuideNavError("--km must be positive")
@@ -148,7 +165,11 @@ def evaluate(
         raise GuideNavError(f"--jobs must be >= 1, got {jobs}")
     n_routes = max(1, math.ceil(km * 1000.0 / cfg.route_length_m - 1e-9))
     seeds = [route_seed(seed, split, k) for k in range(n_routes)]  # fails on a bad split first
+    if ablations not in (False, True, "", "route", "all"):
+        raise GuideNavError(f"--ablations must be 'route' or 'all', got {ablations!r}")
     variants = default_variants(base_overrides) if ablations else []
+    if ablations == "all":
+        variants += extra_variants(base_overrides)
     settings_from_dict(base_overrides)  # fail on a bad setting before an hour of simulation
     for v in variants:
         settings_from_dict(merge(base_overrides, v.overrides))
@@ -168,7 +189,10 @@ def evaluate(
     with tempfile.TemporaryDirectory(prefix="guidenav-sim-") as tmp:
         root = work_dir or Path(tmp)
         route_jobs = [
-            _RouteJob(cfg, k, seeds[k], base_overrides, tuple(variants) if k < n_ablated else (), root)
+            _RouteJob(
+                cfg, k, seeds[k], base_overrides, tuple(variants) if k < n_ablated else (), root,
+                plots=work_dir is not None,
+            )
             for k in range(n_routes)
         ]
 

@@ -33,11 +33,22 @@ class RouteResult:
     pose_valid_frac: float  # ticks with a valid relative pose
     bearing_err_p50_deg: float  # of valid estimates, against the true subgoal keyframe pose
     yaw_err_p50_deg: float
+    # The fine estimate against the truth, in the nearest keyframe's frame, while it tracks:
+    # p50 / p95 of |along-track| and |lateral| (m) and |heading| (deg).
+    along_err_m: tuple[float, float] = (0.0, 0.0)
+    lateral_err_m: tuple[float, float] = (0.0, 0.0)
+    heading_err_deg: tuple[float, float] = (0.0, 0.0)
+    localised_frac: float = 0.0  # ticks with a tracking fine estimate
     # every intervention: t_s, s_m, kind, cause (the prop or pedestrian touched, the state, the offset)
     intervention_log: list[dict] = field(default_factory=list)
 
+    # per-tick |errors| (along, lateral, heading) for pooled percentiles over routes; not in the JSON
+    route_frame_samples: np.ndarray | None = field(default=None, repr=False, compare=False)
+
     def as_json(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out.pop("route_frame_samples", None)
+        return out
 
 
 def _p(values: np.ndarray, q: float) -> float:
@@ -68,6 +79,7 @@ def summarise(
     valid = ticks.get("pose_valid", np.zeros(0, bool)).astype(bool)
     bearing = ticks.get("bearing_err_deg", np.zeros(0))[valid] if valid.size else np.zeros(0)
     yaw = ticks.get("yaw_err_deg", np.zeros(0))[valid] if valid.size else np.zeros(0)
+    samples = _route_frame_samples(ticks)
     return RouteResult(
         route=log.route,
         variant=variant,
@@ -93,7 +105,37 @@ def summarise(
             {"t_s": round(i.t_s, 1), "s_m": round(i.s_m, 1), "kind": i.kind, "cause": i.cause}
             for i in log.interventions
         ],
+        along_err_m=_p50_p95(samples[:, 0], 3),
+        lateral_err_m=_p50_p95(samples[:, 1], 3),
+        heading_err_deg=_p50_p95(samples[:, 2], 2),
+        localised_frac=round(len(samples) / max(1, len(ticks["t"])), 3),
+        route_frame_samples=samples.astype(np.float32),
     )
+
+
+def _route_frame_samples(ticks: dict[str, np.ndarray]) -> np.ndarray:
+    """(T, 3) |along|, |lateral|, |heading| errors of the ticks where the fine estimate tracked."""
+    keys = ("along_err_m", "lateral_err_m", "heading_err_deg")
+    if not all(k in ticks for k in keys):
+        return np.zeros((0, 3))
+    errors = np.abs(np.stack([np.asarray(ticks[k], np.float64) for k in keys], axis=1))
+    return errors[np.all(np.isfinite(errors), axis=1)]
+
+
+def _p50_p95(values: np.ndarray, digits: int) -> tuple[float, float]:
+    return round(_p(values, 50), digits), round(_p(values, 95), digits)
+
+
+def route_frame_accuracy(results: list[RouteResult]) -> dict:
+    """Pooled p50 / p95 of the fine estimate's errors over every tracking tick of ``results``."""
+    parts = [r.route_frame_samples for r in results if r.route_frame_samples is not None]
+    samples = np.concatenate(parts) if parts else np.zeros((0, 3))
+    return {
+        "ticks": int(len(samples)),
+        "along_m": _p50_p95(samples[:, 0], 3),
+        "lateral_m": _p50_p95(samples[:, 1], 3),
+        "heading_deg": _p50_p95(samples[:, 2], 2),
+    }
 
 
 def _per_km(count: int, dist_m: float) -> float | None:
@@ -127,6 +169,7 @@ def totals(results: list[RouteResult]) -> dict:
         "xte_mean_m": round(float(np.mean([r.xte_mean_m for r in results])), 3) if results else 0.0,
         "xte_p95_m": round(max((r.xte_p95_m for r in results), default=0.0), 3),
         "loc_err_mean_kf": round(float(np.mean([r.loc_err_mean_kf for r in results])), 2) if results else 0.0,
+        "route_frame_error": route_frame_accuracy(results),
     }
 
 

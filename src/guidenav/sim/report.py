@@ -106,6 +106,45 @@ def plot_xte(log: RepeatLog, limit_m: float) -> str:
     return _png(fig)
 
 
+def plot_route_frame(log: RepeatLog, limit_m: float) -> str:
+    """The fine estimate against the truth along the route, and what corrected it on each frame.
+
+    Top: the true cross-track error with the interventions. Middle: the estimate's along-track
+    and lateral error in the nearest keyframe's frame. Bottom: which measurement each frame got
+    (PnP fix, set aside by the gate, heading only, none): where a stretch without fixes precedes
+    a failure, the picture says which stage failed.
+    """
+    t = log.ticks
+    s = t["s"]
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]})
+    axes[0].plot(s, t["xte"], lw=0.9, color="#e8731a")
+    axes[0].axhline(limit_m, color="red", ls="--", lw=1)
+    for i in log.interventions:
+        axes[0].axvline(i.s_m, color="red", lw=1.2, alpha=0.7)
+    axes[0].set_ylabel("true |cross-track| (m)")
+    axes[0].set_title("Route-frame localization; red lines: interventions, blue: turns")
+    if "along_err_m" in t:
+        axes[1].plot(s, t["along_err_m"], lw=0.8, label="along-track error (m)")
+        axes[1].plot(s, t["lateral_err_m"], lw=0.8, label="lateral error (m)")
+        axes[1].axhline(0.0, color="#888", lw=0.6)
+        axes[1].set_ylim(-1.0, 1.0)
+        axes[1].legend(loc="upper right", fontsize=8)
+    axes[1].set_ylabel("estimate - truth (m)")
+    kinds = ["pnp", "rejected", "heading", "two_view", "none"]
+    colours = ["#2a9d3f", "#d62728", "#1f5fbf", "#9467bd", "#aaaaaa"]
+    fix = t.get("fix", np.array([]))
+    for row, (kind, colour) in enumerate(zip(kinds, colours, strict=True)):
+        mask = fix == kind
+        axes[2].scatter(s[mask], np.full(mask.sum(), row), s=4, color=colour)
+    axes[2].set_yticks(range(len(kinds)), kinds, fontsize=8)
+    axes[2].set_xlabel("distance along the taught route (m)")
+    for ax in axes:
+        for c in log.corner_s:
+            ax.axvline(c, color="#1f5fbf", lw=0.6, alpha=0.4)
+    fig.tight_layout()
+    return _png(fig)
+
+
 def plot_belief(log: RepeatLog) -> str:
     fig, ax = plt.subplots(figsize=(9, 4))
     t = log.ticks["t"]
@@ -230,6 +269,7 @@ def write_report(
     plots = [
         ("Top-down trajectories", plot_topdown(town, log)),
         ("Cross-track error", plot_xte(log, xte_limit_m)),
+        ("Route-frame localization", plot_route_frame(log, xte_limit_m)),
         ("Belief over nodes", plot_belief(log)),
         ("Latency", plot_latency(log)),
     ]

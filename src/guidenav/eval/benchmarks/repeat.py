@@ -1,11 +1,19 @@
 """Per-stage and end-to-end latency of the repeat loop at 320x240.
 
-A real map is taught from the Nordland summer frames (resized to the robot camera's
-320x240, decode excluded), then the winter frames of the same stretch are repeated through
-``RepeatPipeline.step`` — the same code path as the live loop — with the null robot. Frames
-are handed over at a simulated 10 Hz clock so that the safety layer behaves as live; what is
-timed is wall-clock time inside ``step`` per frame: descriptor, localizer, relative pose,
-control (controller + safety + send) and the total.
+Two scenes (``--scene``). ``sim`` (the default, what a robot with odometry runs): a 60 m
+simulated route is recorded twice by the scripted trainer (noon, then overcast with objects
+moved and another weave), the first bag is taught with its structure (3D points, refined path),
+and the second bag's frames with their odometry are repeated through the route-frame stages:
+coarse filter, PnP against the keyframes' points, path follower. ``nordland``: a real map from
+the Nordland summer frames (320x240) with winter frames as the repeat; it has no odometry, so
+it runs the subgoal two-view pose (the paper's way). Frames go through ``RepeatPipeline.step``
+(the live loop's code) with the null robot at a simulated 10 Hz clock; what is timed is
+wall-clock time inside ``step`` per frame: descriptor, localizer, pose (features and the fine
+stage), control (follower + safety + send) and the total.
+
+The feature extractor alone is timed on the same frames in the same run, interleaved with the
+ticks (``extraction``), so the ratio of the tick to the network it waits on is measured under
+one load: the design target is tick p95 <= 1.5x extraction p95.
 
 Every frame takes the full path: ``pipeline.move_while_localizing`` is on, so the pose stage
 runs while the localizer is still LOCALIZING (the live default skips it then, which would make
@@ -44,6 +52,7 @@ from guidenav.types import Frame
 
 _DATA = Path(os.environ.get("GUIDENAV_DATA", Path(__file__).resolve().parents[4].parent / "shared" / "data"))
 DEFAULT_SEQUENCE = _DATA / "nordland_640x360_f900-950"
+SCENES = ("sim", "nordland")
 
 
 def load_frames(folder: Path, width: int, height: int, fps: float) -> list[Frame]:
@@ -83,36 +92,116 @@ def run(
             )
         settings = settings_from_dict(merge({"pipeline": {"move_while_localizing": True}}, overrides or {}))
         pipeline = build_pipeline(map_path, "bench", settings, robot=NullRobot(), progress=False)
-        tick = 0
-        for _ in range(passes):
-            pipeline.reset()
-            for frame in repeat_frames:
-                cpu_start = time.process_time()
-                step = pipeline.step(frame, now=0.1 * tick)
-                cpu_ms = (time.process_time() - cpu_start) * 1e3
-                if tick >= warmup:
-                    every.add(step.timings_ms)
-                    if step.pose is not None and step.pose.reason != "lost":
-                        full.add({**step.timings_ms, "cpu_total": cpu_ms})
-                tick += 1
-        pipeline.driver.close()
+        extraction = _time_ticks(pipeline, repeat_frames, passes, warmup, full, every)
     if full.count == 0:
         raise GuideNavError("the localizer was LOST on every frame; no frame ran the whole pipeline")
     stages = full.summary()
-    return {
-        "p50_ms": round(stages["total"]["p50_ms"], 3),
-        "p95_ms": round(stages["total"]["p95_ms"], 3),
-        "stages": _rounded(stages),
-        "all_frames": _rounded(every.summary()),
-        "frames_timed": full.count,
-        "frames_lost": every.count - full.count,
-        "resolution": [width, height],
+    return _report_dict(stages, every, full, extraction) | {
         "map_keyframes": result.keyframes,
         "descriptor": descriptor_name,
         "settings": overrides or {},
+        "scene": "nordland",
         "teach": str(teach_dir),
         "repeat": str(repeat_dir),
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+    }
+
+
+def _time_ticks(
+    pipeline, frames: list[Frame], passes: int, warmup: int, full: StageStats, every: StageStats
+) -> StageStats:
+    """Every frame through ``step``, and the extractor alone on the same frame right after it."""
+    extractor = (
+        pipeline.navigation.extractor
+        if pipeline.navigation is not None
+        else pipeline.pose_estimator.extractor
+    )
+    alone = StageStats()
+    tick = 0
+    for _ in range(passes):
+        pipeline.reset()
+        for frame in frames:
+            cpu_start = time.process_time()
+            step = pipeline.step(frame, now=0.1 * tick)
+            cpu_ms = (time.process_time() - cpu_start) * 1e3
+            image = pipeline.prepare(frame.image)
+            t0 = time.perf_counter()
+            extractor.extract(image)
+            extract_ms = (time.perf_counter() - t0) * 1e3
+            if tick >= warmup:
+                every.add(step.timings_ms)
+                if step.pose is not None and step.pose.reason not in ("lost", "localizing"):
+                    full.add({**step.timings_ms, "cpu_total": cpu_ms})
+                    alone.add({"extraction": extract_ms})
+            tick += 1
+    pipeline.driver.close()
+    return alone
+
+
+def _report_dict(stages, every: StageStats, full: StageStats, extraction: StageStats) -> dict:
+    alone = extraction.summary().get("extraction", {"p50_ms": 0.0, "p95_ms": 0.0})
+    p95 = stages["total"]["p95_ms"]
+    return {
+        "p50_ms": round(stages["total"]["p50_ms"], 3),
+        "p95_ms": round(p95, 3),
+        "extraction_p50_ms": round(alone["p50_ms"], 3),
+        "extraction_p95_ms": round(alone["p95_ms"], 3),
+        "tick_over_extraction_p95": round(p95 / alone["p95_ms"], 3) if alone["p95_ms"] > 0 else None,
+        "stages": _rounded(stages),
+        "all_frames": _rounded(every.summary()),
+        "frames_timed": full.count,
+        "frames_skipped": every.count - full.count,
+        "resolution": [320, 240],
         "cpu_count": os.cpu_count(),
+        "commit": _commit(),
+    }
+
+
+def _commit() -> dict:
+    from guidenav.commands.sim import source_commit
+
+    return source_commit()
+
+
+def run_sim(passes: int, warmup: int, overrides: dict | None = None, seed: int = 3) -> dict:
+    """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
+    from guidenav.sim.conditions import parse_conditions
+    from guidenav.sim.scenario import ScenarioConfig, teach_route
+    from guidenav.sim.trainer import record_teach
+    from guidenav.sim.world import TownConfig
+    from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
+
+    cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
+    full, every = StageStats(), StageStats()
+    load_before = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        taught, _ = teach_route(cfg, Path(tmp), "bench", seed, progress=False)
+        bag = Path(tmp) / "repeat_bag"
+        record_teach(
+            taught.town,
+            taught.route,
+            bag,
+            conditions=parse_conditions("overcast,moved"),
+            camera=cfg.camera,
+            robot_config=cfg.robot,
+            config=cfg.trainer,
+            seed=seed + 7,
+            progress=False,
+        )
+        with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
+            frames = list(source)
+        settings = settings_from_dict(overrides or {})
+        pipeline = build_pipeline(
+            taught.map_path, taught.route_name, settings, robot=NullRobot(), progress=False
+        )
+        extraction = _time_ticks(pipeline, frames, passes, warmup, full, every)
+        keyframes = taught.teach_result.keyframes
+    if full.count == 0:
+        raise GuideNavError("the route-frame stage never localized; no frame ran the whole pipeline")
+    return _report_dict(full.summary(), every, full, extraction) | {
+        "map_keyframes": keyframes,
+        "settings": overrides or {},
+        "scene": f"sim: 60 m route, dev seed {seed}, teach noon, repeat bag overcast+moved",
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
 
@@ -127,11 +216,17 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__.splitlines()[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
+    parser.add_argument(
+        "--scene",
+        choices=SCENES,
+        default="sim",
+        help="sim: the route-frame path on a simulated route; nordland: real images, no odometry",
+    )
     parser.add_argument("--teach", type=Path, default=DEFAULT_SEQUENCE / "summer", help="teach images")
     parser.add_argument("--repeat", type=Path, default=DEFAULT_SEQUENCE / "winter", help="repeat images")
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
-    parser.add_argument("--passes", type=int, default=3, help="times the repeat sequence is run through")
+    parser.add_argument("--passes", type=int, default=1, help="times the repeat sequence is run through")
     parser.add_argument("--warmup", type=int, default=5, help="first frames left out of the statistics")
     parser.add_argument("--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor of the map")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="repeat setting")
@@ -145,27 +240,42 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    for folder in (args.teach, args.repeat):
-        if not folder.is_dir():
-            raise GuideNavError(
-                f"image folder {folder} not found (set GUIDENAV_DATA or use --teach/--repeat)"
-            )
     if args.passes < 1 or args.warmup < 0 or args.width < 16 or args.height < 16:
         raise GuideNavError("--passes >= 1, --warmup >= 0 and an image of at least 16x16 are needed")
     overrides = parse_overrides(args.set)
-    report = run(
-        args.teach, args.repeat, args.width, args.height, args.passes, args.warmup, args.descriptor, overrides
-    )
+    if args.scene == "sim":
+        report = run_sim(args.passes, args.warmup, overrides)
+    else:
+        for folder in (args.teach, args.repeat):
+            if not folder.is_dir():
+                raise GuideNavError(
+                    f"image folder {folder} not found (set GUIDENAV_DATA or use --teach/--repeat)"
+                )
+        report = run(
+            args.teach,
+            args.repeat,
+            args.width,
+            args.height,
+            args.passes,
+            args.warmup,
+            args.descriptor,
+            overrides,
+        )
     print(
-        f"repeat loop at {args.width}x{args.height}, map of {report['map_keyframes']} keyframes "
-        f"({report['descriptor']}), {report['frames_timed']} frames through every stage "
-        f"({report['frames_lost']} lost frames left out), {report['cpu_count']} CPUs"
+        f"repeat loop at 320x240, {report['scene']}, map of {report['map_keyframes']} keyframes, "
+        f"{report['frames_timed']} frames through every stage ({report['frames_skipped']} left out: "
+        f"lost or localizing), {report['cpu_count']} CPUs"
     )
     print(f"{'stage':<12}{'p50 ms':>9}{'p95 ms':>9}")
     for stage, s in report["stages"].items():
         print(f"{stage:<12}{s['p50_ms']:>9.2f}{s['p95_ms']:>9.2f}")
     print(
-        f"end to end: p50 {report['p50_ms']:.2f} ms, p95 {report['p95_ms']:.2f} ms (wall clock); "
+        f"{'extraction':<12}{report['extraction_p50_ms']:>9.2f}{report['extraction_p95_ms']:>9.2f}"
+        "   (the feature extractor alone, same frames, same run)"
+    )
+    print(
+        f"end to end: p50 {report['p50_ms']:.2f} ms, p95 {report['p95_ms']:.2f} ms (wall clock), "
+        f"{report['tick_over_extraction_p95']}x the extraction p95; "
         f"load average {report['load_average_1min'][0]} -> {report['load_average_1min'][1]}"
     )
     if args.json:

@@ -1,0 +1,137 @@
+"""Steering along the taught path from the route-frame estimate (pure pursuit, or the paper's law).
+
+The estimate places the robot on the taught path; the follower takes the path point
+``lookahead`` further along, expressed in the robot's frame, and drives the arc through it
+(pure pursuit: curvature 2 y / L^2). The lookahead grows with speed, so the robot does not
+weave at walking pace and does not cut a corner by more than the lookahead allows. It slows
+before turns (the heading change of the path within ``turn_window_m``, and the curvature it
+would have to drive) and before the end of the route, and it never accelerates harder than
+the harness limits allow (``control.smoothing``).
+
+``law = "polar"`` steers with the paper's polar law (``control.controller``) at the same path
+point instead, posed with the path's heading there: the ablation of the steering law alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from guidenav.control.controller import ControlContext, Controller, ControllerConfig, ramp
+from guidenav.control.smoothing import limit_rate, scale_to_limits
+from guidenav.errors import GuideNavError
+from guidenav.localization.route_frame import in_frame_of
+from guidenav.localization.taught_path import TaughtPath
+from guidenav.types import Command, Pose2D, PoseEstimate, ScaleSource
+
+LAWS = ("pursuit", "polar")
+
+
+@dataclass(frozen=True)
+class PathFollowerConfig:
+    law: str = "pursuit"
+    lookahead_m: float = 0.8  # at standstill ...
+    lookahead_per_speed_s: float = 0.8  # ... plus this many seconds of travel
+    turn_window_m: float = 3.0  # heading change of the path this far ahead slows the robot
+    turn_on_spot_rad: float = 1.0  # a path point further off than ~57 deg: turn before driving
+    goal_tolerance_m: float = 0.3  # the route is done when the robot is this close to its end
+    goal_slow_radius_m: float = 1.5  # slow down over the last metres of the route
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise GuideNavError(f"follower.law {self.law!r} is not one of: {', '.join(LAWS)}")
+        for name in (
+            "lookahead_m",
+            "lookahead_per_speed_s",
+            "turn_window_m",
+            "turn_on_spot_rad",
+            "goal_tolerance_m",
+            "goal_slow_radius_m",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise GuideNavError(f"follower.{name} must be a number >= 0, got {value}")
+        if self.lookahead_m <= 0.0:
+            raise GuideNavError("follower.lookahead_m must be > 0")
+
+
+@dataclass(frozen=True)
+class FollowTarget:
+    """The path point steered at, in the robot frame, and where it lies along the path."""
+
+    point: Pose2D
+    along_m: float
+    remaining_m: float  # path left to the route's end from the robot's place
+
+
+class PathFollower:
+    """Speed and yaw-rate limits, turn slow-down and the polar law come from ``ControllerConfig``."""
+
+    def __init__(
+        self,
+        path: TaughtPath,
+        config: PathFollowerConfig | None = None,
+        limits: ControllerConfig | None = None,
+    ) -> None:
+        self.path = path
+        self.config = config or PathFollowerConfig()
+        self.limits = limits or ControllerConfig()
+        self._polar = Controller(self.limits)
+        self._last = Command.stop("start")
+
+    def reset(self) -> None:
+        self._polar.reset()
+        self._last = Command.stop("reset")
+
+    def target(self, pose: Pose2D, along_m: float) -> FollowTarget:
+        c = self.config
+        lookahead = c.lookahead_m + c.lookahead_per_speed_s * max(0.0, self._last.v)
+        end = self.path.length_m
+        s = min(along_m + lookahead, end)
+        point = self.path.point_at(s)
+        return FollowTarget(in_frame_of(pose, point), s, max(0.0, end - along_m))
+
+    def done(self, along_m: float) -> bool:
+        return along_m >= self.path.length_m - self.config.goal_tolerance_m
+
+    def command(self, pose: Pose2D, along_m: float, dt_s: float | None) -> Command:
+        """The next (v, w): the law at the path point, slowed for turns and the end, rate-limited."""
+        c, k = self.config, self.limits
+        dt = dt_s if dt_s is not None and math.isfinite(dt_s) and dt_s > 0 else k.nominal_dt_s
+        dt = min(dt, 3.0 * k.nominal_dt_s)
+        if self.done(along_m):
+            self._last = limit_rate(self._last, Command.stop("arrived"), dt, k.rate_limits())
+            return self._last
+        goal = self.target(pose, along_m)
+        turn_ahead = self.path.max_turn_ahead(along_m, c.turn_window_m)
+        if c.law == "polar":
+            estimate = PoseEstimate(True, goal.point, ScaleSource.ODOMETRY)
+            yaw_ahead = self.path.heading_change(goal.along_m, c.turn_window_m)
+            wanted = self._polar.target(
+                estimate, ControlContext(dt_s=dt, yaw_ahead_rad=yaw_ahead, metric=True)
+            )
+        else:
+            wanted = self._pursuit(goal, turn_ahead)
+        v = wanted.v
+        if goal.remaining_m < c.goal_slow_radius_m:  # brake smoothly onto the route's end
+            v = min(v, k.v_max * max(0.25, goal.remaining_m / c.goal_slow_radius_m))
+        v, w = scale_to_limits(v, wanted.w, k.v_max, k.w_max)
+        self._last = limit_rate(self._last, Command(v, w, wanted.reason), dt, k.rate_limits())
+        return self._last
+
+    def _pursuit(self, goal: FollowTarget, turn_ahead: float) -> Command:
+        c, k = self.config, self.limits
+        x, y = goal.point.x, goal.point.y
+        reach = math.hypot(x, y)
+        bearing = math.atan2(y, x) if reach > 1e-6 else 0.0
+        if abs(bearing) > c.turn_on_spot_rad:  # facing away from the path: turn first
+            return Command(0.0, math.copysign(k.w_max * 0.6, bearing), "turn_to_path")
+        curvature = 2.0 * y / max(reach * reach, 1e-6)
+        v = k.v_max * ramp(
+            turn_ahead, k.turn_slowdown_start_rad, k.turn_slowdown_full_rad, k.turn_min_speed_scale
+        )
+        v *= ramp(abs(bearing), 0.3, c.turn_on_spot_rad, 0.3)
+        if abs(curvature) > 1e-6:  # the arc must be drivable within the yaw-rate limit
+            v = min(v, k.w_max / abs(curvature))
+        tags = "pursuit" + ("+turn_ahead" if turn_ahead > k.turn_slowdown_start_rad else "")
+        return Command(v, v * curvature, tags)

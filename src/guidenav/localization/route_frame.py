@@ -1,0 +1,287 @@
+"""The fine localization stage: the robot's pose relative to the taught path, with its uncertainty.
+
+An extended Kalman filter over the robot's planar pose (x, y, yaw) in the taught path's local
+frame. Repeat odometry predicts it (or, without odometry, the motion that was commanded); a
+PnP solve against nearby keyframes' metric 3D points corrects all three at once; where PnP
+fails, the heading alone still corrects the yaw, which by BearNav's argument is what keeps the
+lateral error bounded. The route-frame coordinates the rest of the stack needs (distance along
+the path, lateral offset, heading error) are read off the state by projecting it on the path.
+
+The coarse Bayes filter over keyframes stays in charge of *where on the route* while
+localizing: it initialises this filter, with a wide spread along the route, and it checks it:
+a strong disagreement between the two, or no position measurement over a distance, is LOST.
+A measurement that is far from the state is set aside (chi-square gate); several strong ones
+in a row that all disagree mean the state is wrong, and it restarts from the latest.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidenav.errors import GuideNavError
+from guidenav.geometry import wrap_angle
+from guidenav.localization.taught_path import PathProjection, TaughtPath
+from guidenav.types import Pose2D
+
+CHI2_3DOF_99 = 11.34
+CHI2_1DOF_99 = 6.63
+
+
+class EstimatorStatus(str, enum.Enum):
+    UNINITIALISED = "uninitialised"  # no start: wait for the coarse stage
+    INITIALISED = "initialised"  # started from the coarse stage, no position measurement yet
+    TRACKING = "tracking"  # a position measurement within the last ``lost_after_m``
+    LOST = "lost"  # no position measurement over ``lost_after_m``, or the coarse stage disagrees
+
+
+@dataclass(frozen=True)
+class RouteFrameConfig:
+    # Process noise per metre driven (1 sigma): odometry scale is off by a few per cent, and
+    # differently on the teach day and on the repeat day, so along-track grows fastest.
+    along_noise_per_m: float = 0.05
+    lateral_noise_per_m: float = 0.02
+    yaw_noise_per_m: float = 0.01  # rad
+    yaw_noise_per_rad: float = 0.03  # rad per radian turned
+    yaw_noise_per_s: float = 0.005  # rad/s: a bias the odometry does not see (a drifting base)
+    # Where the coarse stage starts the filter: wide along the route, narrower across it.
+    init_sigma_along_m: float = 1.5
+    init_sigma_lateral_m: float = 0.5
+    init_sigma_yaw_rad: float = 0.3
+    # After an e-stop the robot may have been carried: this much spread is added.
+    carry_sigma_m: float = 1.5
+    carry_sigma_yaw_rad: float = 0.5
+    gate_pose: float = CHI2_3DOF_99
+    gate_heading: float = CHI2_1DOF_99
+    restart_after_rejections: int = 3  # this many strong pose measurements set aside in a row: restart
+    lost_after_m: float = 6.0  # no position measurement over this distance driven: LOST
+    disagreement_m: float = 8.0  # coarse and fine stage this far apart along the route ...
+    disagreement_frames: int = 10  # ... on this many frames in a row: LOST
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if isinstance(value, float) and not (math.isfinite(value) and value >= 0.0):
+                raise GuideNavError(f"route_frame.{name} must be a number >= 0, got {value}")
+        if self.restart_after_rejections < 1 or self.disagreement_frames < 1:
+            raise GuideNavError("route_frame.restart_after_rejections and disagreement_frames must be >= 1")
+
+
+@dataclass(frozen=True)
+class RouteFrameState:
+    """The fine stage's answer for one frame, in the taught path's frame."""
+
+    status: EstimatorStatus
+    pose: Pose2D  # robot base in the path frame
+    covariance: np.ndarray  # (3, 3) of (x, y, yaw)
+    projection: PathProjection  # along-track, lateral, heading error
+    keyframe: int  # the keyframe nearest the robot along the path
+    pose_in_keyframe: Pose2D  # the robot in that keyframe's frame (what the simulator checks)
+    measurement: str  # "pnp", "two_view", "heading", "rejected", "none": what corrected this frame
+    since_position_m: float  # distance driven since the last position measurement
+
+    @property
+    def sigma_along_m(self) -> float:
+        return math.sqrt(max(0.0, self._sigmas()[0]))
+
+    @property
+    def sigma_lateral_m(self) -> float:
+        return math.sqrt(max(0.0, self._sigmas()[1]))
+
+    def _sigmas(self) -> tuple[float, float]:
+        h = self.pose.yaw - self.projection.heading_rad  # the path's heading here
+        c, s = math.cos(h), math.sin(h)
+        rot = np.array([[c, s], [-s, c]])
+        local = rot @ self.covariance[:2, :2] @ rot.T
+        return float(local[0, 0]), float(local[1, 1])
+
+
+def _rotate_covariance(cov_robot: np.ndarray, yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rot @ cov_robot @ rot.T
+
+
+def in_frame_of(origin: Pose2D, pose: Pose2D) -> Pose2D:
+    """``pose`` expressed in the frame whose origin is ``origin`` (both in one frame)."""
+    dx, dy = pose.x - origin.x, pose.y - origin.y
+    c, s = math.cos(origin.yaw), math.sin(origin.yaw)
+    return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose.yaw - origin.yaw))
+
+
+class RouteFrameEstimator:
+    """EKF on the robot's pose in the taught path's frame; see the module docstring."""
+
+    def __init__(self, path: TaughtPath, config: RouteFrameConfig | None = None) -> None:
+        self.path = path
+        self.config = config or RouteFrameConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the pose: the next start comes from the coarse stage."""
+        self.status = EstimatorStatus.UNINITIALISED
+        self.x = np.zeros(3)
+        self.P = np.eye(3)
+        self.since_position_m = 0.0
+        self._rejections = 0
+        self._disagreements = 0
+        self._segment: int | None = None
+        self._last_measurement = "none"
+
+    @property
+    def state_segment(self) -> int | None:
+        """The path segment the state was last projected on (a hint for the next projection)."""
+        return self._segment
+
+    @property
+    def pose(self) -> Pose2D:
+        return Pose2D(float(self.x[0]), float(self.x[1]), float(self.x[2]))
+
+    def start_at(self, keyframe: int) -> None:
+        """Start at keyframe ``keyframe``'s taught pose with the coarse stage's spread."""
+        c = self.config
+        self.x = np.array(self.path.poses[keyframe], dtype=np.float64)
+        cov_local = np.diag([c.init_sigma_along_m**2, c.init_sigma_lateral_m**2, c.init_sigma_yaw_rad**2])
+        self.P = _rotate_covariance(cov_local, float(self.x[2]))
+        self.status = EstimatorStatus.INITIALISED
+        self.since_position_m = 0.0
+        self._rejections = 0
+        self._disagreements = 0
+        self._segment = min(keyframe, len(self.path) - 2)
+
+    def carried(self) -> None:
+        """The robot may have been moved by hand (an e-stop was released): widen the spread."""
+        if self.status in (EstimatorStatus.UNINITIALISED, EstimatorStatus.LOST):
+            return
+        c = self.config
+        self.P = self.P + np.diag([c.carry_sigma_m**2, c.carry_sigma_m**2, c.carry_sigma_yaw_rad**2])
+        self._rejections = 0
+
+    def predict(self, motion: Pose2D | None, dt_s: float) -> None:
+        """Move the state by ``motion`` (robot frame, since the last frame) and grow the spread."""
+        if self.status in (EstimatorStatus.UNINITIALISED, EstimatorStatus.LOST) or motion is None:
+            return
+        if not all(math.isfinite(v) for v in (motion.x, motion.y, motion.yaw)):
+            return
+        c = self.config
+        yaw = float(self.x[2])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        self.x = self.x + np.array([cy * motion.x - sy * motion.y, sy * motion.x + cy * motion.y, motion.yaw])
+        self.x[2] = wrap_angle(float(self.x[2]))
+        F = np.array(
+            [
+                [1.0, 0.0, -sy * motion.x - cy * motion.y],
+                [0.0, 1.0, cy * motion.x - sy * motion.y],
+                [0.0, 0.0, 1.0],
+            ]
+        )
+        dist = math.hypot(motion.x, motion.y)
+        dt = max(0.0, dt_s) if math.isfinite(dt_s) else 0.0
+        q_local = np.diag(
+            [
+                (c.along_noise_per_m * dist) ** 2 + 1e-6,
+                (c.lateral_noise_per_m * dist) ** 2 + 1e-6,
+                (c.yaw_noise_per_m * dist + c.yaw_noise_per_rad * abs(motion.yaw) + c.yaw_noise_per_s * dt)
+                ** 2
+                + 1e-8,
+            ]
+        )
+        self.P = F @ self.P @ F.T + _rotate_covariance(q_local, yaw)
+        self.since_position_m += dist
+
+    def correct_pose(self, z: Pose2D, R: np.ndarray, label: str = "pnp", strong: bool = True) -> bool:
+        """Fold in a full-pose measurement; False when it was set aside by the gate.
+
+        ``strong``: the measurement is good enough that a run of them, all far from the state,
+        proves the state wrong (a restart from the latest), rather than the measurements.
+        """
+        if self.status is EstimatorStatus.UNINITIALISED:
+            return False
+        innovation = np.array([z.x - self.x[0], z.y - self.x[1], wrap_angle(z.yaw - self.x[2])])
+        S = self.P + R
+        try:
+            S_inv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            return False
+        d2 = float(innovation @ S_inv @ innovation)
+        if not math.isfinite(d2):
+            return False
+        if d2 > self.config.gate_pose:
+            self._rejections += int(strong)
+            if self._rejections < self.config.restart_after_rejections:
+                self._last_measurement = "rejected"
+                return False
+            self.x = np.array([z.x, z.y, z.yaw], dtype=np.float64)  # the state was wrong: restart from z
+            self.P = R.copy()
+        else:
+            K = self.P @ S_inv
+            self.x = self.x + K @ innovation
+            self.x[2] = wrap_angle(float(self.x[2]))
+            self.P = (np.eye(3) - K) @ self.P
+            self.P = 0.5 * (self.P + self.P.T)
+        self._rejections = 0
+        self.since_position_m = 0.0
+        self.status = EstimatorStatus.TRACKING
+        self._last_measurement = label
+        return True
+
+    def correct_heading(self, yaw: float, sigma_rad: float, counts_as_position: bool = False) -> bool:
+        """Fold in a heading measurement (the robot's yaw in the path frame)."""
+        if self.status in (EstimatorStatus.UNINITIALISED, EstimatorStatus.LOST):
+            return False
+        if not (math.isfinite(yaw) and math.isfinite(sigma_rad) and sigma_rad > 0):
+            return False
+        innovation = wrap_angle(yaw - float(self.x[2]))
+        s = float(self.P[2, 2]) + sigma_rad**2
+        if innovation**2 / s > self.config.gate_heading:
+            return False
+        K = self.P[:, 2] / s
+        self.x = self.x + K * innovation
+        self.x[2] = wrap_angle(float(self.x[2]))
+        self.P = self.P - np.outer(K, self.P[2, :])
+        self.P = 0.5 * (self.P + self.P.T)
+        if counts_as_position:  # heading-only navigation (the BearNav ablation) has nothing better
+            self.since_position_m = 0.0
+            self.status = EstimatorStatus.TRACKING
+        if self._last_measurement == "none":
+            self._last_measurement = "heading"
+        return True
+
+    def check(self, coarse_along_m: float | None) -> None:
+        """LOST when no position was measured for ``lost_after_m`` or the coarse stage disagrees."""
+        c = self.config
+        if self.status not in (EstimatorStatus.INITIALISED, EstimatorStatus.TRACKING):
+            return
+        if self.since_position_m > c.lost_after_m:
+            self.status = EstimatorStatus.LOST
+            return
+        if coarse_along_m is None or not math.isfinite(coarse_along_m):
+            self._disagreements = 0
+            return
+        along = self.path.project(self.pose, self._segment).along_m
+        if abs(along - coarse_along_m) > c.disagreement_m:
+            self._disagreements += 1
+            if self._disagreements >= c.disagreement_frames:
+                self.status = EstimatorStatus.LOST
+        else:
+            self._disagreements = 0
+
+    def state(self) -> RouteFrameState:
+        """The route-frame reading of the current state (and the measurement of this frame)."""
+        pose = self.pose
+        projection = self.path.project(pose, self._segment)
+        self._segment = projection.segment
+        keyframe = self.path.nearest_keyframe(projection.along_m)
+        label, self._last_measurement = self._last_measurement, "none"
+        return RouteFrameState(
+            self.status,
+            pose,
+            self.P.copy(),
+            projection,
+            keyframe,
+            in_frame_of(self.path.pose(keyframe), pose),
+            label,
+            self.since_position_m,
+        )

@@ -1,0 +1,301 @@
+"""What the live image says about the robot's pose on the taught path: PnP, two-view or heading.
+
+Each frame's local features are matched to the 3D points of the keyframes the robot should be
+seeing (near its estimated place, facing its way), all in the taught path's frame, and one PnP
+solve gives the robot's pose there (``perception.absolute_pose``). Where PnP fails, the
+image shift against the nearest keyframe still gives the heading (the 2-D shift vote of
+``perception.heading``). ``mode`` selects the measurement for the ablations: ``two_view`` is
+the relative pose of one keyframe from the essential geometry with its scale taken from the
+state (the pose stage before the route-frame estimator), ``heading_only`` is BearNav's
+correction alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from guidenav.errors import GuideNavError
+from guidenav.geometry import compose, wrap_angle
+from guidenav.localization.route_frame import RouteFrameEstimator, in_frame_of
+from guidenav.localization.taught_path import TaughtPath
+from guidenav.perception.absolute_pose import PnPConfig, solve_pnp
+from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
+from guidenav.perception.features.cache import KeyframeFeatureCache
+from guidenav.perception.heading import HeadingConfig, HeadingEstimator, yaw_from_shift
+from guidenav.perception.relative_pose import RelativePoseEstimator
+from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.types import CameraIntrinsics, KeyframePoints, Pose2D
+
+MODES = ("pnp", "two_view", "heading_only")
+
+
+@dataclass(frozen=True)
+class MeasurementConfig:
+    mode: str = "pnp"
+    keyframes: int = 3  # keyframes whose points are matched with each frame
+    search_behind_m: float = 1.0  # candidates from this far behind the estimated place ...
+    search_ahead_m: float = 6.0  # ... to this far ahead of it
+    preferred_ahead_m: float = 1.0  # points seen from a little way back are the best conditioned
+    max_view_angle_rad: float = 0.7  # a keyframe facing more than ~40 deg away shares little of the view
+    min_points: int = 20  # a keyframe with fewer 3D points is not worth a PnP
+    heading_fallback: bool = True  # when PnP fails, correct the heading alone
+    heading_sigma_rad: float = 0.04
+    # The two-view measurement (ablation): its error is mostly along the line of sight.
+    two_view_sigma_along_m: float = 0.5
+    two_view_sigma_lateral_m: float = 0.25
+    two_view_sigma_yaw_rad: float = 0.02  # looser, and the filter lags the odometry's yaw drift
+    pnp: PnPConfig = field(default_factory=PnPConfig)
+    heading: HeadingConfig = field(default_factory=HeadingConfig)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise GuideNavError(f"measurement.mode {self.mode!r} is not one of: {', '.join(MODES)}")
+        if self.keyframes < 1:
+            raise GuideNavError("measurement.keyframes must be >= 1")
+
+
+def points_in_path_frame(points: KeyframePoints, keyframe_pose: Pose2D, mount: CameraMount) -> np.ndarray:
+    """A keyframe's camera-frame points, placed in the path frame through its pose and the mount."""
+    robot = points.xyz.astype(np.float64) @ mount.camera_to_robot().T + np.array([0.0, 0.0, mount.height_m])
+    c, s = math.cos(keyframe_pose.yaw), math.sin(keyframe_pose.yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return robot @ rz.T + np.array([keyframe_pose.x, keyframe_pose.y, 0.0])
+
+
+def inverse(pose: Pose2D) -> Pose2D:
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return Pose2D(-c * pose.x - s * pose.y, s * pose.x - c * pose.y, wrap_angle(-pose.yaw))
+
+
+@dataclass(frozen=True)
+class MeasurementReport:
+    """What the measurement stage did this frame (telemetry and the simulator's traces)."""
+
+    kind: str  # "pnp", "two_view", "heading", "none"
+    accepted: bool
+    keyframes: tuple[int, ...]
+    inliers: int = 0
+    matches: int = 0
+    reason: str = ""
+    pose: Pose2D | None = None  # the measured robot pose in the path frame (PnP, two-view)
+    covariance: np.ndarray | None = None
+
+
+class RouteMeasurer:
+    """Matches a frame's features to the keyframes around the estimate and corrects the estimator."""
+
+    def __init__(
+        self,
+        config: MeasurementConfig,
+        path: TaughtPath,
+        points: list[KeyframePoints | None],
+        intrinsics: CameraIntrinsics,
+        mount: CameraMount,
+        matcher: FeatureMatcher,
+        keyframe_features: KeyframeFeatureCache,
+        two_view: RelativePoseEstimator | None = None,
+    ) -> None:
+        self.config = config
+        self.path = path
+        self.intrinsics = intrinsics
+        self.mount = mount
+        self.matcher = matcher
+        self.keyframe_features = keyframe_features
+        self.two_view = two_view
+        self.heading = HeadingEstimator(
+            config.heading, extractor=keyframe_features.extractor, matcher=matcher
+        )
+        self._points: list[tuple[LocalFeatures, np.ndarray] | None] = []
+        for k, kp in enumerate(points):
+            if kp is None or len(kp) < config.min_points:
+                self._points.append(None)
+                continue
+            feats = LocalFeatures(
+                kp.keypoints,
+                kp.descriptors,
+                np.ones(len(kp), np.float32),
+                (intrinsics.width, intrinsics.height),
+            )
+            self._points.append((feats, points_in_path_frame(kp, path.pose(k), mount)))
+        self._associations: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
+
+    def _association(self, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(feature index, point index) pairs: which of keyframe ``k``'s features carry a 3D point.
+
+        The points were chosen among the features XFeat gives on the stored image, so re-extracting
+        it finds them at the same pixels. Matching a live frame to all of the keyframe's features
+        and keeping the matches that land on a point is far more precise than matching to the points
+        alone: a live feature whose true partner has no 3D point cannot pair up with the
+        best-looking point instead. None where fewer than half of the points are found again (a
+        different extractor build): then the points' own descriptors are matched.
+        """
+        if k in self._associations:
+            return self._associations[k]
+        entry = self._points[k]
+        found = None
+        if entry is not None:
+            full = self.keyframe_features.get(k).keypoints.astype(np.float64)
+            stored = entry[0].keypoints.astype(np.float64)
+            if len(full):
+                d2 = ((stored[:, None, :] - full[None, :, :]) ** 2).sum(axis=2)
+                nearest = np.argmin(d2, axis=1)
+                close = d2[np.arange(len(stored)), nearest] < 0.25
+                if close.sum() >= 0.5 * len(stored):
+                    found = (nearest[close], np.flatnonzero(close))
+        self._associations[k] = found
+        return found
+
+    @property
+    def has_points(self) -> bool:
+        return any(p is not None for p in self._points)
+
+    def candidates(self, pose: Pose2D, along_m: float, need_points: bool) -> list[int]:
+        """Keyframes the robot should be seeing now, best first."""
+        c = self.config
+        along = self.path.along_m
+        lo = int(np.searchsorted(along, along_m - c.search_behind_m))
+        hi = int(np.searchsorted(along, along_m + c.search_ahead_m, side="right"))
+        scored = []
+        for k in range(lo, hi):
+            if need_points and self._points[k] is None:
+                continue
+            if abs(wrap_angle(pose.yaw - self.path.poses[k, 2])) > c.max_view_angle_rad:
+                continue
+            scored.append((abs(along[k] - (along_m + c.preferred_ahead_m)), k))
+        return [k for _, k in sorted(scored)[: c.keyframes]]
+
+    def measure(
+        self, features: LocalFeatures, estimator: RouteFrameEstimator, along_m: float
+    ) -> MeasurementReport:
+        """Correct ``estimator`` from this frame's ``features``; returns what was done."""
+        mode = self.config.mode
+        pose = estimator.pose
+        if mode == "pnp" and self.has_points:
+            chosen = self.candidates(pose, along_m, need_points=True)
+            if chosen:
+                report = self._pnp(features, chosen, estimator)
+                if report.accepted or not self.config.heading_fallback:
+                    return report
+                return self._heading(features, chosen, estimator, position=False, failed=report)
+        if mode in ("pnp", "two_view"):
+            chosen = self.candidates(pose, along_m, need_points=False)
+            return (
+                self._two_view(features, chosen, estimator)
+                if chosen
+                else MeasurementReport("none", False, ())
+            )
+        chosen = self.candidates(pose, along_m, need_points=False)
+        return (
+            self._heading(features, chosen, estimator, position=True)
+            if chosen
+            else MeasurementReport("none", False, ())
+        )
+
+    def _pnp(
+        self, features: LocalFeatures, chosen: list[int], estimator: RouteFrameEstimator
+    ) -> MeasurementReport:
+        pixels, world = [], []
+        for k in chosen:
+            entry = self._points[k]
+            assert entry is not None  # candidates() asked for keyframes with points
+            kf_features, kf_world = entry
+            association = self._association(k)
+            if association is None:
+                matches = self.matcher.match(features, kf_features)
+                live, point = matches.index0, matches.index1
+            else:
+                matches = self.matcher.match(features, self.keyframe_features.get(k))
+                point_of = np.full(len(self.keyframe_features.get(k)), -1)
+                point_of[association[0]] = association[1]
+                hit = point_of[matches.index1] >= 0
+                live, point = matches.index0[hit], point_of[matches.index1[hit]]
+            if len(live):
+                pixels.append(features.keypoints[live].astype(np.float64))
+                world.append(kf_world[point])
+        if not pixels:
+            return MeasurementReport("pnp", False, tuple(chosen), reason="no 2D-3D matches")
+        result = solve_pnp(
+            np.concatenate(pixels), np.concatenate(world), self.intrinsics, self.mount, self.config.pnp
+        )
+        if not result.valid or result.pose is None or result.covariance is None:
+            return MeasurementReport(
+                "pnp", False, tuple(chosen), result.inliers, result.matches, result.reason
+            )
+        strong = result.inliers >= 2 * self.config.pnp.min_inliers
+        accepted = estimator.correct_pose(result.pose, result.covariance, "pnp", strong)
+        return MeasurementReport(
+            "pnp", accepted, tuple(chosen), result.inliers, result.matches,
+            "" if accepted else "set aside by the gate", result.pose, result.covariance,
+        )
+
+    def _matched_points(self, features: LocalFeatures, k: int) -> tuple[np.ndarray, np.ndarray]:
+        kf = self.keyframe_features.get(k)
+        matches = self.matcher.match(features, kf)
+        return matches.points(features, kf)
+
+    def _heading(
+        self,
+        features: LocalFeatures,
+        chosen: list[int],
+        estimator: RouteFrameEstimator,
+        position: bool,
+        failed: MeasurementReport | None = None,
+    ) -> MeasurementReport:
+        k = chosen[0]
+        live, kf = self._matched_points(features, k)
+        shift = self.heading.shift_from_points(kf, live, self.intrinsics.width)  # shift = live - keyframe
+        why = f"{failed.reason}; " if failed is not None else ""
+        # A PnP pose that was set aside stays in the report (telemetry shows what was refused).
+        refused = (failed.pose, failed.covariance) if failed is not None else (None, None)
+        if not shift.valid:
+            return MeasurementReport(
+                "heading", False, (k,), shift.inliers, shift.matches, why + shift.reason, *refused
+            )
+        # yaw_from_shift: the keyframe's heading seen from the robot; the robot's is the keyframe's less it.
+        robot_yaw = float(self.path.poses[k, 2]) - yaw_from_shift(shift.shift_px, self.intrinsics.fx)
+        accepted = estimator.correct_heading(
+            robot_yaw, self.config.heading_sigma_rad, counts_as_position=position
+        )
+        return MeasurementReport(
+            "heading", accepted, (k,), shift.inliers, shift.matches, why.rstrip("; "), *refused
+        )
+
+    def _two_view(
+        self, features: LocalFeatures, chosen: list[int], estimator: RouteFrameEstimator
+    ) -> MeasurementReport:
+        if self.two_view is None:
+            return MeasurementReport("two_view", False, tuple(chosen), reason="no two-view pose stage")
+        c = self.config
+        k = chosen[0]
+        keyframe_pose = self.path.pose(k)
+        predicted = in_frame_of(estimator.pose, keyframe_pose)  # the keyframe seen from the state
+        hint = math.hypot(predicted.x, predicted.y)
+        live, kf = self._matched_points(features, k)
+        estimate = self.two_view.estimate_from_points(live, kf, hint if hint > 0.05 else None)
+        if not estimate.valid or estimate.pose is None:
+            return MeasurementReport(
+                "two_view", False, (k,), estimate.inliers, estimate.matches, estimate.reason
+            )
+        if estimate.pose.x == 0.0 and estimate.pose.y == 0.0:  # rotation only: the heading is what it gives
+            accepted = estimator.correct_heading(keyframe_pose.yaw - estimate.pose.yaw, c.heading_sigma_rad)
+            return MeasurementReport("heading", accepted, (k,), estimate.inliers, estimate.matches)
+        robot = compose(keyframe_pose, inverse(estimate.pose))
+        cov_local = np.diag(
+            [c.two_view_sigma_along_m**2, c.two_view_sigma_lateral_m**2, c.two_view_sigma_yaw_rad**2]
+        )
+        yaw = robot.yaw
+        rot = np.array(
+            [[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
+        )
+        accepted = estimator.correct_pose(robot, rot @ cov_local @ rot.T, "two_view", strong=False)
+        return MeasurementReport(
+            "two_view",
+            accepted,
+            (k,),
+            estimate.inliers,
+            estimate.matches,
+            "" if accepted else "set aside by the gate",
+        )

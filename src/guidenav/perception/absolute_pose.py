@@ -1,0 +1,178 @@
+"""Metric pose of the live camera from 2D-3D matches against taught keyframes' points (PnP).
+
+The keyframes' 3D points were built at teach time with metric baselines, so one PnP solve
+gives the robot's pose on the taught path with no scale ambiguity: the along-track position
+the two-view pose could only echo from the belief is observed here. poselib's RANSAC finds the
+6-DoF pose; it is then refined over the three planar degrees of freedom (a ground robot's
+camera keeps its height and tilt), and the covariance of that refinement is the measurement's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidenav.geometry import wrap_angle
+from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.types import CameraIntrinsics, Pose2D
+
+
+@dataclass(frozen=True)
+class PnPConfig:
+    min_matches: int = 20
+    min_inliers: int = 15
+    # Outdoor scenes with trees and traffic keep 20-35 % of their 2D-3D matches even at the true pose
+    # (KITTI); below 15 % a solve is more likely a coincidence than a place.
+    min_inlier_ratio: float = 0.15
+    max_reprojection_px: float = 2.0  # RANSAC inlier threshold
+    ransac_iterations: int = 300
+    max_tilt_deg: float = 10.0  # a solve that tips the camera further than this is not a ground robot's
+    refine_iterations: int = 5
+    pixel_sigma: float = 1.0
+    # Neighbouring points share their triangulation error (one baseline, one refinement), so the
+    # residuals are not independent; the information of N inliers is worth about N / inflation.
+    covariance_inflation: float = 8.0
+    min_sigma_m: float = 0.03
+    min_sigma_rad: float = 0.005
+
+
+@dataclass(frozen=True)
+class PnPResult:
+    valid: bool
+    pose: Pose2D | None  # robot base in the frame the 3D points are given in
+    covariance: np.ndarray | None  # (3, 3) of (x, y, yaw)
+    inliers: int
+    matches: int
+    reason: str = ""
+
+
+def camera_rotation(yaw: float, mount: CameraMount) -> np.ndarray:
+    """World-from-optical rotation of the camera on a robot at ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ mount.camera_to_robot()
+
+
+def project(
+    points: np.ndarray, pose: Pose2D, mount: CameraMount, k: CameraIntrinsics
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of world ``points`` (M, 3) seen by the camera of a robot at ``pose``; and their depths."""
+    r_wc = camera_rotation(pose.yaw, mount)
+    centre = np.array([pose.x, pose.y, mount.height_m])
+    cam = (points - centre) @ r_wc  # R^T (X - C) for every row
+    z = cam[:, 2]
+    safe = np.where(z > 1e-6, z, 1e-6)
+    return np.stack([k.fx * cam[:, 0] / safe + k.cx, k.fy * cam[:, 1] / safe + k.cy], axis=1), z
+
+
+def _planar_from_camera(R: np.ndarray, t: np.ndarray, mount: CameraMount) -> tuple[Pose2D, float]:
+    """Robot pose and camera tilt (deg) from poselib's world-to-camera (R, t)."""
+    r_wc = R.T
+    centre = -R.T @ t
+    r_robot = r_wc @ mount.camera_to_robot().T
+    yaw = math.atan2(r_robot[1, 0], r_robot[0, 0])
+    tilt = math.degrees(math.acos(float(np.clip(r_robot[2, 2], -1.0, 1.0))))
+    return Pose2D(float(centre[0]), float(centre[1]), yaw), tilt
+
+
+def _refine_planar(
+    pixels: np.ndarray,
+    points: np.ndarray,
+    pose: Pose2D,
+    mount: CameraMount,
+    k: CameraIntrinsics,
+    iterations: int,
+) -> tuple[Pose2D, np.ndarray]:
+    """Gauss-Newton over (x, y, yaw) on the inliers; returns the pose and J^T J (in pixels^-2 units)."""
+    eps = (1e-4, 1e-4, 1e-5)
+    jtj = np.eye(3) * 1e-9
+    for _ in range(iterations):
+        base, _ = project(points, pose, mount, k)
+        r = (pixels - base).reshape(-1)
+        cols = []
+        for axis in range(3):
+            delta = [0.0, 0.0, 0.0]
+            delta[axis] = eps[axis]
+            moved, _ = project(
+                points, Pose2D(pose.x + delta[0], pose.y + delta[1], pose.yaw + delta[2]), mount, k
+            )
+            cols.append(((moved - base) / eps[axis]).reshape(-1))
+        jac = np.stack(cols, axis=1)
+        jtj = jac.T @ jac
+        try:
+            step = np.linalg.solve(jtj + 1e-9 * np.eye(3), jac.T @ r)
+        except np.linalg.LinAlgError:
+            break
+        pose = Pose2D(float(pose.x + step[0]), float(pose.y + step[1]), wrap_angle(float(pose.yaw + step[2])))
+        if np.abs(step).max() < 1e-5:
+            break
+    return pose, jtj
+
+
+def solve_pnp(
+    pixels: np.ndarray,
+    points: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    mount: CameraMount,
+    config: PnPConfig,
+) -> PnPResult:
+    """Robot pose from live pixels (M, 2) and matched world points (M, 3), or why there is none."""
+    import poselib
+
+    n = len(pixels)
+    if n < config.min_matches:
+        return PnPResult(False, None, None, 0, n, f"only {n} 2D-3D matches (need {config.min_matches})")
+    if not (np.all(np.isfinite(pixels)) and np.all(np.isfinite(points))):
+        return PnPResult(False, None, None, 0, n, "non-finite 2D-3D matches")
+    k = intrinsics
+    camera = {
+        "model": "PINHOLE",
+        "width": k.width,
+        "height": k.height,
+        "params": [k.fx, k.fy, k.cx, k.cy],
+    }
+    ransac = {
+        "max_reproj_error": config.max_reprojection_px,
+        "max_iterations": config.ransac_iterations,
+        "min_iterations": 50,
+        "seed": 0,
+    }
+    try:
+        result, info = poselib.estimate_absolute_pose(
+            np.ascontiguousarray(pixels, np.float64),
+            np.ascontiguousarray(points, np.float64),
+            camera,
+            ransac,
+            {},
+        )
+    except (RuntimeError, ValueError) as exc:  # a degenerate sample set; no pose from this frame
+        return PnPResult(False, None, None, 0, n, f"PnP failed: {exc}")
+    inliers = np.asarray(info.get("inliers", []), dtype=bool)
+    count = int(inliers.sum()) if inliers.size == n else 0
+    if count < config.min_inliers or count < config.min_inlier_ratio * n:
+        return PnPResult(False, None, None, count, n, f"only {count} PnP inliers of {n}")
+    pose, tilt = _planar_from_camera(np.asarray(result.R), np.asarray(result.t), mount)
+    if not math.isfinite(tilt) or tilt > config.max_tilt_deg:
+        return PnPResult(False, None, None, count, n, f"PnP tips the camera by {tilt:.0f} deg")
+    pose, _ = _refine_planar(pixels[inliers], points[inliers], pose, mount, k, config.refine_iterations)
+    # Inliers again under the planar pose (the 6-DoF RANSAC may have bought some with tilt).
+    reprojected, depth = project(points, pose, mount, k)
+    error = np.linalg.norm(reprojected - pixels, axis=1)
+    planar_inliers = (error <= 1.5 * config.max_reprojection_px) & (depth > 0.1)
+    count = int(planar_inliers.sum())
+    if count < config.min_inliers:
+        return PnPResult(False, None, None, count, n, f"only {count} inliers under a planar pose")
+    pose, jtj = _refine_planar(pixels[planar_inliers], points[planar_inliers], pose, mount, k, 2)
+    if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.yaw)):
+        return PnPResult(False, None, None, count, n, "non-finite PnP pose")
+    try:
+        cov = np.linalg.inv(jtj) * config.pixel_sigma**2 * config.covariance_inflation
+    except np.linalg.LinAlgError:
+        return PnPResult(False, None, None, count, n, "PnP pose is not determined by its inliers")
+    floor = np.diag([config.min_sigma_m**2, config.min_sigma_m**2, config.min_sigma_rad**2])
+    cov = 0.5 * (cov + cov.T) + floor
+    if not np.all(np.isfinite(cov)):
+        return PnPResult(False, None, None, count, n, "non-finite PnP covariance")
+    return PnPResult(True, pose, cov, count, n)

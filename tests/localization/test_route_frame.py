@@ -1,0 +1,134 @@
+"""The route-frame estimator: prediction, PnP and heading corrections, LOST, restart and reset."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from guidenav.errors import GuideNavError
+from guidenav.localization.route_frame import EstimatorStatus, RouteFrameConfig, RouteFrameEstimator
+from guidenav.localization.taught_path import TaughtPath
+from guidenav.types import Pose2D
+
+# A straight path along x with keyframes 1 m apart, then a left turn at x = 10.
+STRAIGHT = np.array(
+    [(float(i), 0.0, 0.0) for i in range(11)] + [(10.0, float(j), math.pi / 2) for j in range(1, 6)]
+)
+POSE_COV = np.diag([0.05**2, 0.05**2, 0.01**2])
+
+
+def started(at: int = 2, **config) -> RouteFrameEstimator:
+    est = RouteFrameEstimator(TaughtPath(STRAIGHT), RouteFrameConfig(**config))
+    est.start_at(at)
+    return est
+
+
+def test_prediction_moves_the_state_by_the_odometry_and_grows_the_spread():
+    est = started()
+    before = est.P.copy()
+    for _ in range(10):
+        est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
+    assert est.pose.x == pytest.approx(3.0) and est.pose.y == pytest.approx(0.0)
+    assert est.P[0, 0] > before[0, 0] and est.since_position_m == pytest.approx(1.0)
+    # a turn of the robot turns the direction later motion goes in
+    est.predict(Pose2D(0.0, 0.0, math.pi / 2), 0.1)
+    est.predict(Pose2D(1.0, 0.0, 0.0), 0.1)
+    assert est.pose.x == pytest.approx(3.0) and est.pose.y == pytest.approx(1.0)
+
+
+def test_a_pnp_fix_pins_along_track_lateral_and_heading():
+    est = started()  # started at keyframe 2, spread 1.5 m along
+    truth = Pose2D(2.8, -0.3, 0.1)
+    assert est.correct_pose(truth, POSE_COV, "pnp")
+    state = est.state()
+    assert state.status is EstimatorStatus.TRACKING and state.measurement == "pnp"
+    assert state.projection.along_m == pytest.approx(2.8, abs=0.02)
+    assert state.projection.lateral_m == pytest.approx(-0.3, abs=0.02)
+    assert state.projection.heading_rad == pytest.approx(0.1, abs=0.01)
+    assert state.keyframe == 3 and state.pose_in_keyframe.x == pytest.approx(-0.2, abs=0.02)
+    assert state.sigma_along_m < 0.1 and state.sigma_lateral_m < 0.1
+
+
+def test_heading_alone_corrects_only_the_yaw():
+    est = started()
+    est.correct_pose(Pose2D(2.0, 0.2, 0.0), POSE_COV)
+    assert est.correct_heading(0.02, 0.01)  # as sure as the state's yaw: they meet half-way
+    assert est.pose.yaw == pytest.approx(0.01, abs=0.002)
+    assert not est.correct_heading(0.5, 0.01)  # far outside both spreads: set aside
+    assert est.pose.y == pytest.approx(0.2, abs=0.01)  # lateral is not observed by a heading
+
+
+def test_a_far_measurement_is_set_aside_and_a_run_of_them_restarts_the_state():
+    est = started(restart_after_rejections=3)
+    est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    far = Pose2D(6.0, 0.0, 0.0)
+    assert not est.correct_pose(far, POSE_COV)
+    assert est.state().measurement == "rejected" and est.pose.x == pytest.approx(2.0, abs=0.01)
+    assert not est.correct_pose(far, POSE_COV)
+    assert est.correct_pose(far, POSE_COV)  # the third strong one in a row: the state was wrong
+    assert est.pose.x == pytest.approx(6.0)
+    # weak measurements never overturn the state
+    est2 = started(restart_after_rejections=1)
+    est2.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    assert not est2.correct_pose(far, POSE_COV, strong=False)
+
+
+def test_no_position_fix_over_a_distance_is_lost():
+    est = started(lost_after_m=2.0)
+    est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    for _ in range(15):
+        est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
+        est.correct_heading(0.0, 0.02)  # headings alone do not count as a position
+        est.check(None)
+    assert est.status is EstimatorStatus.TRACKING
+    for _ in range(10):
+        est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
+        est.check(None)
+    assert est.status is EstimatorStatus.LOST
+
+
+def test_a_strong_disagreement_with_the_coarse_stage_is_lost():
+    est = started(disagreement_m=3.0, disagreement_frames=3)
+    est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    est.check(4.0)  # 2 m apart: fine
+    assert est.status is EstimatorStatus.TRACKING
+    for _ in range(2):
+        est.check(9.0)
+    assert est.status is EstimatorStatus.TRACKING  # not yet: a run of frames is needed
+    est.check(3.0)  # agreement resets the run
+    for _ in range(3):
+        est.check(9.0)
+    assert est.status is EstimatorStatus.LOST
+
+
+def test_reset_and_carry():
+    est = started()
+    est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    tight = est.P[0, 0]
+    est.carried()
+    assert est.P[0, 0] > tight + 1.0  # a carried robot may be anywhere near
+    est.reset()
+    assert est.status is EstimatorStatus.UNINITIALISED
+    assert not est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)  # nothing to correct before a start
+    est.predict(Pose2D(1.0, 0.0, 0.0), 0.1)
+    assert est.pose == Pose2D(0.0, 0.0, 0.0)
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(GuideNavError, match="route_frame.lost_after_m"):
+        RouteFrameConfig(lost_after_m=float("nan"))
+
+
+def test_taught_path_projection_and_lookup_round_the_corner():
+    path = TaughtPath(STRAIGHT)
+    assert path.length_m == pytest.approx(15.0)
+    p = path.project(Pose2D(10.3, 2.0, math.pi / 2 + 0.1), hint=11)
+    assert p.along_m == pytest.approx(12.0, abs=1e-6) and p.lateral_m == pytest.approx(-0.3)
+    assert p.heading_rad == pytest.approx(0.1)
+    ahead = path.point_at(11.0)
+    assert (ahead.x, ahead.y) == pytest.approx((10.0, 1.0))
+    assert path.max_turn_ahead(8.0, 3.0) == pytest.approx(math.pi / 2)
+    with pytest.raises(GuideNavError):
+        TaughtPath(np.array([[0.0, 0.0, float("nan")], [1.0, 0.0, 0.0]]))

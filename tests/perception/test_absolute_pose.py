@@ -1,0 +1,48 @@
+"""PnP against metric points: the planar pose, its covariance, and refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from guidenav.perception.absolute_pose import PnPConfig, project, solve_pnp
+from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.types import CameraIntrinsics, Pose2D
+
+K = CameraIntrinsics.from_fov(320, 240)
+MOUNT = CameraMount()
+
+
+def scene(truth: Pose2D, n: int = 300, noise_px: float = 0.7, outliers: int = 40, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    points = np.column_stack([rng.uniform(2, 15, n), rng.uniform(-4, 4, n), rng.uniform(0, 3, n)])
+    pixels, depth = project(points, truth, MOUNT, K)
+    seen = (
+        (depth > 0.5) & (pixels[:, 0] > 0) & (pixels[:, 0] < 320) & (pixels[:, 1] > 0) & (pixels[:, 1] < 240)
+    )
+    pixels, points = pixels[seen] + rng.normal(0, noise_px, (seen.sum(), 2)), points[seen]
+    pixels[:outliers] = rng.uniform(0, 240, (outliers, 2))  # wrong matches
+    return pixels, points
+
+
+def test_pnp_recovers_the_planar_pose_through_outliers():
+    truth = Pose2D(0.3, -0.2, 0.1)
+    result = solve_pnp(*scene(truth), K, MOUNT, PnPConfig())
+    assert result.valid and result.pose is not None and result.covariance is not None
+    assert result.pose.x == pytest.approx(truth.x, abs=0.05)
+    assert result.pose.y == pytest.approx(truth.y, abs=0.05)
+    assert result.pose.yaw == pytest.approx(truth.yaw, abs=0.005)
+    sigmas = np.sqrt(np.diag(result.covariance))
+    assert np.all(sigmas > 0) and sigmas[0] < 0.2
+
+
+def test_too_few_matches_or_inliers_are_refused():
+    pixels, points = scene(Pose2D(0, 0, 0))
+    few = solve_pnp(pixels[:10], points[:10], K, MOUNT, PnPConfig())
+    assert not few.valid and "matches" in few.reason
+    rng = np.random.default_rng(1)
+    garbage = solve_pnp(rng.uniform(0, 240, (80, 2)), points[:80], K, MOUNT, PnPConfig())
+    assert not garbage.valid
+    nan = pixels.copy()
+    nan[0, 0] = np.nan
+    assert "non-finite" in solve_pnp(nan, points, K, MOUNT, PnPConfig()).reason
