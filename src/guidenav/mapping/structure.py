@@ -12,22 +12,32 @@ keyframes 1.5 m apart lie a median 2-3 px off the epipolar lines the odometry pr
 better; what it cannot see is the scale. So:
 
 1. XFeat features of every keyframe (the extractor and settings repeat uses), matched by
-   mutual nearest neighbour to the keyframes 0.7-4 m further along the route.
-2. Per pair, an essential matrix (poselib, RANSAC): the visual yaw change and, where the pair
-   has parallax, the direction of the step. Without odometry the scale of a pair comes from the
-   floor: triangulate the matches below the horizon and scale so the camera sits at its
-   mounting height above the dominant level plane (Clement, Kelly and Barfoot 2017).
+   mutual nearest neighbour to the next two keyframes and to two more 0.7-4 m further on.
+2. Per pair, the two-view geometry (poselib): RANSAC on the essential matrix and, with teach
+   odometry, a robust refinement seeded by the odometry's relative pose (RANSAC alone returned
+   wrong models with as much support as the right one on the longer pairs); the model with most
+   inliers among those within the odometry's yaw gate gives the visual yaw change and, where
+   the pair has parallax, the step direction.
 3. A planar pose graph over all keyframes (x, y, yaw of the robot base): visual yaw and
-   direction constraints, the teach odometry as the source of scale (step lengths) and as a
-   weak prior on the rest (its yaw drifts), and a weak pull towards the odometry poses, so the
-   refined path stays close to the odometry globally while its local shape is visual.
+   direction constraints; from the odometry the step lengths (the scale), the step direction
+   less half the yaw change (where a yaw-rate bias cancels) and, weakly, the yaw change. The
+   first keyframe sits on its odometry pose; the rest follow the refined chain. A pull of every
+   pose towards the odometry (``anchor_sigma_m``) re-imports the odometry's drift and is off.
 4. Tracks (matches chained over pairs), triangulated from the pose graph, then a bundle
    adjustment of poses and points together (Levenberg-Marquardt with the points eliminated by
    the Schur complement, Huber loss), with the same odometry priors.
 5. Only well-conditioned points are kept: seen in two or more keyframes, reprojection error
    within ``max_reprojection_px`` in every view, a triangulation angle of at least
-   ``min_triangulation_deg``, in front of every camera within a sane depth. Each keyframe keeps
-   its ``max_points`` best (most views, then XFeat score), in its own optical frame.
+   ``min_triangulation_deg``, in front of every camera within a sane depth, depth known to
+   ``max_depth_sigma_frac``. Each keyframe keeps its ``max_points`` best known, in its own
+   optical frame.
+
+Without odometry the chain is built in unit steps, bundle-adjusted, and then scaled by the
+floor (Clement, Kelly and Barfoot 2017): the reconstruction keeps every camera at the mount
+height, so the floor's depth below a camera, in the reconstruction's units, is the scale there;
+it is measured per keyframe from the well-triangulated points below the horizon near it, and
+the chain is rescaled and adjusted again. (On the simulator's plain pavement too few floor
+points survive and such a route gets no scale.)
 
 Without odometry and without a usable floor there is no scale: no points, no path poses, and
 the route says ``scale_source = "none"``.
