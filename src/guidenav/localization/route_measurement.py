@@ -24,6 +24,7 @@ from guidenav.localization.taught_path import TaughtPath
 from guidenav.perception.absolute_pose import PnPConfig, solve_pnp
 from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
 from guidenav.perception.features.cache import KeyframeFeatureCache
+from guidenav.perception.features.mnn import match_to_subset
 from guidenav.perception.heading import HeadingConfig, HeadingEstimator, yaw_from_shift
 from guidenav.perception.relative_pose import RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
@@ -207,11 +208,11 @@ class RouteMeasurer:
                 matches = self.matcher.match(features, kf_features)
                 live, point = matches.index0, matches.index1
             else:
-                matches = self.matcher.match(features, self.keyframe_features.get(k))
-                point_of = np.full(len(self.keyframe_features.get(k)), -1)
-                point_of[association[0]] = association[1]
-                hit = point_of[matches.index1] >= 0
-                live, point = matches.index0[hit], point_of[matches.index1[hit]]
+                floor = float(getattr(self.matcher.config, "min_similarity", 0.0))
+                live, position = match_to_subset(
+                    features.descriptors, self.keyframe_features.get(k).descriptors, association[0], floor
+                )
+                point = association[1][position]
             if len(live):
                 pixels.append(features.keypoints[live].astype(np.float64))
                 world.append(kf_world[point])

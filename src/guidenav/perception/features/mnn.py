@@ -94,6 +94,26 @@ class MnnMatcher:
         )
 
 
+def match_to_subset(
+    live: np.ndarray, keyframe: np.ndarray, subset: np.ndarray, min_similarity: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mutual nearest neighbours of the keyframe rows ``subset`` among all of ``live``, checked
+    back against all of ``keyframe``; returns (live index, position in ``subset``).
+
+    The same pairs as a full mutual match restricted to ``subset``, for two products of
+    len(subset) rows instead of one of len(keyframe): the 3D points of a keyframe are a tenth
+    of its features, and matching a frame to three keyframes' points runs every tick.
+    """
+    if len(subset) == 0 or len(live) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    forward = _similarity(keyframe[subset], live)  # (S, L)
+    best_live = np.argmax(forward, axis=1)
+    best_sim = forward[np.arange(len(subset)), best_live]
+    back = _similarity(live[best_live], keyframe)  # (S, K): is the subset row that live feature's best?
+    keep = (np.argmax(back, axis=1) == subset) & (best_sim >= min_similarity)
+    return best_live[keep].astype(np.int64), np.flatnonzero(keep).astype(np.int64)
+
+
 @MATCHERS.register("mnn", MnnConfig, "mutual nearest neighbours with a similarity floor (float or binary)")
 def _make(config: MnnConfig) -> MnnMatcher:
     return MnnMatcher(config)
