@@ -1,4 +1,4 @@
-"""``guidenav eval vpr|heading|pose|route-frame``: measurements on real recordings (../shared/data by default)."""
+"""``guidenav eval vpr|heading|pose|route-frame``: measurements on real recordings (../shared/data)."""
 
 from __future__ import annotations
 

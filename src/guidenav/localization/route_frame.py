@@ -63,7 +63,8 @@ class RouteFrameConfig:
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
-            if isinstance(value, float) and not (math.isfinite(value) and value >= 0.0):
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if number and not (math.isfinite(value) and value >= 0.0):
                 raise GuideNavError(f"route_frame.{name} must be a number >= 0, got {value}")
         if self.restart_after_rejections < 1 or self.disagreement_frames < 1:
             raise GuideNavError("route_frame.restart_after_rejections and disagreement_frames must be >= 1")
@@ -158,6 +159,7 @@ class RouteFrameEstimator:
         c = self.config
         self.P = self.P + np.diag([c.carry_sigma_m**2, c.carry_sigma_m**2, c.carry_sigma_yaw_rad**2])
         self._rejections = 0
+        self._segment = None
 
     def predict(self, motion: Pose2D | None, dt_s: float) -> None:
         """Move the state by ``motion`` (robot frame, since the last frame) and grow the spread."""
@@ -215,6 +217,7 @@ class RouteFrameEstimator:
                 return False
             self.x = np.array([z.x, z.y, z.yaw], dtype=np.float64)  # the state was wrong: restart from z
             self.P = R.copy()
+            self._segment = None  # the projection hint belonged to the old place
         else:
             K = self.P @ S_inv
             self.x = self.x + K @ innovation

@@ -181,7 +181,13 @@ class RouteMeasurer:
                 if report.accepted or not self.config.heading_fallback:
                     return report
                 return self._heading(features, chosen, estimator, position=False, failed=report)
-        if mode in ("pnp", "two_view"):
+            # No keyframe with points in view: the heading only. A two-view pose takes its range
+            # from the state, so counting it as a position fix would defeat the LOST rule.
+            chosen = self.candidates(pose, along_m, need_points=False)
+            if not chosen or not self.config.heading_fallback:
+                return MeasurementReport("none", False, tuple(chosen))
+            return self._heading(features, chosen, estimator, position=False)
+        if mode in ("pnp", "two_view"):  # two_view, or a route with no points at all
             chosen = self.candidates(pose, along_m, need_points=False)
             return (
                 self._two_view(features, chosen, estimator)

@@ -93,7 +93,7 @@ class TaughtPath:
         return wrap_angle(self.point_at(along_m + ahead_m).yaw - self.point_at(along_m).yaw)
 
     def max_turn_ahead(self, along_m: float, ahead_m: float, step_m: float = 0.5) -> float:
-        """Largest |heading change| within ``ahead_m``, summed over the segments met (for slowing)."""
+        """Largest |heading change| from here to any point within ``ahead_m`` (for slowing before turns)."""
         h0 = self.point_at(along_m).yaw
         worst = 0.0
         s = along_m

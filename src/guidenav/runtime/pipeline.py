@@ -9,8 +9,9 @@ On a route with a metric taught path (teach odometry, and the keyframes' 3D poin
 teach built them), the stages are: the global descriptor and the Bayes filter (coarse: which
 keyframe), the route-frame estimator corrected by PnP against the keyframes' points (fine:
 along-track, lateral, heading; ``localization.fine_localizer``), and the path follower on the
-taught path (``control.path_follower``). A route with no odometry has no metric path: there the
-paper's way remains, the relative pose of the subgoal keyframe steered at by the polar law.
+taught path (``control.path_follower``). A route with neither odometry nor structure has no
+metric path: there the paper's way remains, the relative pose of the subgoal keyframe steered
+at by the polar law.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from guidenav.geometry import relative_odometry
 from guidenav.localization.fine_localizer import FineLocalizer, Localization
 from guidenav.localization.localizer import Localizer, LocalizerConfig
 from guidenav.localization.route_frame import (
+    EstimatorStatus,
     RouteFrameConfig,
     RouteFrameEstimator,
     RouteFrameState,
@@ -113,7 +115,7 @@ class PipelineConfig:
     turn_lookahead_keyframes: int = 4  # without a metric path: route heading change over this many keyframes
     turn_lookahead_m: float = 4.0  # with one: the path's heading change this far ahead
     announce_turn_rad: float = 0.6  # ~35 deg ahead: tell the traveller a turn is coming
-    move_while_localizing: bool = False  # wait, standing, until the localizer knows where it is
+    move_while_localizing: bool = False  # subgoal mode only: drive before the localizer is sure
     warm_features: bool = True  # extract every keyframe's features at load, not on first use in the loop
     # Repeat odometry predicts the route-frame state; off, the commanded motion does (vision only).
     use_odometry: bool = True
@@ -310,7 +312,8 @@ class RepeatPipeline:
         """Fine localization on the taught path and the path follower; the belief's state is theirs."""
         memory = self._memory
         fine = navigation.fine
-        if belief.state is LocalizerState.TRACKING or fine.estimator.status.value != "uninitialised":
+        started = fine.estimator.status is not EstimatorStatus.UNINITIALISED
+        if belief.state is LocalizerState.TRACKING or started:
             features = navigation.extractor.extract(image)
             localization = fine.update(belief, features, motion, dt if dt is not None else 0.0)
             memory.pose_estimated = True
@@ -517,10 +520,20 @@ def _route_navigation(
     if poses is None or estimator.cache is None:
         return None
     path = TaughtPath(poses)
+    points = [k.points for k in topo.keyframes]
+    built_with = topo.structure.get("extractor")
+    if built_with is not None and any(p is not None for p in points):
+        wanted = {"max_keypoints": settings.pose.extractor_config.get("max_keypoints")}
+        if built_with != settings.pose.extractor or topo.structure.get("extractor_config", wanted) != wanted:
+            raise GuideNavError(
+                f"route {topo.route!r} has 3D points described by {built_with} "
+                f"{topo.structure.get('extractor_config')}, but repeat is set to {settings.pose.extractor} "
+                f"{dict(settings.pose.extractor_config)}; use the same local features or re-teach the route"
+            )
     measurer = RouteMeasurer(
         settings.measurement,
         path,
-        [k.points for k in topo.keyframes],
+        points,
         intrinsics,
         settings.mount,
         estimator.matcher,
