@@ -23,6 +23,12 @@ def pitch_rotation(pitch_rad: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
+def rotation_z(yaw: float) -> np.ndarray:
+    """3x3 rotation by ``yaw`` about the vertical axis (robot/world frames, CCW positive)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def relative_odometry(a: Odometry, b: Odometry) -> Pose2D:
     """Pose of ``b`` expressed in the frame of ``a``."""
     dx, dy = b.x - a.x, b.y - a.y

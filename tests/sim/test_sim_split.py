@@ -6,6 +6,7 @@ import subprocess
 
 import pytest
 
+from guidenav import provenance
 from guidenav.commands import sim as sim_cmd
 from guidenav.errors import GuideNavError
 from guidenav.sim.evaluation import SPLIT_ROUTES, EvalRun, results_json, route_seed
@@ -41,7 +42,7 @@ def test_results_json_names_the_split_and_the_route_seeds():
 
 def test_json_is_stamped_with_the_commit(tmp_path):
     out = tmp_path / "r.json"
-    stamp = sim_cmd.source_commit()
+    stamp = provenance.source_commit()
     sim_cmd._write_json(str(out), EvalRun({"default": []}, "dev", [0]), ScenarioConfig(), stamp)
     data = json.loads(out.read_text())
     assert data["split"] == "dev"
@@ -53,11 +54,11 @@ def test_json_is_stamped_with_the_commit(tmp_path):
 
 
 def test_commit_is_unknown_outside_git_or_without_it(tmp_path, monkeypatch):
-    monkeypatch.setattr(sim_cmd, "__file__", str(tmp_path / "sim.py"))  # not a git checkout
-    assert sim_cmd.source_commit() == {"commit": "unknown", "dirty": None}
+    monkeypatch.setattr(provenance, "__file__", str(tmp_path / "provenance.py"))  # not a git checkout
+    assert provenance.source_commit() == {"commit": "unknown", "dirty": None}
 
     def no_git(*args, **kwargs):
         raise FileNotFoundError("git")
 
-    monkeypatch.setattr(sim_cmd.subprocess, "run", no_git)
-    assert sim_cmd.source_commit() == {"commit": "unknown", "dirty": None}
+    monkeypatch.setattr(provenance.subprocess, "run", no_git)
+    assert provenance.source_commit() == {"commit": "unknown", "dirty": None}

@@ -9,13 +9,13 @@ import argparse
 import dataclasses
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
 from guidenav.commands import add_parser
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
+from guidenav.provenance import source_commit
 from guidenav.sim.closed_loop import ClosedLoopConfig
 from guidenav.sim.conditions import KNOBS, parse_conditions
 from guidenav.sim.metrics import ablation_table, cause_table, markdown_table, per_km_text, totals
@@ -179,28 +179,6 @@ def run_eval(args) -> int:
         _write_json(args.json, run, cfg, stamp)
         print(f"results written to {args.json}", file=sys.stderr)
     return 0
-
-
-def source_commit() -> dict:
-    """The git commit of the guidenav sources that ran, so a JSON says what code made its figures.
-
-    ``dirty`` is True when tracked files differ from that commit (untracked files, such as the
-    results being written, do not count). Outside a git checkout, or without git, the commit is
-    "unknown" and ``dirty`` None: a stamp, never a reason to fail."""
-    here = Path(__file__).resolve().parent
-
-    def git(*argv: str) -> str:
-        done = subprocess.run(
-            ["git", "-C", str(here), *argv], capture_output=True, text=True, timeout=10, check=True
-        )
-        return done.stdout.strip()
-
-    try:
-        commit = git("rev-parse", "HEAD")
-        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": "unknown", "dirty": None}
-    return {"commit": commit or "unknown", "dirty": dirty if commit else None}
 
 
 def _write_json(path: str, run, cfg: ScenarioConfig, stamp: dict) -> None:

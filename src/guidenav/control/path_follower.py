@@ -78,10 +78,12 @@ class PathFollower:
         self.limits = limits or ControllerConfig()
         self._polar = Controller(self.limits)
         self._last = Command.stop("start")
+        self.last_target: FollowTarget | None = None
 
     def reset(self) -> None:
         self._polar.reset()
         self._last = Command.stop("reset")
+        self.last_target = None
 
     def target(self, pose: Pose2D, along_m: float) -> FollowTarget:
         c = self.config
@@ -99,10 +101,11 @@ class PathFollower:
         c, k = self.config, self.limits
         dt = dt_s if dt_s is not None and math.isfinite(dt_s) and dt_s > 0 else k.nominal_dt_s
         dt = min(dt, 3.0 * k.nominal_dt_s)
+        goal = self.target(pose, along_m)
+        self.last_target = goal  # what this command steered at (telemetry, the subgoal shown)
         if self.done(along_m):
             self._last = limit_rate(self._last, Command.stop("arrived"), dt, k.rate_limits())
             return self._last
-        goal = self.target(pose, along_m)
         turn_ahead = self.path.max_turn_ahead(along_m, c.turn_window_m)
         if c.law == "polar":
             estimate = PoseEstimate(True, goal.point, ScaleSource.ODOMETRY)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -59,6 +58,7 @@ from guidenav.mapping.map_store import KeyframeImageConfig
 from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.provenance import source_commit
 from guidenav.types import CameraIntrinsics, Keyframe, Odometry, Pose2D
 
 KITTI_CAMERA_HEIGHT_M = 1.65
@@ -430,23 +430,6 @@ def evaluate_sequence(
 
 def pooled(sequences: list[dict[str, Any]], modes: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     return {m: summarise([r for s in sequences for r in s["modes"][m]["records"]]) for m in modes}
-
-
-def source_commit() -> dict[str, Any]:
-    """``git rev-parse HEAD`` of the sources that ran and a dirty flag; "unknown" outside git."""
-    here = Path(__file__).resolve().parent
-
-    def git(*argv: str) -> str:
-        return subprocess.run(
-            ["git", "-C", str(here), *argv], capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-
-    try:
-        commit = git("rev-parse", "HEAD")
-        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": "unknown", "dirty": None}
-    return {"commit": commit or "unknown", "dirty": dirty if commit else None}
 
 
 RESULT_COLUMNS = [

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidenav.errors import GuideNavError
-from guidenav.geometry import wrap_angle
+from guidenav.geometry import rotation_z, wrap_angle
 from guidenav.localization.taught_path import PathProjection, TaughtPath
 from guidenav.types import Pose2D
 
@@ -99,9 +99,9 @@ class RouteFrameState:
         return float(local[0, 0]), float(local[1, 1])
 
 
-def _rotate_covariance(cov_robot: np.ndarray, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def rotate_covariance(cov_robot: np.ndarray, yaw: float) -> np.ndarray:
+    """A robot-frame (x, y, yaw) covariance expressed in the frame the robot is at ``yaw`` in."""
+    rot = rotation_z(yaw)
     return rot @ cov_robot @ rot.T
 
 
@@ -145,7 +145,7 @@ class RouteFrameEstimator:
         c = self.config
         self.x = np.array(self.path.poses[keyframe], dtype=np.float64)
         cov_local = np.diag([c.init_sigma_along_m**2, c.init_sigma_lateral_m**2, c.init_sigma_yaw_rad**2])
-        self.P = _rotate_covariance(cov_local, float(self.x[2]))
+        self.P = rotate_covariance(cov_local, float(self.x[2]))
         self.status = EstimatorStatus.INITIALISED
         self.since_position_m = 0.0
         self._rejections = 0
@@ -190,7 +190,7 @@ class RouteFrameEstimator:
                 + 1e-8,
             ]
         )
-        self.P = F @ self.P @ F.T + _rotate_covariance(q_local, yaw)
+        self.P = F @ self.P @ F.T + rotate_covariance(q_local, yaw)
         self.since_position_m += dist
 
     def correct_pose(self, z: Pose2D, R: np.ndarray, label: str = "pnp", strong: bool = True) -> bool:

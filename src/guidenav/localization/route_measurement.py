@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from guidenav.errors import GuideNavError
-from guidenav.geometry import compose, wrap_angle
-from guidenav.localization.route_frame import RouteFrameEstimator, in_frame_of
+from guidenav.geometry import compose, rotation_z, wrap_angle
+from guidenav.localization.route_frame import RouteFrameEstimator, in_frame_of, rotate_covariance
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.perception.absolute_pose import PnPConfig, solve_pnp
 from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
@@ -61,9 +61,7 @@ class MeasurementConfig:
 def points_in_path_frame(points: KeyframePoints, keyframe_pose: Pose2D, mount: CameraMount) -> np.ndarray:
     """A keyframe's camera-frame points, placed in the path frame through its pose and the mount."""
     robot = points.xyz.astype(np.float64) @ mount.camera_to_robot().T + np.array([0.0, 0.0, mount.height_m])
-    c, s = math.cos(keyframe_pose.yaw), math.sin(keyframe_pose.yaw)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return robot @ rz.T + np.array([keyframe_pose.x, keyframe_pose.y, 0.0])
+    return robot @ rotation_z(keyframe_pose.yaw).T + np.array([keyframe_pose.x, keyframe_pose.y, 0.0])
 
 
 def inverse(pose: Pose2D) -> Pose2D:
@@ -293,11 +291,8 @@ class RouteMeasurer:
         cov_local = np.diag(
             [c.two_view_sigma_along_m**2, c.two_view_sigma_lateral_m**2, c.two_view_sigma_yaw_rad**2]
         )
-        yaw = robot.yaw
-        rot = np.array(
-            [[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
-        )
-        accepted = estimator.correct_pose(robot, rot @ cov_local @ rot.T, "two_view", strong=False)
+        cov = rotate_covariance(cov_local, robot.yaw)
+        accepted = estimator.correct_pose(robot, cov, "two_view", strong=False)
         return MeasurementReport(
             "two_view",
             accepted,

@@ -58,7 +58,7 @@ from tqdm import tqdm
 from guidenav.errors import GuideNavError
 from guidenav.geometry import wrap_angle
 from guidenav.perception.features import FeatureExtractor, LocalFeatures, create_extractor
-from guidenav.perception.twoview.essential import _camera_dict, solve_poselib
+from guidenav.perception.twoview.essential import camera_dict, solve_poselib
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
 from guidenav.perception.twoview.rotation import angular_residuals, kabsch
 from guidenav.perception.twoview.triangulation import (
@@ -669,7 +669,7 @@ class _Builder:
             return None
         start = poselib.CameraPose()
         start.R, start.t = R, t / norm
-        camera = _camera_dict(self.k)
+        camera = camera_dict(self.k)
         options = {"loss_type": "CAUCHY", "loss_scale": self.config.max_epipolar_px, "max_iterations": 50}
         pose, _ = poselib.refine_relative_pose(pts_i, pts_j, start, camera, camera, options)
         R_r, t_r = np.asarray(pose.R, np.float64), np.asarray(pose.t, np.float64)

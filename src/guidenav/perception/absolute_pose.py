@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidenav.geometry import wrap_angle
+from guidenav.geometry import rotation_z, wrap_angle
+from guidenav.perception.twoview.essential import camera_dict
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.types import CameraIntrinsics, Pose2D
 
@@ -50,9 +51,7 @@ class PnPResult:
 
 def camera_rotation(yaw: float, mount: CameraMount) -> np.ndarray:
     """World-from-optical rotation of the camera on a robot at ``yaw``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return rz @ mount.camera_to_robot()
+    return rotation_z(yaw) @ mount.camera_to_robot()
 
 
 def project(
@@ -127,12 +126,7 @@ def solve_pnp(
     if not (np.all(np.isfinite(pixels)) and np.all(np.isfinite(points))):
         return PnPResult(False, None, None, 0, n, "non-finite 2D-3D matches")
     k = intrinsics
-    camera = {
-        "model": "PINHOLE",
-        "width": k.width,
-        "height": k.height,
-        "params": [k.fx, k.fy, k.cx, k.cy],
-    }
+    camera = camera_dict(k)
     ransac = {
         "max_reproj_error": config.max_reprojection_px,
         "max_iterations": config.ransac_iterations,

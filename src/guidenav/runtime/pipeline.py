@@ -339,7 +339,9 @@ class RepeatPipeline:
         assert route is not None
         command = follower.command(route.pose, route.projection.along_m, dt)
         # The subgoal keyframe as the estimate places it, for telemetry and the simulator's checks.
-        target = follower.path.nearest_keyframe(follower.target(route.pose, route.projection.along_m).along_m)
+        steered = follower.last_target
+        assert steered is not None  # command() just set it
+        target = follower.path.nearest_keyframe(steered.along_m)
         memory.target = target
         seen = in_frame_of(route.pose, follower.path.pose(target))
         pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {route.measurement}")

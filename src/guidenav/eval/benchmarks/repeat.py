@@ -44,6 +44,7 @@ from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
+from guidenav.provenance import source_commit
 from guidenav.runtime.pipeline import build_pipeline, settings_from_dict
 from guidenav.runtime.robots.null import NullRobot
 from guidenav.runtime.telemetry import StageStats
@@ -153,14 +154,8 @@ def _report_dict(stages, every: StageStats, full: StageStats, extraction: StageS
         "frames_skipped": every.count - full.count,
         "resolution": [320, 240],
         "cpu_count": os.cpu_count(),
-        "commit": _commit(),
+        "commit": source_commit(),
     }
-
-
-def _commit() -> dict:
-    from guidenav.commands.sim import source_commit
-
-    return source_commit()
 
 
 def run_sim(passes: int, warmup: int, overrides: dict | None = None, seed: int = 3) -> dict:

@@ -24,7 +24,8 @@ class TwoViewPose:
     inliers: np.ndarray  # (M,) bool
 
 
-def _camera_dict(k: CameraIntrinsics) -> dict:
+def camera_dict(k: CameraIntrinsics) -> dict:
+    """poselib's pinhole camera description of ``k``."""
     return {"model": "PINHOLE", "width": k.width, "height": k.height, "params": [k.fx, k.fy, k.cx, k.cy]}
 
 
@@ -49,8 +50,8 @@ def solve_poselib(
     pose, info = poselib.estimate_relative_pose(
         np.ascontiguousarray(points_a, np.float64),
         np.ascontiguousarray(points_b, np.float64),
-        _camera_dict(intrinsics_a),
-        _camera_dict(intrinsics_b),
+        camera_dict(intrinsics_a),
+        camera_dict(intrinsics_b),
         {
             "max_epipolar_error": max_epipolar_error_px,
             "seed": 0,
