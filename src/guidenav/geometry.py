@@ -29,11 +29,17 @@ def rotation_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def relative_odometry(a: Odometry, b: Odometry) -> Pose2D:
+def relative_odometry(a: Odometry | Pose2D, b: Odometry | Pose2D) -> Pose2D:
     """Pose of ``b`` expressed in the frame of ``a``."""
     dx, dy = b.x - a.x, b.y - a.y
     c, s = math.cos(a.yaw), math.sin(a.yaw)
     return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(b.yaw - a.yaw))
+
+
+def inverse(pose: Pose2D) -> Pose2D:
+    """The frame of ``pose``'s origin seen from ``pose``: compose(pose, inverse(pose)) is the identity."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return Pose2D(-c * pose.x - s * pose.y, s * pose.x - c * pose.y, wrap_angle(-pose.yaw))
 
 
 def compose(a: Pose2D, b: Pose2D) -> Pose2D:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig, ramp
 from guidenav.control.smoothing import limit_rate, scale_to_limits
 from guidenav.errors import GuideNavError
-from guidenav.localization.route_frame import in_frame_of
+from guidenav.geometry import relative_odometry
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.types import Command, Pose2D, PoseEstimate, ScaleSource
 
@@ -91,7 +91,7 @@ class PathFollower:
         end = self.path.length_m
         s = min(along_m + lookahead, end)
         point = self.path.point_at(s)
-        return FollowTarget(in_frame_of(pose, point), s, max(0.0, end - along_m))
+        return FollowTarget(relative_odometry(pose, point), s, max(0.0, end - along_m))
 
     def done(self, along_m: float) -> bool:
         return along_m >= self.path.length_m - self.config.goal_tolerance_m

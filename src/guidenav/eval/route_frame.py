@@ -45,12 +45,11 @@ from guidenav.commands import add_parser
 from guidenav.errors import GuideNavError
 from guidenav.eval.pose_datasets import KITTI, KittiSequence, load_kitti, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
-from guidenav.geometry import wrap_angle
+from guidenav.geometry import relative_odometry, wrap_angle
 from guidenav.localization.route_frame import (
     EstimatorStatus,
     RouteFrameConfig,
     RouteFrameEstimator,
-    in_frame_of,
 )
 from guidenav.localization.route_measurement import MeasurementConfig, RouteMeasurer
 from guidenav.localization.taught_path import TaughtPath
@@ -105,7 +104,7 @@ def noisy_odometry(truth: np.ndarray, noise: OdometryNoise) -> np.ndarray:
     out = np.zeros_like(truth, dtype=np.float64)
     out[0] = truth[0]
     for n in range(1, len(truth)):
-        step = in_frame_of(_pose(truth[n - 1]), _pose(truth[n]))
+        step = relative_odometry(_pose(truth[n - 1]), _pose(truth[n]))
         length = math.hypot(step.x, step.y)
         yaw = float(out[n - 1, 2])
         c, s = math.cos(yaw), math.sin(yaw)
@@ -149,8 +148,8 @@ def _step_errors(poses: np.ndarray, truth: np.ndarray) -> dict[str, float | None
     trans, yaw = [], []
     for k in range(len(poses) - 1):
         a, b = (
-            in_frame_of(_pose(poses[k]), _pose(poses[k + 1])),
-            in_frame_of(_pose(truth[k]), _pose(truth[k + 1])),
+            relative_odometry(_pose(poses[k]), _pose(poses[k + 1])),
+            relative_odometry(_pose(truth[k]), _pose(truth[k + 1])),
         )
         trans.append(math.hypot(a.x - b.x, a.y - b.y))
         yaw.append(abs(math.degrees(wrap_angle(a.yaw - b.yaw))))
@@ -251,7 +250,7 @@ def _run_mode(
         if fresh:  # the first frame, or the frame after LOST
             estimator.start_at(coarse)
         else:
-            motion = in_frame_of(_pose(repeat_odometry[n - 1]), _pose(repeat_odometry[n]))
+            motion = relative_odometry(_pose(repeat_odometry[n - 1]), _pose(repeat_odometry[n]))
             dt = (frame - query_frames[n - 1]) * KITTI_FRAME_DT_S
             estimator.predict(motion, dt)
         report = None
@@ -260,7 +259,7 @@ def _run_mode(
             report = measurer.measure(query_features[n], estimator, along)
             estimator.check(float(path.along_m[coarse]))
         state = estimator.state()
-        truth_rel = in_frame_of(_pose(truth_kf[state.keyframe]), true_pose)
+        truth_rel = relative_odometry(_pose(truth_kf[state.keyframe]), true_pose)
         est = state.pose_in_keyframe
         records.append(
             {

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidenav.errors import GuideNavError
-from guidenav.geometry import rotation_z, wrap_angle
+from guidenav.geometry import relative_odometry, rotation_z, wrap_angle
 from guidenav.localization.taught_path import PathProjection, TaughtPath
 from guidenav.types import Pose2D
 
@@ -103,13 +103,6 @@ def rotate_covariance(cov_robot: np.ndarray, yaw: float) -> np.ndarray:
     """A robot-frame (x, y, yaw) covariance expressed in the frame the robot is at ``yaw`` in."""
     rot = rotation_z(yaw)
     return rot @ cov_robot @ rot.T
-
-
-def in_frame_of(origin: Pose2D, pose: Pose2D) -> Pose2D:
-    """``pose`` expressed in the frame whose origin is ``origin`` (both in one frame)."""
-    dx, dy = pose.x - origin.x, pose.y - origin.y
-    c, s = math.cos(origin.yaw), math.sin(origin.yaw)
-    return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose.yaw - origin.yaw))
 
 
 class RouteFrameEstimator:
@@ -284,7 +277,7 @@ class RouteFrameEstimator:
             self.P.copy(),
             projection,
             keyframe,
-            in_frame_of(self.path.pose(keyframe), pose),
+            relative_odometry(self.path.pose(keyframe), pose),
             label,
             self.since_position_m,
         )

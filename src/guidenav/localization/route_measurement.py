@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from guidenav.errors import GuideNavError
-from guidenav.geometry import compose, rotation_z, wrap_angle
-from guidenav.localization.route_frame import RouteFrameEstimator, in_frame_of, rotate_covariance
+from guidenav.geometry import compose, inverse, relative_odometry, rotation_z, wrap_angle
+from guidenav.localization.route_frame import RouteFrameEstimator, rotate_covariance
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.perception.absolute_pose import PnPConfig, solve_pnp
 from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
@@ -62,11 +62,6 @@ def points_in_path_frame(points: KeyframePoints, keyframe_pose: Pose2D, mount: C
     """A keyframe's camera-frame points, placed in the path frame through its pose and the mount."""
     robot = points.xyz.astype(np.float64) @ mount.camera_to_robot().T + np.array([0.0, 0.0, mount.height_m])
     return robot @ rotation_z(keyframe_pose.yaw).T + np.array([keyframe_pose.x, keyframe_pose.y, 0.0])
-
-
-def inverse(pose: Pose2D) -> Pose2D:
-    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    return Pose2D(-c * pose.x - s * pose.y, s * pose.x - c * pose.y, wrap_angle(-pose.yaw))
 
 
 @dataclass(frozen=True)
@@ -276,7 +271,7 @@ class RouteMeasurer:
         c = self.config
         k = chosen[0]
         keyframe_pose = self.path.pose(k)
-        predicted = in_frame_of(estimator.pose, keyframe_pose)  # the keyframe seen from the state
+        predicted = relative_odometry(estimator.pose, keyframe_pose)  # the keyframe seen from the state
         hint = math.hypot(predicted.x, predicted.y)
         live, kf = self._matched_points(features, k)
         estimate = self.two_view.estimate_from_points(live, kf, hint if hint > 0.05 else None)

@@ -41,7 +41,6 @@ from guidenav.localization.route_frame import (
     RouteFrameConfig,
     RouteFrameEstimator,
     RouteFrameState,
-    in_frame_of,
 )
 from guidenav.localization.route_measurement import MeasurementConfig, MeasurementReport, RouteMeasurer
 from guidenav.localization.taught_path import TaughtPath
@@ -343,7 +342,7 @@ class RepeatPipeline:
         assert steered is not None  # command() just set it
         target = follower.path.nearest_keyframe(steered.along_m)
         memory.target = target
-        seen = in_frame_of(route.pose, follower.path.pose(target))
+        seen = relative_odometry(route.pose, follower.path.pose(target))
         pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {route.measurement}")
         combined = dataclasses.replace(combined, subgoal=target)
         return combined, pose, command

@@ -221,9 +221,9 @@ def _fix_errors(result, kf_poses: np.ndarray, st) -> dict[str, float]:
     out = {"fix_along_err_m": math.nan, "fix_lateral_err_m": math.nan, "fix_sigma_along_m": math.nan}
     if m is None or m.pose is None or route is None or not 0 <= route.keyframe < len(kf_poses):
         return out
-    from guidenav.localization.route_frame import in_frame_of
+    from guidenav.geometry import relative_odometry
 
-    est = in_frame_of(_origin_of(route), m.pose)  # the fix in the frame the estimate is read in
+    est = relative_odometry(_origin_of(route), m.pose)  # the fix in the frame the estimate is read in
     true = relative_odometry(Odometry(*kf_poses[route.keyframe]), Odometry(st.x, st.y, st.yaw))
     out["fix_along_err_m"] = est.x - true.x
     out["fix_lateral_err_m"] = est.y - true.y
@@ -234,8 +234,7 @@ def _fix_errors(result, kf_poses: np.ndarray, st) -> dict[str, float]:
 
 def _origin_of(route):
     """The nearest keyframe's pose in the path frame, recovered from the estimate and its offset."""
-    from guidenav.geometry import compose
-    from guidenav.localization.route_measurement import inverse
+    from guidenav.geometry import compose, inverse
 
     return compose(route.pose, inverse(route.pose_in_keyframe))
 
