@@ -9,7 +9,16 @@ state for the safety layer:
 - TRACKING: the estimator holds a position measured within ``route_frame.lost_after_m``;
 - LOCALIZING: the coarse stage has not locked on yet, or the estimator awaits its first fix;
 - LOST: the coarse stage is lost, the estimator went without a fix too long, or the two
-  disagree. The estimator is then dropped and the coarse stage relocalises over the route.
+  disagree. The robot stops. What follows depends on why:
+
+  - the two disagree, or the coarse stage is lost: nobody knows the place, so the estimator
+    is dropped and the coarse stage searches the whole route (``relocalize``);
+  - no fix over ``route_frame.lost_after_m`` while the coarse stage tracks and agrees: the
+    place is known to a few metres, only the fine pose has gone stale. The estimator restarts
+    where it was with the start's spread and waits for a fix there (the measurer widens its
+    search while it waits). A whole-route search here threw away what both stages agreed on:
+    among hundreds of look-alike keyframes in evening light it did not become confident
+    again from a robot that stands.
 """
 
 from __future__ import annotations
@@ -29,31 +38,40 @@ class Localization:
     state: LocalizerState
     route: RouteFrameState | None  # None while the estimator has no pose
     measurement: MeasurementReport | None
+    relocalize: bool = False  # LOST, and the coarse stage must search the whole route again
 
 
 class FineLocalizer:
     def __init__(self, estimator: RouteFrameEstimator, measurer: RouteMeasurer) -> None:
         self.estimator = estimator
         self.measurer = measurer
+        self._resume: RouteFrameState | None = None  # where a stale estimate restarts
 
     def reset(self) -> None:
         self.estimator.reset()
+        self._resume = None
 
     def carried(self) -> None:
         """An e-stop was released: the robot may have been moved by hand."""
         self.estimator.carried()
+        self._resume = None
 
     def update(
         self, belief: Belief, features: LocalFeatures, motion: Pose2D | None, dt_s: float
     ) -> Localization:
         estimator = self.estimator
         if belief.state is LocalizerState.LOST:
-            estimator.reset()
+            self.reset()
             return Localization(LocalizerState.LOST, None, None)
         if estimator.status is EstimatorStatus.UNINITIALISED:
             if belief.state is not LocalizerState.TRACKING:
+                self._resume = None
                 return Localization(LocalizerState.LOCALIZING, None, None)
-            estimator.start_at(belief.node)
+            resume, self._resume = self._resume, None
+            if resume is not None:
+                estimator.start_from(resume.pose, resume.projection.segment)
+            else:
+                estimator.start_at(belief.node)
         else:
             estimator.predict(motion, dt_s)
         along = estimator.path.project(estimator.pose, estimator.state_segment).along_m
@@ -64,8 +82,12 @@ class FineLocalizer:
         estimator.check(coarse)
         route = estimator.state()
         if route.status is EstimatorStatus.LOST:
+            limit = estimator.config.disagreement_m
+            agrees = coarse is not None and abs(route.projection.along_m - coarse) <= limit
+            stale = estimator.lost_reason == "no_fix" and agrees
             estimator.reset()
-            return Localization(LocalizerState.LOST, route, report)
+            self._resume = route if stale else None
+            return Localization(LocalizerState.LOST, route, report, relocalize=not stale)
         if route.status is EstimatorStatus.TRACKING:
             return Localization(LocalizerState.TRACKING, route, report)
         return Localization(LocalizerState.LOCALIZING, route, report)

@@ -123,6 +123,7 @@ class RouteFrameEstimator:
         self._disagreements = 0
         self._segment: int | None = None
         self._last_measurement = "none"
+        self.lost_reason = ""  # why the state went LOST: "no_fix" or "disagreement"
 
     @property
     def state_segment(self) -> int | None:
@@ -135,15 +136,25 @@ class RouteFrameEstimator:
 
     def start_at(self, keyframe: int) -> None:
         """Start at keyframe ``keyframe``'s taught pose with the coarse stage's spread."""
+        self.start_from(self.path.pose(keyframe), min(keyframe, len(self.path) - 2))
+
+    def start_from(self, pose: Pose2D, segment: int | None = None) -> None:
+        """Start at ``pose`` (path frame) with the coarse stage's spread, awaiting a position fix."""
         c = self.config
-        self.x = np.array(self.path.poses[keyframe], dtype=np.float64)
+        self.x = np.array([pose.x, pose.y, pose.yaw], dtype=np.float64)
         cov_local = np.diag([c.init_sigma_along_m**2, c.init_sigma_lateral_m**2, c.init_sigma_yaw_rad**2])
         self.P = rotate_covariance(cov_local, float(self.x[2]))
         self.status = EstimatorStatus.INITIALISED
         self.since_position_m = 0.0
         self._rejections = 0
         self._disagreements = 0
-        self._segment = min(keyframe, len(self.path) - 2)
+        self._segment = segment
+        self.lost_reason = ""
+
+    @property
+    def sigma_position_m(self) -> float:
+        """The larger axis of the position's 1-sigma ellipse: how far a search must look."""
+        return math.sqrt(max(0.0, float(np.linalg.eigvalsh(self.P[:2, :2])[-1])))
 
     def carried(self) -> None:
         """The robot may have been moved by hand (an e-stop was released): widen the spread."""
@@ -251,7 +262,7 @@ class RouteFrameEstimator:
         if self.status not in (EstimatorStatus.INITIALISED, EstimatorStatus.TRACKING):
             return
         if self.since_position_m > c.lost_after_m:
-            self.status = EstimatorStatus.LOST
+            self.status, self.lost_reason = EstimatorStatus.LOST, "no_fix"
             return
         if coarse_along_m is None or not math.isfinite(coarse_along_m):
             self._disagreements = 0
@@ -260,7 +271,7 @@ class RouteFrameEstimator:
         if abs(along - coarse_along_m) > c.disagreement_m:
             self._disagreements += 1
             if self._disagreements >= c.disagreement_frames:
-                self.status = EstimatorStatus.LOST
+                self.status, self.lost_reason = EstimatorStatus.LOST, "disagreement"
         else:
             self._disagreements = 0
 

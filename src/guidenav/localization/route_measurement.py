@@ -19,7 +19,7 @@ import numpy as np
 
 from guidenav.errors import GuideNavError
 from guidenav.geometry import compose, inverse, relative_odometry, rotation_z, wrap_angle
-from guidenav.localization.route_frame import RouteFrameEstimator, rotate_covariance
+from guidenav.localization.route_frame import EstimatorStatus, RouteFrameEstimator, rotate_covariance
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.perception.absolute_pose import PnPConfig, solve_pnp
 from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
@@ -42,6 +42,14 @@ class MeasurementConfig:
     preferred_ahead_m: float = 1.0  # points seen from a little way back are the best conditioned
     max_view_angle_rad: float = 0.7  # a keyframe facing more than ~40 deg away shares little of the view
     min_points: int = 20  # a keyframe with fewer 3D points is not worth a PnP
+    # The wider search: while the estimate awaits its first fix, has gone ``widen_after_m``
+    # without one, or no keyframe passes the narrow test (mid-corner), a second PnP tries
+    # keyframes within 3 sigma of the estimate along the path (at most ``wide_search_m``) and
+    # up to ``wide_view_angle_rad`` off its heading, ranked by both distance and angle.
+    widen_after_m: float = 1.0
+    wide_search_m: float = 8.0
+    wide_view_angle_rad: float = 1.2  # ~70 deg: round a corner the next leg's keyframes still share a view
+    wide_angle_per_m_rad: float = 0.35  # ranking: this much view angle weighs like 1 m along the path
     heading_fallback: bool = True  # when PnP fails, correct the heading alone
     heading_sigma_rad: float = 0.04
     # The two-view measurement (ablation): its error is mostly along the line of sight.
@@ -56,6 +64,10 @@ class MeasurementConfig:
             raise GuideNavError(f"measurement.mode {self.mode!r} is not one of: {', '.join(MODES)}")
         if self.keyframes < 1:
             raise GuideNavError("measurement.keyframes must be >= 1")
+        for name in ("widen_after_m", "wide_search_m", "wide_view_angle_rad", "wide_angle_per_m_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise GuideNavError(f"measurement.{name} must be a number > 0, got {value}")
 
 
 def points_in_path_frame(points: KeyframePoints, keyframe_pose: Pose2D, mount: CameraMount) -> np.ndarray:
@@ -161,6 +173,32 @@ class RouteMeasurer:
             scored.append((abs(along[k] - (along_m + c.preferred_ahead_m)), k))
         return [k for _, k in sorted(scored)[: c.keyframes]]
 
+    def wide_candidates(
+        self, pose: Pose2D, along_m: float, sigma_m: float, exclude: list[int]
+    ) -> list[int]:
+        """Keyframes for the wider search (see ``MeasurementConfig``), best first, with points."""
+        c = self.config
+        along = self.path.along_m
+        reach = min(3.0 * sigma_m, c.wide_search_m)
+        lo = int(np.searchsorted(along, along_m - c.search_behind_m - reach))
+        hi = int(np.searchsorted(along, along_m + c.search_ahead_m + reach, side="right"))
+        scored = []
+        for k in range(lo, hi):
+            if k in exclude or self._points[k] is None:
+                continue
+            angle = abs(wrap_angle(pose.yaw - self.path.poses[k, 2]))
+            if angle > c.wide_view_angle_rad:
+                continue
+            distance = abs(along[k] - (along_m + c.preferred_ahead_m))
+            scored.append((distance + angle / c.wide_angle_per_m_rad, k))
+        return [k for _, k in sorted(scored)[: c.keyframes]]
+
+    def _searching(self, estimator: RouteFrameEstimator) -> bool:
+        return (
+            estimator.status is EstimatorStatus.INITIALISED
+            or estimator.since_position_m >= self.config.widen_after_m
+        )
+
     def measure(
         self, features: LocalFeatures, estimator: RouteFrameEstimator, along_m: float
     ) -> MeasurementReport:
@@ -169,8 +207,15 @@ class RouteMeasurer:
         pose = estimator.pose
         if mode == "pnp" and self.has_points:
             chosen = self.candidates(pose, along_m, need_points=True)
-            if chosen:
-                report = self._pnp(features, chosen, estimator)
+            report = self._pnp(features, chosen, estimator) if chosen else None
+            if (report is None or not report.accepted) and (not chosen or self._searching(estimator)):
+                wide = self.wide_candidates(pose, along_m, estimator.sigma_position_m, chosen)
+                if wide:
+                    # Keyframes further off: a refused solve there does not prove the state wrong.
+                    second = self._pnp(features, wide, estimator, may_restart=False)
+                    if second.accepted or report is None:
+                        report, chosen = second, wide
+            if report is not None:
                 if report.accepted or not self.config.heading_fallback:
                     return report
                 return self._heading(features, chosen, estimator, position=False, failed=report)
@@ -195,7 +240,11 @@ class RouteMeasurer:
         )
 
     def _pnp(
-        self, features: LocalFeatures, chosen: list[int], estimator: RouteFrameEstimator
+        self,
+        features: LocalFeatures,
+        chosen: list[int],
+        estimator: RouteFrameEstimator,
+        may_restart: bool = True,
     ) -> MeasurementReport:
         pixels, world = [], []
         for k in chosen:
@@ -224,7 +273,7 @@ class RouteMeasurer:
             return MeasurementReport(
                 "pnp", False, tuple(chosen), result.inliers, result.matches, result.reason
             )
-        strong = result.inliers >= 2 * self.config.pnp.min_inliers
+        strong = may_restart and result.inliers >= 2 * self.config.pnp.min_inliers
         accepted = estimator.correct_pose(result.pose, result.covariance, "pnp", strong)
         return MeasurementReport(
             "pnp", accepted, tuple(chosen), result.inliers, result.matches,

@@ -320,7 +320,7 @@ class RepeatPipeline:
             localization = Localization(
                 belief.state if belief.state is LocalizerState.LOST else LocalizerState.LOCALIZING, None, None
             )
-        if localization.state is LocalizerState.LOST and belief.state is not LocalizerState.LOST:
+        if localization.relocalize and belief.state is not LocalizerState.LOST:
             relocalize = getattr(self.localizer, "relocalize", None)
             if relocalize is not None:
                 relocalize()  # the coarse stage searches the whole route again

@@ -1,0 +1,94 @@
+"""Coarse and fine stage together: what a loss of the fine pose leads to, by its cause."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from guidenav.localization.fine_localizer import FineLocalizer
+from guidenav.localization.route_frame import EstimatorStatus, RouteFrameConfig, RouteFrameEstimator
+from guidenav.localization.route_measurement import MeasurementReport
+from guidenav.localization.taught_path import TaughtPath
+from guidenav.types import Belief, LocalizerState, Pose2D
+
+PATH = np.array([(float(i), 0.0, 0.0) for i in range(30)])
+STEP = Pose2D(0.5, 0.0, 0.0)
+
+
+class ScriptedMeasurer:
+    """Stands in for RouteMeasurer: a PnP fix at the true pose on the frames it is told to give one."""
+
+    def __init__(self) -> None:
+        self.truth = Pose2D(0.0, 0.0, 0.0)
+        self.fix = True
+
+    def measure(self, features, estimator, along_m):  # noqa: ANN001 - the measurer's signature
+        if not self.fix:
+            return MeasurementReport("pnp", False, (), reason="too few inliers")
+        accepted = estimator.correct_pose(self.truth, np.diag([0.03**2, 0.03**2, 0.01**2]))
+        return MeasurementReport("pnp", accepted, ())
+
+
+def belief(node: int, state: LocalizerState = LocalizerState.TRACKING) -> Belief:
+    return Belief(node=node, confidence=0.9, state=state, subgoal=min(node + 2, len(PATH) - 1))
+
+
+def drive(fine: FineLocalizer, measurer: ScriptedMeasurer, coarse_node, steps: int):
+    """Drive ``steps`` of 0.5 m; the coarse stage believes ``coarse_node(truth_x)``."""
+    out = None
+    for _ in range(steps):
+        measurer.truth = Pose2D(measurer.truth.x + STEP.x, 0.0, 0.0)
+        out = fine.update(belief(coarse_node(measurer.truth.x)), None, STEP, 0.1)
+    return out
+
+
+def make(**config) -> tuple[FineLocalizer, ScriptedMeasurer]:
+    measurer = ScriptedMeasurer()
+    estimator = RouteFrameEstimator(TaughtPath(PATH), RouteFrameConfig(**config))
+    return FineLocalizer(estimator, measurer), measurer  # type: ignore[arg-type]
+
+
+def test_a_stale_fine_pose_restarts_where_it_was_and_keeps_the_coarse_lock():
+    fine, measurer = make(lost_after_m=2.0)
+    first = fine.update(belief(0), None, None, 0.1)
+    assert first.state is LocalizerState.TRACKING
+    measurer.fix = False  # PnP stops working, the coarse stage still tracks and agrees
+    out = drive(fine, measurer, lambda x: int(round(x)), 5)
+    assert out.state is LocalizerState.LOST and not out.relocalize
+    # the next frame starts the estimator again at its own last pose, awaiting a fix
+    out = fine.update(belief(3), None, Pose2D(0.0, 0.0, 0.0), 0.1)
+    assert out.state is LocalizerState.LOCALIZING
+    assert fine.estimator.status is EstimatorStatus.INITIALISED
+    assert fine.estimator.pose.x == pytest.approx(2.5, abs=0.01)  # not keyframe 3's 3.0
+    measurer.fix = True
+    out = fine.update(belief(3), None, Pose2D(0.0, 0.0, 0.0), 0.1)
+    assert out.state is LocalizerState.TRACKING
+
+
+def test_a_disagreement_sends_the_coarse_stage_to_a_whole_route_search():
+    fine, measurer = make(disagreement_m=3.0, disagreement_frames=2)
+    fine.update(belief(0), None, None, 0.1)
+    out = drive(fine, measurer, lambda x: int(x) + 10, 2)  # the coarse stage is 10 m ahead
+    assert out.state is LocalizerState.LOST and out.relocalize
+    # after a relocalisation the start comes from the coarse stage, not the old pose
+    out = fine.update(belief(12), None, Pose2D(0.0, 0.0, 0.0), 0.1)
+    assert fine.estimator.pose.x == pytest.approx(12.0, abs=0.3)
+
+
+def test_a_stale_pose_far_from_the_coarse_belief_is_not_resumed():
+    fine, measurer = make(lost_after_m=2.0, disagreement_m=3.0, disagreement_frames=100)
+    fine.update(belief(0), None, None, 0.1)
+    measurer.fix = False
+    out = drive(fine, measurer, lambda x: int(x) + 6, 5)  # stale and 6 m from the coarse belief
+    assert out.state is LocalizerState.LOST and out.relocalize
+
+
+def test_a_coarse_loss_drops_the_fine_pose():
+    fine, _ = make()
+    fine.update(belief(0), None, None, 0.1)
+    out = fine.update(belief(1, LocalizerState.LOST), None, STEP, 0.1)
+    assert out.state is LocalizerState.LOST and out.route is None
+    assert fine.estimator.status is EstimatorStatus.UNINITIALISED
+    assert math.isfinite(fine.estimator.pose.x)
