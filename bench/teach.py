@@ -1,4 +1,5 @@
-"""Teach throughput per descriptor and MB per keyframe: ``python bench/teach.py --json OUT``."""
+"""Teach throughput per descriptor, MB per keyframe, and the map journal (rollback against WAL):
+``python bench/teach.py --json OUT`` (``--journal-only`` for the journal comparison alone)."""
 
 import sys
 

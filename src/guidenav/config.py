@@ -4,11 +4,18 @@ Every stage keeps its thresholds in a dataclass next to its code. This module tu
 (or ``--set key=value`` overrides) into those dataclasses strictly: an unknown key or a value
 of the wrong type is a one-line error, because a silently ignored typo in a safety threshold
 is worse than a refusal to start.
+
+Ranges live with the declaration: ``k_rho: float = setting(1.5, gt=0)``. ``check_ranges``
+(run by ``dataclass_from_dict`` on everything it builds, and by a config's ``__post_init__``
+where code builds it directly) refuses a value outside its bounds, and any float that is not
+finite unless the field allows infinity, with a one-line ``GuideNavError``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import types
 import typing
 from pathlib import Path
@@ -19,6 +26,121 @@ import yaml
 from guidenav.errors import GuideNavError
 
 C = TypeVar("C")
+
+_BOUNDS = "guidenav.bounds"
+# Integers must fit the C APIs they reach (OpenCV's int, a deque's maxlen) whatever their bounds.
+INT_LIMIT = 2**31 - 1
+
+
+@dataclasses.dataclass(frozen=True)
+class Bounds:
+    """What a setting may hold: strict/inclusive limits, a set of choices, infinity or not."""
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    choices: tuple[Any, ...] | None = None
+    allow_inf: bool = False
+
+    def describe(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join(str(c) for c in self.choices)
+        if self.ge is not None and self.le is not None:
+            return f"between {_number(self.ge)} and {_number(self.le)}"
+        parts = [
+            f"{op} {_number(limit)}"
+            for op, limit in ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le))
+            if limit is not None
+        ]
+        return " and ".join(parts)
+
+    def admits(self, value: float) -> bool:
+        return not (
+            (self.gt is not None and not value > self.gt)
+            or (self.ge is not None and not value >= self.ge)
+            or (self.lt is not None and not value < self.lt)
+            or (self.le is not None and not value <= self.le)
+        )
+
+
+def _number(limit: float) -> str:
+    """A bound as the user would write it: 1000000, not 1e+06; 0.5 as 0.5."""
+    return str(int(limit)) if float(limit).is_integer() else f"{limit:g}"
+
+
+def setting(
+    default: Any = dataclasses.MISSING,
+    *,
+    default_factory: Any = dataclasses.MISSING,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    choices: tuple[Any, ...] | None = None,
+    allow_inf: bool = False,
+) -> Any:
+    """A dataclass field with its range: ``jpeg_quality: int = setting(60, ge=1, le=100)``.
+
+    Bounds apply to a number, and to each number of a tuple; ``None`` (where the type allows it)
+    is never checked. Floats must be finite unless ``allow_inf``; NaN is never admitted.
+    """
+    bounds = Bounds(gt, ge, lt, le, tuple(choices) if choices is not None else None, allow_inf)
+    return dataclasses.field(
+        default=default, default_factory=default_factory, metadata={_BOUNDS: bounds}
+    )
+
+
+def bounds_of(field: dataclasses.Field) -> Bounds | None:
+    return field.metadata.get(_BOUNDS)
+
+
+def _check_value(value: Any, bounds: Bounds | None, name: str) -> None:
+    if value is None or isinstance(value, bool):
+        return
+    if bounds is not None and bounds.choices is not None:
+        if value not in bounds.choices:
+            raise GuideNavError(f"{name} must be {bounds.describe()}, got {value!r}")
+        return
+    if not isinstance(value, (int, float)):
+        return
+    admitted = bounds is None or bounds.admits(value)
+    if isinstance(value, int):  # exact: a huge int is never converted to a float
+        if admitted and -INT_LIMIT <= value <= INT_LIMIT:
+            return
+        wanted = bounds.describe() if bounds is not None else ""
+        if not admitted:
+            raise GuideNavError(f"{name} must be {wanted}, got {value}")
+        limit = f"<= {INT_LIMIT}" if value > 0 else f">= -{INT_LIMIT}"
+        raise GuideNavError(f"{name} must be {wanted + ' and ' if wanted else ''}{limit}, got {value}")
+    if admitted and math.isfinite(value):
+        return
+    wanted = bounds.describe() if bounds is not None else ""
+    if math.isnan(value) or not admitted:
+        raise GuideNavError(f"{name} must be {wanted or 'a finite number'}, got {value}")
+    if not (bounds is not None and bounds.allow_inf):
+        raise GuideNavError(f"{name} must be a finite number{' ' + wanted if wanted else ''}, got {value}")
+
+
+def check_ranges(config: Any, where: str) -> None:
+    """Refuse a value outside its declared ``setting`` bounds, or a float that is not finite.
+
+    Nested configs are checked too, under ``where.section``.
+    """
+    for field_name, bounds in _declared_bounds(type(config)):
+        value = getattr(config, field_name)
+        if hasattr(type(value), "__dataclass_fields__"):
+            check_ranges(value, f"{where}.{field_name}")
+        elif isinstance(value, (tuple, list)):
+            for item in value:
+                _check_value(item, bounds, f"{where}.{field_name}")
+        else:
+            _check_value(value, bounds, f"{where}.{field_name}")
+
+
+@functools.cache
+def _declared_bounds(cls: type) -> tuple[tuple[str, Bounds | None], ...]:
+    return tuple((f.name, bounds_of(f)) for f in dataclasses.fields(cls))
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:
@@ -70,8 +192,8 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
             raise GuideNavError(f"{where}: expected a number, got {value!r}")
         try:
             return float(value)
-        except (TypeError, ValueError) as exc:
-            raise GuideNavError(f"{where}: expected a number, got {value!r}") from exc
+        except (TypeError, ValueError, OverflowError) as exc:  # OverflowError: an int of 400 digits
+            raise GuideNavError(f"{where}: expected a number, got {str(value)[:40]!r}") from exc
     if annotation is str:
         if not isinstance(value, (str, int, float)):
             raise GuideNavError(f"{where}: expected text, got {value!r}")
@@ -89,7 +211,9 @@ def dataclass_from_dict(cls: type[C], data: dict[str, Any], where: str = "config
             f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
         )
     kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()}
-    return cls(**kwargs)
+    config = cls(**kwargs)
+    check_ranges(config, where)
+    return config
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:

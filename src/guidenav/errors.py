@@ -20,5 +20,13 @@ class SourceError(GuideNavError):
     """A frame source cannot be opened or yields frames we cannot use."""
 
 
+class FrameDefect(SourceError):
+    """One frame of a stream cannot be used (undecodable, truncated); the stream goes on.
+
+    Sources turn it into a frame whose ``defect`` says why, so that teach can skip and count
+    it (or stop, with ``--strict``) and repeat can treat it as a missing frame.
+    """
+
+
 class ModelWeightsError(GuideNavError):
     """A learned model's local checkpoint is absent or does not fit the model."""

@@ -57,6 +57,12 @@ class Frame:
     index: int = 0
     odometry: Odometry | None = None
     intrinsics: CameraIntrinsics | None = None
+    defect: str = ""  # why this frame's image is unusable (then ``image`` is empty); "" when it is fine
+
+
+def defective_frame(reason: str, timestamp: float, index: int, odometry: Odometry | None = None) -> Frame:
+    """A frame that arrived but cannot be used: the stream's place in time is kept, the image is not."""
+    return Frame(np.zeros((0, 0, 3), np.uint8), timestamp, index, odometry, None, reason)
 
 
 @dataclass(frozen=True)

@@ -187,7 +187,7 @@ def test_watchdog_stops_the_robot_when_drive_is_no_longer_called():
 
 
 def test_bad_limits_are_refused():
-    with pytest.raises(GuideNavError, match="safety.v_max must be a positive number"):
+    with pytest.raises(GuideNavError, match="safety.v_max must be > 0"):
         SafetyConfig(v_max=-1.0)
     with pytest.raises(GuideNavError, match="stop_decel"):
         SafetyConfig(stop_decel_v=0.5)

@@ -57,9 +57,9 @@ def test_a_stale_fine_pose_restarts_where_it_was_and_keeps_the_coarse_lock():
     measurer.fix = False  # PnP stops working, the coarse stage still tracks and agrees
     out = drive(fine, measurer, lambda x: int(round(x)), 5)
     assert out.state is LocalizerState.LOST and not out.relocalize
-    # the next frame starts the estimator again at its own last pose, awaiting a fix
+    # the next frame starts the estimator again at its own last pose; LOST holds until a fix
     out = fine.update(belief(3), None, Pose2D(0.0, 0.0, 0.0), 0.1)
-    assert out.state is LocalizerState.LOCALIZING
+    assert out.state is LocalizerState.LOST and not out.relocalize
     assert fine.estimator.status is EstimatorStatus.INITIALISED
     assert fine.estimator.pose.x == pytest.approx(2.5, abs=0.01)  # not keyframe 3's 3.0
     measurer.fix = True
@@ -92,3 +92,16 @@ def test_a_coarse_loss_drops_the_fine_pose():
     assert out.state is LocalizerState.LOST and out.route is None
     assert fine.estimator.status is EstimatorStatus.UNINITIALISED
     assert math.isfinite(fine.estimator.pose.x)
+
+
+def test_a_start_no_fix_confirms_is_lost_then_retried_then_searched_for_over_the_route():
+    fine, measurer = make(first_fix_frames=5, local_retries=2)
+    measurer.fix = False  # a look-alike place: the coarse stage locks, PnP never agrees
+    here = Pose2D(0.0, 0.0, 0.0)
+    states = [fine.update(belief(4), None, here, 0.1) for _ in range(12)]
+    assert [s.state for s in states[:5]] == [LocalizerState.LOCALIZING] * 5  # a robot that stands waits ...
+    assert states[5].state is LocalizerState.LOST and not states[5].relocalize  # ... not for ever
+    assert {s.state for s in states[6:11]} == {LocalizerState.LOST}  # retrying at the coarse belief
+    assert states[11].relocalize  # the second unconfirmed start: the coarse lock itself is doubted
+    measurer.fix = True
+    assert fine.update(belief(4), None, here, 0.1).state is LocalizerState.TRACKING

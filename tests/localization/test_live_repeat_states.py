@@ -51,7 +51,12 @@ def test_corridor_frames_never_track_the_railway_map(nordland_keyframe_map, shar
     nordland = load_nordland_640x360(shared_data("nordland_640x360_f900-950").parent)
     corridor = live_descriptors(descriptor, load_corridor(shared_data("corridor_vprbench").parent))[:40]
     fresh = Localizer(topo.descriptors, distances_m=topo.distances_m)
-    assert all(fresh.update(q).state is LocalizerState.LOCALIZING for q in corridor)
+    first = [fresh.update(q).state for q in corridor]
+    # Another place entirely: LOST within a few frames (said once), and LOST it stays.
+    assert LocalizerState.TRACKING not in first
+    lost_at = first.index(LocalizerState.LOST)
+    assert lost_at < 2 * fresh.config.lost_frames
+    assert set(first[lost_at:]) == {LocalizerState.LOST}
 
     loc = Localizer(topo.descriptors, distances_m=topo.distances_m)
     for q in live_descriptors(descriptor, nordland)[:30]:

@@ -133,7 +133,7 @@ def test_go2_robot_drives_a_fake_sport_service_and_ends_with_stopmove(go2_domain
 def test_go2_configs_are_checked_before_any_traffic(go2_domain):
     with pytest.raises(GuideNavError, match="unknown setting"):
         create_robot("go2", {"interface": "eth0"})
-    with pytest.raises(GuideNavError, match="must be positive"):
+    with pytest.raises(GuideNavError, match="rpc_timeout_s must be > 0"):
         create_robot("go2", {"rpc_timeout_s": 0})
     with pytest.raises(GuideNavError, match="domain id must be within"):
         create_robot("go2", {"domain_id": -1})

@@ -65,8 +65,22 @@ def test_empty_folder_and_undecodable_image(tmp_path):
     with pytest.raises(SourceError, match="no images"):
         open_source(f"folder:{tmp_path}")
     (tmp_path / "broken.png").write_bytes(b"not a png")
-    with open_source(f"folder:{tmp_path}") as source, pytest.raises(SourceError, match="cannot decode"):
-        list(source)
+    with open_source(f"folder:{tmp_path}") as source:
+        (frame,) = list(source)  # a damaged file is handed on as a defective frame, the stream goes on
+    assert "cannot decode" in frame.defect and "broken.png" in frame.defect and frame.image.size == 0
+
+
+def test_a_truncated_jpeg_is_a_defect_not_a_grey_image(tmp_path):
+    ramp = np.linspace(0, 255, 320, dtype=np.uint8)
+    image = np.dstack([np.tile(ramp, (240, 1))] * 3)
+    ok, data = cv2.imencode(".jpg", image)
+    assert ok
+    (tmp_path / "a.jpg").write_bytes(data.tobytes())
+    (tmp_path / "b.jpg").write_bytes(data.tobytes()[: len(data) // 2])  # cut off mid-file
+    with open_source(f"folder:{tmp_path}") as source:
+        good, cut = list(source)
+    assert good.defect == "" and good.image.shape == (240, 320, 3)
+    assert "truncated JPEG" in cut.defect and cut.index == 1
 
 
 def test_realsense_without_package_or_device_says_what_is_missing():

@@ -267,7 +267,7 @@ def test_go2_without_a_robot_is_a_one_line_error_not_a_hang(go2_domain):
 def test_go2_settings_are_checked_before_any_traffic():
     with pytest.raises(SourceError, match="no network interface 'nosuchnic0'"):
         open_source("go2:nosuchnic0")
-    with pytest.raises(SourceError, match="--fps must be positive"):
+    with pytest.raises(SourceError, match="--fps must be a positive number"):
         open_source("go2:lo", fps=0.0)
     with pytest.raises(SourceError, match="--odom-topic is for bag"):
         open_source("go2:lo", odom_topic="/odom")

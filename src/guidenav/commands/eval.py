@@ -1,4 +1,4 @@
-"""``guidenav eval vpr|heading|pose|route-frame``: measurements on real recordings (../shared/data)."""
+"""``guidenav eval vpr|heading|pose|route-frame|wrong-route``: measurements on recorded data."""
 
 from __future__ import annotations
 
@@ -11,5 +11,5 @@ def register(sub) -> None:
     parser = add_parser(sub, "eval", "evaluate place recognition, heading and relative pose on recorded data")
     evsub = parser.add_subparsers(dest="eval_command", metavar="WHAT")
     evsub.required = True
-    for name in ("vpr", "heading", "pose", "route_frame"):
+    for name in ("vpr", "heading", "pose", "route_frame", "wrong_route"):
         importlib.import_module(f"guidenav.eval.{name}").register(evsub)

@@ -17,7 +17,7 @@ import numpy as np
 from guidenav.commands import add_parser
 from guidenav.commands.teach import model_files
 from guidenav.config import parse_overrides
-from guidenav.errors import GuideNavError
+from guidenav.errors import GuideNavError, MapFileError
 from guidenav.mapping.map_store import LANDMARKS, MapStore
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import create_descriptor
@@ -55,7 +55,10 @@ def register(sub) -> None:
     p = add_parser(msub, "export", "write a route's keyframes as JPEG files + keyframes.csv")
     p.add_argument("file")
     p.add_argument("route")
-    p.add_argument("dir")
+    p.add_argument("dir", help="folder to write (created if missing; must be empty unless --force)")
+    p.add_argument(
+        "--force", action="store_true", help="write into a folder that has files (same names are replaced)"
+    )
     p.set_defaults(func=run_export)
 
     p = add_parser(msub, "annotate", "mark a landmark on a keyframe")
@@ -69,10 +72,16 @@ def register(sub) -> None:
     p = add_parser(
         msub,
         "check",
-        "load a route fully and check it matches a descriptor configuration (current defaults unless --set)",
+        "check a route's keyframe numbering and stored data, and that it matches a descriptor "
+        "configuration (current defaults unless --set)",
     )
     p.add_argument("file")
     p.add_argument("route")
+    p.add_argument(
+        "--repair",
+        action="store_true",
+        help="renumber keyframes 0..N-1 where their numbering has a gap (nothing else is changed)",
+    )
     p.add_argument(
         "--descriptor", default=None, help="descriptor to check against (default: the route's own)"
     )
@@ -95,7 +104,7 @@ def run_ls(args) -> int:
             print(f"{args.file}: no routes")
         for name in names:
             info = store.route_info(name)
-            state = "" if info.complete else "  [incomplete: teach was interrupted]"
+            state = _state_note(info)
             length = f"{info.length_m:8.1f} m" if info.has_odometry else "       - m"
             print(
                 f"{name:24s} {info.keyframes:5d} keyframes {length} {info.megabytes:7.2f} MB  "
@@ -108,6 +117,25 @@ def run_ls(args) -> int:
     return 0
 
 
+def _state_note(info) -> str:
+    """What ``map ls`` adds after a route that cannot be repeated as it is ("" for a sound one)."""
+    notes = []
+    if info.teach_state == "being taught":
+        notes.append("being taught: its teach is still running")
+    elif not info.complete:
+        notes.append(f"incomplete: teach was {info.teach_state}")
+    if info.numbering_gap:
+        notes.append("keyframe numbering has a gap: run map check --repair")
+    return "".join(f"  [{note}]" for note in notes)
+
+
+def _route_line(info) -> str:
+    """The route row of ``map info``: its name and, where it is not complete, why."""
+    if info.teach_state == "being taught":
+        return f"{info.name} (being taught: its teach is still running)"
+    return info.name + ("" if info.complete else f" (incomplete: teach was {info.teach_state})")
+
+
 def run_info(args) -> int:
     with MapStore(args.file) as store:
         info = store.route_info(args.route)
@@ -115,7 +143,7 @@ def run_info(args) -> int:
     per_km = f"{info.mb_per_km:.2f} MB/km" if info.mb_per_km is not None else "n/a (no odometry)"
     length = f"{info.length_m:.1f} m" if info.has_odometry else "unknown (no odometry)"
     rows = [
-        ("route", info.name + ("" if info.complete else " (incomplete: teach was interrupted)")),
+        ("route", _route_line(info)),
         ("keyframes", str(info.keyframes)),
         ("length", length),
         (
@@ -227,11 +255,28 @@ def run_drop(args) -> int:
     return 0
 
 
+def _export_folder(out: Path, force: bool) -> None:
+    """Refuse a folder that has files unless ``force``: an export must not silently replace
+    another route's keyframes or a trainer's own files."""
+    if out.exists() and not out.is_dir():
+        raise GuideNavError(f"map export: {out} is a file, not a folder")
+    try:
+        has_files = out.is_dir() and any(out.iterdir())
+    except OSError as exc:
+        raise GuideNavError(f"map export: cannot read folder {out}: {exc.strerror}") from exc
+    if has_files and not force:
+        raise GuideNavError(
+            f"map export: {out} is not empty; choose an empty or new folder, or pass --force to write "
+            "into it (files of the same name are replaced)"
+        )
+
+
 def run_export(args) -> int:
+    out = Path(args.dir)
+    _export_folder(out, args.force)
     with MapStore(args.file) as store:
         topo = store.load_route(args.route)
         blobs = store.keyframe_jpegs(args.route)
-    out = Path(args.dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -294,8 +339,34 @@ def run_annotate(args) -> int:
     return 0
 
 
+def _check_content(store: MapStore, route: str, repair: bool) -> None:
+    """Numbering (renumbered with ``repair``) and stored data of ``route``: each problem is
+    printed on its own line, then one error line sums them up."""
+    if repair and (gap := store.numbering_gap(route)):
+        changed = store.renumber(route)
+        count = len(store.keyframe_indices(route))
+        print(f"route {route!r}: renumbered {changed} keyframes, now 0..{count - 1} (was: {gap})")
+    problems = store.verify_route(route)
+    for problem in problems:
+        print(f"route {route!r}: {problem}")
+    if not problems:
+        return
+    gap_only = problems == [store.numbering_gap(route)]
+    cure = (
+        "run map check again with --repair to renumber it"
+        if gap_only
+        else "drop the damaged keyframes with `guidenav map drop` (after --repair where numbering has a gap) "
+        "or teach the route again"
+    )
+    raise MapFileError(
+        f"{store.path}: route {route!r} failed the check with {len(problems)} problem(s), listed "
+        f"above; {cure}"
+    )
+
+
 def run_check(args) -> int:
     with MapStore(args.file) as store:
+        _check_content(store, args.route, args.repair)
         info = store.route_info(args.route)
         overrides = {**parse_overrides(args.set), **model_files(args)}
         descriptor = create_descriptor(args.descriptor or info.descriptor_name, overrides)

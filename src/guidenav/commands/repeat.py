@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import signal
+import sys
 from contextlib import ExitStack
 
 from guidenav.commands import add_parser
@@ -79,6 +80,11 @@ def register(sub) -> None:
         "events on /guidenav/events (DDS, $ROS_DOMAIN_ID)",
     )
     parser.add_argument("--wait-for-start", action="store_true", help="stand until told to start")
+    parser.add_argument(
+        "--allow-incomplete",
+        action="store_true",
+        help="repeat a route whose teach was interrupted (it ends where the teach stopped)",
+    )
     parser.add_argument("--max-seconds", type=float, default=None, help="stop gently after this many seconds")
     parser.add_argument("--config", default=None, metavar="YAML", help="settings file (sections as in --set)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
@@ -120,7 +126,15 @@ def run(args) -> int:
     try:
         with ExitStack() as stack:
             robot = create_robot(args.robot, settings.robot)
-            pipeline = build_pipeline(args.map, args.route, settings, robot=robot)
+            pipeline = build_pipeline(
+                args.map, args.route, settings, robot=robot, allow_incomplete=args.allow_incomplete
+            )
+            if not pipeline.route.complete:
+                print(
+                    f"repeat: warning: route {args.route!r} is incomplete; it ends where its teach "
+                    "stopped, which is not the destination",
+                    file=sys.stderr,
+                )
             stack.callback(pipeline.driver.close)  # also on errors before the loop starts
             recorded = args.source.partition(":")[0] in RECORDED_SCHEMES
             source = stack.enter_context(

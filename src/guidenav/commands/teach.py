@@ -77,6 +77,16 @@ def register(sub) -> None:
         action="store_true",
         help="replace an existing route of the same name, once the new teach has finished",
     )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="stop at the first unusable frame (damaged, or not the route's size) instead of skipping it",
+    )
+    parser.add_argument(
+        "--keep-partial",
+        action="store_true",
+        help="if the teach fails, keep what was taught as an incomplete route (default: leave no route)",
+    )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -124,6 +134,8 @@ def run(args) -> int:
                 overwrite=args.overwrite,
                 record=args.record,
                 progress=not args.quiet,
+                strict=args.strict,
+                keep_partial=args.keep_partial,
             )
     kept = ", ".join(f"{n} {r}" for r, n in sorted(result.kept.items()))
     rejected = ", ".join(f"{n} {r}" for r, n in sorted(result.rejected.items())) or "none"
@@ -132,6 +144,15 @@ def run(args) -> int:
         f"route {result.route!r}: {result.keyframes} keyframes from {result.frames} frames{length} "
         f"({kept}; rejected: {rejected}) in {result.seconds:.1f} s ({result.fps:.0f} frames/s) -> {args.out}"
     )
+    if result.skipped:
+        counts = ", ".join(f"{n} {kind}" for kind, n in sorted(result.skipped.items()))
+        print(
+            f"teach: warning: {sum(result.skipped.values())} unusable frames skipped ({counts}; "
+            f"first: {result.first_skipped}); --strict stops at the first",
+            file=sys.stderr,
+        )
+    if result.stopped_by_user:
+        print("teach: the live source was stopped with Ctrl-C; the route ends there", file=sys.stderr)
     if result.scale_source == "none":
         print(f"3D points: none ({result.structure_reason or 'no scale source'})")
     else:

@@ -17,9 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from guidenav.config import check_ranges, setting
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig, ramp
 from guidenav.control.smoothing import limit_rate, scale_to_limits
-from guidenav.errors import GuideNavError
 from guidenav.geometry import relative_odometry
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.types import Command, Pose2D, PoseEstimate, ScaleSource
@@ -29,30 +29,16 @@ LAWS = ("pursuit", "polar")
 
 @dataclass(frozen=True)
 class PathFollowerConfig:
-    law: str = "pursuit"
-    lookahead_m: float = 0.8  # at standstill ...
-    lookahead_per_speed_s: float = 0.8  # ... plus this many seconds of travel
-    turn_window_m: float = 3.0  # heading change of the path this far ahead slows the robot
-    turn_on_spot_rad: float = 1.0  # a path point further off than ~57 deg: turn before driving
-    goal_tolerance_m: float = 0.3  # the route is done when the robot is this close to its end
-    goal_slow_radius_m: float = 1.5  # slow down over the last metres of the route
+    law: str = setting("pursuit", choices=LAWS)
+    lookahead_m: float = setting(0.8, gt=0)  # at standstill ...
+    lookahead_per_speed_s: float = setting(0.8, ge=0)  # ... plus this many seconds of travel
+    turn_window_m: float = setting(3.0, ge=0)  # heading change of the path this far ahead slows the robot
+    turn_on_spot_rad: float = setting(1.0, ge=0)  # a path point further off than ~57 deg: turn before driving
+    goal_tolerance_m: float = setting(0.3, ge=0)  # the route is done when the robot is this close to its end
+    goal_slow_radius_m: float = setting(1.5, ge=0)  # slow down over the last metres of the route
 
     def __post_init__(self) -> None:
-        if self.law not in LAWS:
-            raise GuideNavError(f"follower.law {self.law!r} is not one of: {', '.join(LAWS)}")
-        for name in (
-            "lookahead_m",
-            "lookahead_per_speed_s",
-            "turn_window_m",
-            "turn_on_spot_rad",
-            "goal_tolerance_m",
-            "goal_slow_radius_m",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise GuideNavError(f"follower.{name} must be a number >= 0, got {value}")
-        if self.lookahead_m <= 0.0:
-            raise GuideNavError("follower.lookahead_m must be > 0")
+        check_ranges(self, "follower")
 
 
 @dataclass(frozen=True)

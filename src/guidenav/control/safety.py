@@ -30,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from guidenav.config import check_ranges, setting
 from guidenav.control.smoothing import RateLimits, limit_rate, scale_to_limits
 from guidenav.errors import GuideNavError
 from guidenav.types import Command, LocalizerState
@@ -50,41 +51,22 @@ class SafetyConfig:
     arrived, a run of bad poses) use ``decel_v``.
     """
 
-    v_max: float = 0.8  # m/s
-    v_reverse_max: float = 0.0  # m/s; a guide robot never backs into its traveller
-    w_max: float = 0.8  # rad/s
-    accel_v: float = 0.5  # m/s^2
-    decel_v: float = 1.0  # m/s^2
-    accel_w: float = 1.5  # rad/s^2
-    decel_w: float = 2.0  # rad/s^2
-    stop_decel_v: float = 4.0  # m/s^2
-    stop_decel_w: float = 6.0  # rad/s^2
-    stale_after_s: float = 0.3
-    invalid_poses_to_stop: int = 5  # 0.5 s of bad estimates at 10 Hz
-    max_dt_s: float = 0.3  # a longer gap between ticks is treated as this long (no big jumps)
-    nominal_dt_s: float = 0.1
+    v_max: float = setting(0.8, gt=0)  # m/s
+    v_reverse_max: float = setting(0.0, ge=0)  # m/s; a guide robot never backs into its traveller
+    w_max: float = setting(0.8, gt=0)  # rad/s
+    accel_v: float = setting(0.5, gt=0)  # m/s^2
+    decel_v: float = setting(1.0, gt=0)  # m/s^2
+    accel_w: float = setting(1.5, gt=0)  # rad/s^2
+    decel_w: float = setting(2.0, gt=0)  # rad/s^2
+    stop_decel_v: float = setting(4.0, gt=0)  # m/s^2
+    stop_decel_w: float = setting(6.0, gt=0)  # rad/s^2
+    stale_after_s: float = setting(0.3, gt=0)
+    invalid_poses_to_stop: int = setting(5, ge=1)  # 0.5 s of bad estimates at 10 Hz
+    max_dt_s: float = setting(0.3, gt=0)  # a longer gap between ticks is treated as this long (no big jumps)
+    nominal_dt_s: float = setting(0.1, gt=0)
 
     def __post_init__(self) -> None:
-        for name in (
-            "v_max",
-            "w_max",
-            "accel_v",
-            "decel_v",
-            "accel_w",
-            "decel_w",
-            "stop_decel_v",
-            "stop_decel_w",
-            "stale_after_s",
-            "max_dt_s",
-            "nominal_dt_s",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise GuideNavError(f"safety.{name} must be a positive number, got {value}")
-        if not (math.isfinite(self.v_reverse_max) and self.v_reverse_max >= 0):
-            raise GuideNavError(f"safety.v_reverse_max must be >= 0, got {self.v_reverse_max}")
-        if self.invalid_poses_to_stop < 1:
-            raise GuideNavError("safety.invalid_poses_to_stop must be at least 1")
+        check_ranges(self, "safety")
         if self.stop_decel_v < self.decel_v or self.stop_decel_w < self.decel_w:
             raise GuideNavError("safety.stop_decel_* must be at least the comfortable decel_*")
 

@@ -18,13 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from guidenav.commands import add_parser
 from guidenav.eval.pose_datasets import GRIEF, load_grief, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
 from guidenav.perception.heading import HeadingConfig, HeadingEstimator
+from guidenav.progress import progress_bar
 
 TOLERANCE_PX = 35.0
 
@@ -75,7 +75,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
     errors: dict[str, list[float]] = {m.name: [] for m in METHODS}
     match_keys = sorted({(m.features, m.matcher) for m in METHODS})
     total = sum(len(p.image_paths) * (len(p.image_paths) - 1) // 2 for p in places)
-    with tqdm(total=total, desc="GRIEF pairs", unit="pair", leave=False) as bar:
+    with progress_bar(total=total, desc="GRIEF pairs", unit="pair", leave=False) as bar:
         for place in places:
             feats = []
             for path in place.image_paths:

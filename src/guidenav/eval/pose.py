@@ -21,7 +21,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from guidenav.commands import add_parser
 from guidenav.eval.pose_datasets import KITTI, SCANNET, load_kitti, load_scannet_pairs, read_rgb
@@ -31,6 +30,7 @@ from guidenav.perception.features import LocalFeatures, create_extractor, create
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.progress import progress_bar
 from guidenav.types import ScaleSource
 
 SCANNET_SIZE = (640, 480)
@@ -119,7 +119,7 @@ def _pair_points(bank: FeatureBank, key_a, image_a, key_b, image_b) -> dict[tupl
 def run_scannet(root: Path, bank: FeatureBank) -> list[dict]:
     pairs = load_scannet_pairs(dataset_dir(root, SCANNET))
     errors: dict[str, list[float]] = {m.name: [] for m in METHODS}
-    for pair in tqdm(pairs, desc="ScanNet pairs", unit="pair", leave=False):
+    for pair in progress_bar(pairs, desc="ScanNet pairs", unit="pair", leave=False):
         images = [
             cv2.resize(read_rgb(p), SCANNET_SIZE, interpolation=cv2.INTER_AREA)
             for p in (pair.path_a, pair.path_b)
@@ -163,7 +163,7 @@ def run_kitti(root: Path, bank: FeatureBank) -> list[dict]:
         for k in range(0, len(s.image_paths) - n, KITTI_START_STRIDE)
     ]
     images: dict[Path, np.ndarray] = {}
-    for seq, k, n in tqdm(jobs, desc="KITTI pairs", unit="pair", leave=False):
+    for seq, k, n in progress_bar(jobs, desc="KITTI pairs", unit="pair", leave=False):
         for i in (k, k + n):
             if seq.image_paths[i] not in images:
                 images[seq.image_paths[i]] = read_rgb(seq.image_paths[i])

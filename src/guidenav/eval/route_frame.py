@@ -39,7 +39,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from guidenav.commands import add_parser
 from guidenav.errors import GuideNavError
@@ -57,6 +56,7 @@ from guidenav.mapping.map_store import KeyframeImageConfig
 from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.progress import progress_bar
 from guidenav.provenance import source_commit
 from guidenav.types import CameraIntrinsics, Keyframe, Odometry, Pose2D
 
@@ -345,7 +345,7 @@ def evaluate_sequence(
     teach_noise, repeat_noise = OdometryNoise.draw(rng), OdometryNoise.draw(rng)
     quality = KeyframeImageConfig().jpeg_quality
     images = {}
-    for f in tqdm(
+    for f in progress_bar(
         range(count),
         desc=f"{seq.name} images",
         unit="img",
@@ -366,7 +366,7 @@ def evaluate_sequence(
     pose_stage.cache.warm()
     query_features = [
         pose_stage.extractor.extract(images[f])
-        for f in tqdm(
+        for f in progress_bar(
             query_frames,
             desc=f"{seq.name} query features",
             unit="frame",

@@ -29,6 +29,7 @@ from guidenav.eval.vpr_datasets import DATASETS, VprDataset, default_data_root, 
 from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions
 from guidenav.localization.localizer import DEFAULT_FILTER
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor, load_backends
+from guidenav.progress import progress_bar
 
 # The offline descriptors (no user weights needed); xfeat twice, so GeM and VLAD are compared in one run.
 OFFLINE_DESCRIPTORS = ("thumbnail", "xfeat", "xfeat:pooling=vlad")
@@ -102,8 +103,10 @@ def evaluate(root: Path, dataset_names: list[str], specs: list[DescriptorSpec], 
     for ds in datasets:
         map_images, query_images = ds.load_map(progress), ds.load_queries(progress)
         for spec, descriptor in descriptors:
-            with tqdm(total=len(map_images) + len(query_images), desc=f"{ds.name}: {spec.label}", unit="img",
-                      disable=not progress, leave=False) as bar:
+            total = len(map_images) + len(query_images)
+            with progress_bar(
+                total=total, desc=f"{ds.name}: {spec.label}", unit="img", disable=not progress, leave=False
+            ) as bar:
                 map_desc = describe_with_progress(descriptor, map_images, bar)
                 query_desc = describe_with_progress(descriptor, query_images, bar)
             is_default_descriptor = spec.name == DEFAULT_DESCRIPTOR and not spec.overrides

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from guidenav.errors import GuideNavError
+from guidenav.progress import progress_bar
 
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".ppm", ".bmp")
 
@@ -48,7 +48,7 @@ def default_data_root() -> Path:
 
 def load_images(paths: tuple[Path, ...], what: str, progress: bool = True) -> list[np.ndarray]:
     images = []
-    for path in tqdm(paths, desc=f"loading {what}", unit="img", disable=not progress, leave=False):
+    for path in progress_bar(paths, desc=f"loading {what}", unit="img", disable=not progress, leave=False):
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise GuideNavError(f"cannot read image {path}")

@@ -20,6 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.registry import Registry
 
@@ -113,9 +114,14 @@ def box_transition(p: np.ndarray, lower: int, upper: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PlaceNavFilterConfig:
-    delta: float = 10.0  # likelihood ratio between the 2.5 % and 97.5 % distance quantiles
-    lower: int = -1  # box transition kernel over node offsets [lower, upper)
-    upper: int = 2
+    delta: float = setting(10.0, gt=1)  # likelihood ratio between the 2.5 % and 97.5 % distance quantiles
+    lower: int = setting(-1, ge=-1000, le=1000)  # box transition kernel over node offsets [lower, upper)
+    upper: int = setting(2, ge=-1000, le=1000)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "filter mode placenav")
+        if self.upper <= self.lower:
+            raise GuideNavError(f"placenav filter: need lower < upper, got [{self.lower}, {self.upper})")
 
 
 class PlaceNavFilter:
@@ -128,10 +134,6 @@ class PlaceNavFilter:
     uses_odometry = False
 
     def __init__(self, config: PlaceNavFilterConfig) -> None:
-        if config.upper <= config.lower:
-            raise GuideNavError(f"placenav filter: need lower < upper, got [{config.lower}, {config.upper})")
-        if config.delta <= 1.0:
-            raise GuideNavError(f"placenav filter: delta must be > 1, got {config.delta}")
         self.config = config
         self.lam = 0.0
 
@@ -158,7 +160,8 @@ def _make_placenav(config: PlaceNavFilterConfig) -> PlaceNavFilter:
 
 @dataclass(frozen=True)
 class SingleFrameConfig:
-    delta: float = 10.0  # as PlaceNav: likelihood ratio between the 2.5 % and 97.5 % distance quantiles
+    # as PlaceNav: likelihood ratio between the 2.5 % and 97.5 % distance quantiles
+    delta: float = setting(10.0, gt=1)
 
 
 class SingleFrameFilter:
@@ -168,8 +171,6 @@ class SingleFrameFilter:
     uses_odometry = False
 
     def __init__(self, config: SingleFrameConfig) -> None:
-        if config.delta <= 1.0:
-            raise GuideNavError(f"single filter: delta must be > 1, got {config.delta}")
         self.config = config
 
     def start(self, distances: np.ndarray) -> np.ndarray:
@@ -194,21 +195,39 @@ def _make_single(config: SingleFrameConfig) -> SingleFrameFilter:
 
 @dataclass(frozen=True)
 class OdometryFilterConfig:
-    delta: float = 10.0  # as PlaceNav: likelihood ratio between the 2.5 % and 97.5 % distance quantiles
+    # as PlaceNav: likelihood ratio between the 2.5 % and 97.5 % distance quantiles
+    delta: float = setting(10.0, gt=1)
     adaptive_lambda: bool = False  # recompute λ on every frame instead of from the first one
-    spread_nodes: float = 0.2  # motion noise (std, in nodes) added on every step
-    spread_per_node: float = 0.1  # extra std per node travelled (odometry drifts with distance)
-    max_spread_nodes: float = 30.0  # cap, keeps the smoothing kernel (and the cost) bounded
-    likelihood_floor: float = 0.0  # likelihood never drops below this (relative to the best node)
-    baseline_rate: float = 0.05  # weight of one live frame in each node's running mean distance (0: off)
-    baseline_lag_m: float = 20.0  # route distance a live frame waits (odometry) before it enters the means
-    baseline_lag: int = 20  # without odometry: a frame counts as baseline_lag_m / baseline_lag of that wait
-    relocalize_mass: float = 1e-6  # spread uniformly per step (per metre with odometry): leave a wrong lock
-    evidence_step_m: float = 0.1  # with odometry, a frame counts as full evidence once it moved this far ...
-    standing_evidence: float = 0.1  # ... and as this share of it (exponent of its likelihood) when standing
-    fallback_spacing_m: float = 1.0  # node spacing assumed when the map has no distances
-    no_odometry_lower: int = -1  # without odometry: PlaceNav's box kernel over node offsets [lower, upper)
-    no_odometry_upper: int = 2
+    spread_nodes: float = setting(0.2, gt=0)  # motion noise (std, in nodes) added on every step
+    # extra std per node travelled (odometry drifts with distance)
+    spread_per_node: float = setting(0.1, ge=0)
+    # cap, keeps the smoothing kernel (and the cost) bounded
+    max_spread_nodes: float = setting(30.0, gt=0, le=1000)
+    # likelihood never drops below this (relative to the best node)
+    likelihood_floor: float = setting(0.0, ge=0, lt=1)
+    # weight of one live frame in each node's running mean distance (0: off)
+    baseline_rate: float = setting(0.05, ge=0, lt=1)
+    # route distance a live frame waits (odometry) before it enters the means
+    baseline_lag_m: float = setting(20.0, gt=0)
+    # without odometry: a frame counts as baseline_lag_m / baseline_lag of that wait
+    baseline_lag: int = setting(20, ge=1, le=10000)
+    # spread uniformly per step (per metre with odometry): leave a wrong lock
+    relocalize_mass: float = setting(1e-6, ge=0, lt=1)
+    # with odometry, a frame counts as full evidence once it moved this far ...
+    evidence_step_m: float = setting(0.1, gt=0)
+    # ... and as this share of it (exponent of its likelihood) when standing
+    standing_evidence: float = setting(0.1, gt=0, le=1)
+    fallback_spacing_m: float = setting(1.0, gt=0)  # node spacing assumed when the map has no distances
+    # without odometry: PlaceNav's box kernel over node offsets [lower, upper)
+    no_odometry_lower: int = setting(-1, ge=-1000, le=1000)
+    no_odometry_upper: int = setting(2, ge=-1000, le=1000)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "filter mode odometry")
+        if self.max_spread_nodes < self.spread_nodes:
+            raise GuideNavError("odometry filter: need spread_nodes <= max_spread_nodes")
+        if self.no_odometry_upper <= self.no_odometry_lower:
+            raise GuideNavError("odometry filter: need no_odometry_lower < no_odometry_upper")
 
 
 class OdometryFilter:
@@ -227,22 +246,6 @@ class OdometryFilter:
     uses_odometry = True
 
     def __init__(self, config: OdometryFilterConfig) -> None:
-        if config.delta <= 1.0:
-            raise GuideNavError(f"odometry filter: delta must be > 1, got {config.delta}")
-        if config.spread_nodes <= 0.0 or config.max_spread_nodes < config.spread_nodes:
-            raise GuideNavError("odometry filter: need 0 < spread_nodes <= max_spread_nodes")
-        if not 0.0 <= config.likelihood_floor < 1.0 or not 0.0 <= config.relocalize_mass < 1.0:
-            raise GuideNavError("odometry filter: likelihood_floor and relocalize_mass must lie in [0, 1)")
-        if config.no_odometry_upper <= config.no_odometry_lower:
-            raise GuideNavError("odometry filter: need no_odometry_lower < no_odometry_upper")
-        if config.evidence_step_m <= 0.0 or not 0.0 < config.standing_evidence <= 1.0:
-            raise GuideNavError("odometry filter: need evidence_step_m > 0 and 0 < standing_evidence <= 1")
-        if config.fallback_spacing_m <= 0.0:
-            raise GuideNavError("odometry filter: fallback_spacing_m must be > 0")
-        if not 0.0 <= config.baseline_rate < 1.0 or config.baseline_lag < 1 or config.baseline_lag_m <= 0.0:
-            raise GuideNavError(
-                "odometry filter: need 0 <= baseline_rate < 1, baseline_lag >= 1 and baseline_lag_m > 0"
-            )
         self.config = config
         self.lam = 0.0
         self.baseline: np.ndarray | None = None  # per node: running mean distance to earlier live frames

@@ -8,17 +8,19 @@ state for the safety layer:
 
 - TRACKING: the estimator holds a position measured within ``route_frame.lost_after_m``;
 - LOCALIZING: the coarse stage has not locked on yet, or the estimator awaits its first fix;
-- LOST: the coarse stage is lost, the estimator went without a fix too long, or the two
-  disagree. The robot stops. What follows depends on why:
+- LOST: the coarse stage is lost, the two disagree, the estimator went without a fix too
+  long, or a start was not confirmed by a fix within ``route_frame.first_fix_frames``. The
+  robot stops, and LOST holds until the next fix. What follows depends on why:
 
   - the two disagree, or the coarse stage is lost: nobody knows the place, so the estimator
     is dropped and the coarse stage searches the whole route (``relocalize``);
-  - no fix over ``route_frame.lost_after_m`` while the coarse stage tracks and agrees: the
-    place is known to a few metres, only the fine pose has gone stale. The estimator restarts
-    where it was with the start's spread and waits for a fix there (the measurer widens its
-    search while it waits). A whole-route search here threw away what both stages agreed on:
-    among hundreds of look-alike keyframes in evening light it did not become confident
-    again from a robot that stands.
+  - no fix over a distance, or an unconfirmed start, while the coarse stage tracks and
+    agrees: the place is known to a few metres, only the fine pose is missing. The estimator
+    restarts there (first where it was, then at the coarse belief) and waits for a fix, with
+    the measurer's wider search. A whole-route search here threw away what both stages
+    agreed on: among hundreds of look-alike keyframes in evening light it did not become
+    confident again from a robot that stands. After ``route_frame.local_retries`` unconfirmed starts the
+    coarse lock itself is doubted, and the whole route is searched after all.
 """
 
 from __future__ import annotations
@@ -45,11 +47,13 @@ class FineLocalizer:
     def __init__(self, estimator: RouteFrameEstimator, measurer: RouteMeasurer) -> None:
         self.estimator = estimator
         self.measurer = measurer
-        self._resume: RouteFrameState | None = None  # where a stale estimate restarts
+        self.reset()
 
     def reset(self) -> None:
         self.estimator.reset()
-        self._resume = None
+        self._resume: RouteFrameState | None = None  # where a stale estimate restarts
+        self._lost = False  # LOST since the last fix: retrying near the coarse belief
+        self._retries = 0
 
     def carried(self) -> None:
         """An e-stop was released: the robot may have been moved by hand."""
@@ -66,7 +70,7 @@ class FineLocalizer:
         if estimator.status is EstimatorStatus.UNINITIALISED:
             if belief.state is not LocalizerState.TRACKING:
                 self._resume = None
-                return Localization(LocalizerState.LOCALIZING, None, None)
+                return Localization(self._waiting(), None, None)
             resume, self._resume = self._resume, None
             if resume is not None:
                 estimator.start_from(resume.pose, resume.projection.segment)
@@ -82,12 +86,29 @@ class FineLocalizer:
         estimator.check(coarse)
         route = estimator.state()
         if route.status is EstimatorStatus.LOST:
-            limit = estimator.config.disagreement_m
-            agrees = coarse is not None and abs(route.projection.along_m - coarse) <= limit
-            stale = estimator.lost_reason == "no_fix" and agrees
-            estimator.reset()
-            self._resume = route if stale else None
-            return Localization(LocalizerState.LOST, route, report, relocalize=not stale)
+            return self._lost_now(route, report, coarse)
         if route.status is EstimatorStatus.TRACKING:
+            self._lost, self._retries = False, 0
             return Localization(LocalizerState.TRACKING, route, report)
-        return Localization(LocalizerState.LOCALIZING, route, report)
+        return Localization(self._waiting(), route, report)
+
+    def _waiting(self) -> LocalizerState:
+        return LocalizerState.LOST if self._lost else LocalizerState.LOCALIZING
+
+    def _lost_now(
+        self, route: RouteFrameState, report: MeasurementReport | None, coarse: float | None
+    ) -> Localization:
+        """The estimator just went LOST: retry near the coarse belief, or search the whole route."""
+        estimator = self.estimator
+        reason = estimator.lost_reason
+        limit = estimator.config.disagreement_m
+        agrees = coarse is not None and abs(route.projection.along_m - coarse) <= limit
+        self._retries += int(reason == "unconfirmed")
+        retry = self._retries < estimator.config.local_retries
+        local = reason in ("no_fix", "unconfirmed") and agrees and retry
+        estimator.reset()
+        self._resume = route if local and reason == "no_fix" else None
+        self._lost = local
+        if not local:
+            self._retries = 0
+        return Localization(LocalizerState.LOST, route, report, relocalize=not local)

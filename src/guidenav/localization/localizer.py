@@ -23,7 +23,9 @@ without odometry, per ``mix_distance_m`` driven with it), so a belief that start
 look-alike place can still move to the right one. While TRACKING a share ``tracking_mix`` is
 mixed in too: over the whole map without odometry, within ``tracking_mix_window_m`` of the
 believed place with it. After LOST the next frame re-initialises the belief over the whole
-map (relocalisation).
+map (relocalisation); the state stays LOST while the frames look like no place of the route,
+and a LOCALIZING belief whose frames look like no place of the route for ``lost_frames`` is
+LOST too, so a robot shown another street says so instead of localizing forever.
 Per frame: one similarity scan ``map_descriptors @ q`` plus O(N) vector operations.
 """
 
@@ -34,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.localization.bayes_filter import (
     FILTERS,
@@ -51,64 +54,50 @@ START_MODES = ("auto", "route_start", "anywhere")
 class LocalizerConfig:
     filter: str = DEFAULT_FILTER  # a registered filter mode: "odometry" (ours) or "placenav" (reference)
     filter_settings: dict[str, Any] = field(default_factory=dict)  # overrides of that mode's defaults
-    confidence_window: int = 2  # nodes either side of the best node counted into the confidence
-    familiarity_smoothing: float = 0.3  # weight of the newest frame in the smoothed familiarity
-    familiarity_sample: int = 256  # keyframes sampled for the map's own similarity distribution
-    track_confidence: float = 0.5  # LOCALIZING -> TRACKING needs this confidence ...
+    # nodes either side of the best node counted into the confidence
+    confidence_window: int = setting(2, ge=0)
+    # weight of the newest frame in the smoothed familiarity
+    familiarity_smoothing: float = setting(0.3, gt=0, le=1)
+    # keyframes sampled for the map's own similarity distribution
+    familiarity_sample: int = setting(256, ge=2)
+    track_confidence: float = setting(0.5, ge=0, le=1)  # LOCALIZING -> TRACKING needs this confidence ...
     track_familiarity: float = -1.75  # ... and this smoothed familiarity ...
-    track_frames: int = 3  # ... on this many consecutive frames
-    lost_confidence: float = 0.15  # TRACKING -> LOST when the confidence stays below this ...
+    track_frames: int = setting(3, ge=1)  # ... on this many consecutive frames
+    # TRACKING -> LOST when the confidence stays below this ...
+    lost_confidence: float = setting(0.15, ge=0, le=1)
     lost_familiarity: float = -2.25  # ... or the smoothed familiarity stays below this ...
-    lost_frames: int = 5  # ... for this many consecutive frames
-    search_mix: float = 0.1  # while not TRACKING, this share of the prior is spread over the whole map
-    tracking_mix: float = 0.05  # ... and this share while TRACKING (recovery from a wrong lock)
-    mix_distance_m: float = 1.0  # with odometry, both shares are per this distance driven, not per frame
-    tracking_mix_window_m: float = 10.0  # with odometry while TRACKING, the share goes this far either side
-    lookahead: int = 2  # subgoal = best node + at least this many keyframes (clamped to the last node) ...
-    lookahead_m: float = 1.5  # ... and at least this far along the route where the map has odometry
+    lost_frames: int = setting(5, ge=1)  # ... for this many consecutive frames
+    # while not TRACKING, this share of the prior is spread over the whole map
+    search_mix: float = setting(0.1, ge=0, lt=1)
+    # ... and this share while TRACKING (recovery from a wrong lock)
+    tracking_mix: float = setting(0.05, ge=0, lt=1)
+    # with odometry, both shares are per this distance driven, not per frame
+    mix_distance_m: float = setting(1.0, gt=0)
+    # with odometry while TRACKING, the share goes this far either side
+    tracking_mix_window_m: float = setting(10.0, gt=0)
+    # subgoal = best node + at least this many keyframes (clamped to the last node) ...
+    lookahead: int = setting(2, ge=0)
+    # ... and at least this far along the route where the map has odometry
+    lookahead_m: float = setting(1.5, ge=0)
     # Where the first belief is looked for: "route_start" (a traveller starts a route at its
     # beginning), "anywhere" (replaying a recording that starts mid-route), or "auto": route_start
     # on a map with teach odometry, anywhere without (there the first keyframes are only counted,
     # and on Nordland a belief kept to them ran on to the look-alike last keyframe within 8 frames
     # and announced a false arrival). After LOST the search is always over the whole route.
-    start_at: str = "auto"
-    start_window_m: float = 4.0  # "route_start": the belief starts within this distance of the first keyframe
-    goal_confidence: float = 0.5  # goal reached: TRACKING at the last node with this confidence
-    goal_tolerance_nodes: int = 0  # "at the last node" means within this many nodes of it
+    start_at: str = setting("auto", choices=START_MODES)
+    # "route_start": the belief starts within this distance of the first keyframe
+    start_window_m: float = setting(4.0, gt=0)
+    # goal reached: TRACKING at the last node with this confidence
+    goal_confidence: float = setting(0.5, ge=0, le=1)
+    goal_tolerance_nodes: int = setting(0, ge=0)  # "at the last node" means within this many nodes of it
 
-
-def _check_config(config: LocalizerConfig) -> None:
-    if not isinstance(config.filter_settings, dict):
-        raise GuideNavError("localizer: filter_settings must be a mapping of the filter mode's settings")
-    if config.start_at not in START_MODES:
-        raise GuideNavError(
-            f"localizer: start_at {config.start_at!r} is not one of: {', '.join(START_MODES)}"
-        )
-    if not (config.start_window_m > 0.0 and config.lookahead_m >= 0.0):
-        raise GuideNavError("localizer: need start_window_m > 0 and lookahead_m >= 0")
-    if config.confidence_window < 0 or config.lookahead < 0 or config.goal_tolerance_nodes < 0:
-        raise GuideNavError("localizer: confidence_window, lookahead and goal_tolerance_nodes must be >= 0")
-    if config.track_frames < 1 or config.lost_frames < 1:
-        raise GuideNavError("localizer: track_frames and lost_frames must be >= 1")
-    if not 0.0 < config.familiarity_smoothing <= 1.0:
-        raise GuideNavError(
-            f"localizer: familiarity_smoothing {config.familiarity_smoothing} is not in (0, 1]"
-        )
-    if not np.isfinite(config.track_familiarity) or not config.lost_familiarity <= config.track_familiarity:
-        raise GuideNavError("localizer: need finite lost_familiarity <= track_familiarity")
-    if config.familiarity_sample < 2:
-        raise GuideNavError("localizer: familiarity_sample must be >= 2")
-    if not (0.0 <= config.search_mix < 1.0 and 0.0 <= config.tracking_mix < 1.0):
-        raise GuideNavError("localizer: search_mix and tracking_mix must lie in [0, 1)")
-    if not config.tracking_mix_window_m > 0.0:
-        raise GuideNavError(
-            f"localizer: tracking_mix_window_m must be > 0, got {config.tracking_mix_window_m}"
-        )
-    if not config.mix_distance_m > 0.0:
-        raise GuideNavError(f"localizer: mix_distance_m must be > 0, got {config.mix_distance_m}")
-    for name in ("track_confidence", "lost_confidence", "goal_confidence"):
-        if not 0.0 <= getattr(config, name) <= 1.0:
-            raise GuideNavError(f"localizer: {name} must lie in [0, 1]")
+    def __post_init__(self) -> None:
+        check_ranges(self, "localizer")
+        if not isinstance(self.filter_settings, dict):
+            raise GuideNavError("localizer.filter_settings must be a mapping of the filter mode's settings")
+        if not self.lost_familiarity <= self.track_familiarity:
+            raise GuideNavError("localizer.lost_familiarity must be <= track_familiarity")
+        FILTERS.make_config(self.filter, self.filter_settings)  # the mode and its settings, checked now
 
 
 def familiarity_yardstick(descriptors: np.ndarray, sample: int) -> tuple[float, float]:
@@ -134,7 +123,6 @@ class Localizer:
     def __init__(self, map_descriptors: np.ndarray, config: LocalizerConfig | None = None,
                  distances_m: np.ndarray | None = None) -> None:
         self.config = config or LocalizerConfig()
-        _check_config(self.config)
         descriptors = np.asarray(map_descriptors, dtype=np.float32)
         if descriptors.ndim != 2 or descriptors.shape[0] == 0:
             raise GuideNavError(f"localizer needs (N, D) keyframe descriptors, got shape {descriptors.shape}")
@@ -159,6 +147,7 @@ class Localizer:
         self.state = LocalizerState.LOCALIZING
         self.familiarity: float | None = None  # smoothed; starts at the first frame's own value
         self._streak = 0
+        self._unfamiliar = 0  # LOCALIZING frames in a row that look like no place of the route
         # Arrival needs an approach: the goal zone is only "reached" after tracking somewhere
         # before it. A first lock onto the last keyframe (a look-alike of the start, which
         # happens on Nordland winter-vs-summer) must not announce "arrived" and stop the route.
@@ -183,6 +172,9 @@ class Localizer:
         """Fold in one frame's descriptor and the distance driven since the previous frame."""
         q = self._check_inputs(descriptor, odom_delta_m)
         distances = descriptor_distances(self.map_descriptors, q)
+        best_cos = 1.0 - 0.5 * float(distances.min()) ** 2
+        median, spread = self.yardstick
+        score = (best_cos - median) / spread
         if self.belief is None or self.state is LocalizerState.LOST:
             first = self.belief is None
             self.belief = self.filter.start(distances)
@@ -191,17 +183,17 @@ class Localizer:
                 start_at = "route_start" if self.metric_positions else "anywhere"
             if first and start_at == "route_start":
                 self.belief = self._at_route_start(self.belief)
-            self.state = LocalizerState.LOCALIZING
+            # A LOST robot searches on every frame, and stays LOST while what it sees is not
+            # the route: one "I am lost" for the whole episode, not one per search.
+            unfamiliar = not first and score < self.config.lost_familiarity
+            self.state = LocalizerState.LOST if unfamiliar else LocalizerState.LOCALIZING
             self.familiarity = None
-            self._streak = 0
+            self._streak = self._unfamiliar = 0
         else:
             prior = self.filter.predict(self.belief, odom_delta_m, self.positions_m)
             mix = self._mix(odom_delta_m)
             prior = (1.0 - mix) * prior + mix * self._mix_target(odom_delta_m)
             self.belief = self.filter.weigh(prior, distances)
-        best_cos = 1.0 - 0.5 * float(distances.min()) ** 2
-        median, spread = self.yardstick
-        score = (best_cos - median) / spread
         a = self.config.familiarity_smoothing
         self.familiarity = score if self.familiarity is None else (1.0 - a) * self.familiarity + a * score
 
@@ -293,6 +285,15 @@ class Localizer:
         c = self.config
         familiarity = float(self.familiarity)
         if self.state is LocalizerState.LOCALIZING:
+            # Views that are not of the route at all (another street, a covered lens) are LOST,
+            # said to the traveller, rather than an endless "localizing".
+            if familiarity < c.lost_familiarity:
+                self._unfamiliar += 1
+                if self._unfamiliar >= c.lost_frames:
+                    self.state, self._streak, self._unfamiliar = LocalizerState.LOST, 0, 0
+                    return
+            else:
+                self._unfamiliar = 0
             good = confidence >= c.track_confidence and familiarity >= c.track_familiarity
             self._streak = self._streak + 1 if good else 0
             if self._streak >= c.track_frames:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidenav.errors import GuideNavError
+from guidenav.config import check_ranges, setting
 from guidenav.geometry import relative_odometry, rotation_z, wrap_angle
 from guidenav.localization.taught_path import PathProjection, TaughtPath
 from guidenav.types import Pose2D
@@ -42,32 +42,35 @@ class EstimatorStatus(str, enum.Enum):
 class RouteFrameConfig:
     # Process noise per metre driven (1 sigma): odometry scale is off by a few per cent, and
     # differently on the teach day and on the repeat day, so along-track grows fastest.
-    along_noise_per_m: float = 0.05
-    lateral_noise_per_m: float = 0.02
-    yaw_noise_per_m: float = 0.01  # rad
-    yaw_noise_per_rad: float = 0.03  # rad per radian turned
-    yaw_noise_per_s: float = 0.005  # rad/s: a bias the odometry does not see (a drifting base)
+    along_noise_per_m: float = setting(0.05, ge=0)
+    lateral_noise_per_m: float = setting(0.02, ge=0)
+    yaw_noise_per_m: float = setting(0.01, ge=0)  # rad
+    yaw_noise_per_rad: float = setting(0.03, ge=0)  # rad per radian turned
+    yaw_noise_per_s: float = setting(0.005, ge=0)  # rad/s: a bias the odometry does not see (a drifting base)
     # Where the coarse stage starts the filter: wide along the route, narrower across it.
-    init_sigma_along_m: float = 1.5
-    init_sigma_lateral_m: float = 0.5
-    init_sigma_yaw_rad: float = 0.3
+    init_sigma_along_m: float = setting(1.5, ge=0)
+    init_sigma_lateral_m: float = setting(0.5, ge=0)
+    init_sigma_yaw_rad: float = setting(0.3, ge=0)
     # After an e-stop the robot may have been carried: this much spread is added.
-    carry_sigma_m: float = 1.5
-    carry_sigma_yaw_rad: float = 0.5
-    gate_pose: float = CHI2_3DOF_99
-    gate_heading: float = CHI2_1DOF_99
-    restart_after_rejections: int = 3  # this many strong pose measurements set aside in a row: restart
-    lost_after_m: float = 6.0  # no position measurement over this distance driven: LOST
-    disagreement_m: float = 8.0  # coarse and fine stage this far apart along the route ...
-    disagreement_frames: int = 10  # ... on this many frames in a row: LOST
+    carry_sigma_m: float = setting(1.5, ge=0)
+    carry_sigma_yaw_rad: float = setting(0.5, ge=0)
+    gate_pose: float = setting(CHI2_3DOF_99, gt=0)
+    gate_heading: float = setting(CHI2_1DOF_99, gt=0)
+    # this many strong pose measurements set aside in a row: restart
+    restart_after_rejections: int = setting(3, ge=1)
+    lost_after_m: float = setting(6.0, ge=0)  # no position measurement over this distance driven: LOST
+    disagreement_m: float = setting(8.0, ge=0)  # coarse and fine stage this far apart along the route ...
+    disagreement_frames: int = setting(10, ge=1)  # ... on this many frames in a row: LOST
+    # A start (from the coarse stage, or a stale pose) that no position measurement confirms
+    # within this many frames is LOST: the coarse lock was wrong, or the robot is not on the
+    # route at all. Without it a robot that stands while it waits would wait for ever.
+    first_fix_frames: int = setting(15, ge=1)
+    # This many unconfirmed starts in a row near the coarse belief: doubt the coarse lock and
+    # search the whole route (fine_localizer).
+    local_retries: int = setting(3, ge=1)
 
     def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            number = isinstance(value, int | float) and not isinstance(value, bool)
-            if number and not (math.isfinite(value) and value >= 0.0):
-                raise GuideNavError(f"route_frame.{name} must be a number >= 0, got {value}")
-        if self.restart_after_rejections < 1 or self.disagreement_frames < 1:
-            raise GuideNavError("route_frame.restart_after_rejections and disagreement_frames must be >= 1")
+        check_ranges(self, "route_frame")
 
 
 @dataclass(frozen=True)
@@ -123,7 +126,8 @@ class RouteFrameEstimator:
         self._disagreements = 0
         self._segment: int | None = None
         self._last_measurement = "none"
-        self.lost_reason = ""  # why the state went LOST: "no_fix" or "disagreement"
+        self.lost_reason = ""  # why the state went LOST: "no_fix", "unconfirmed" or "disagreement"
+        self._unconfirmed_frames = 0
 
     @property
     def state_segment(self) -> int | None:
@@ -150,6 +154,7 @@ class RouteFrameEstimator:
         self._disagreements = 0
         self._segment = segment
         self.lost_reason = ""
+        self._unconfirmed_frames = 0
 
     @property
     def sigma_position_m(self) -> float:
@@ -257,10 +262,16 @@ class RouteFrameEstimator:
         return True
 
     def check(self, coarse_along_m: float | None) -> None:
-        """LOST when no position was measured for ``lost_after_m`` or the coarse stage disagrees."""
+        """LOST when a start goes unconfirmed, no position was measured for ``lost_after_m``, or the
+        coarse stage disagrees."""
         c = self.config
         if self.status not in (EstimatorStatus.INITIALISED, EstimatorStatus.TRACKING):
             return
+        if self.status is EstimatorStatus.INITIALISED:
+            self._unconfirmed_frames += 1
+            if self._unconfirmed_frames > c.first_fix_frames:
+                self.status, self.lost_reason = EstimatorStatus.LOST, "unconfirmed"
+                return
         if self.since_position_m > c.lost_after_m:
             self.status, self.lost_reason = EstimatorStatus.LOST, "no_fix"
             return

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidenav.errors import GuideNavError
+from guidenav.config import check_ranges, setting
 from guidenav.geometry import compose, inverse, relative_odometry, rotation_z, wrap_angle
 from guidenav.localization.route_frame import EstimatorStatus, RouteFrameEstimator, rotate_covariance
 from guidenav.localization.taught_path import TaughtPath
@@ -35,39 +35,36 @@ MODES = ("pnp", "two_view", "heading_only")
 
 @dataclass(frozen=True)
 class MeasurementConfig:
-    mode: str = "pnp"
-    keyframes: int = 3  # keyframes whose points are matched with each frame
-    search_behind_m: float = 1.0  # candidates from this far behind the estimated place ...
-    search_ahead_m: float = 6.0  # ... to this far ahead of it
+    mode: str = setting("pnp", choices=MODES)
+    keyframes: int = setting(3, ge=1)  # keyframes whose points are matched with each frame
+    search_behind_m: float = setting(1.0, ge=0)  # candidates from this far behind the estimated place ...
+    search_ahead_m: float = setting(6.0, ge=0)  # ... to this far ahead of it
     preferred_ahead_m: float = 1.0  # points seen from a little way back are the best conditioned
-    max_view_angle_rad: float = 0.7  # a keyframe facing more than ~40 deg away shares little of the view
-    min_points: int = 20  # a keyframe with fewer 3D points is not worth a PnP
+    # a keyframe facing more than ~40 deg away shares little of the view
+    max_view_angle_rad: float = setting(0.7, gt=0)
+    min_points: int = setting(20, ge=0)  # a keyframe with fewer 3D points is not worth a PnP
     # The wider search: while the estimate awaits its first fix, has gone ``widen_after_m``
     # without one, or no keyframe passes the narrow test (mid-corner), a second PnP tries
     # keyframes within 3 sigma of the estimate along the path (at most ``wide_search_m``) and
     # up to ``wide_view_angle_rad`` off its heading, ranked by both distance and angle.
-    widen_after_m: float = 1.0
-    wide_search_m: float = 8.0
-    wide_view_angle_rad: float = 1.2  # ~70 deg: round a corner the next leg's keyframes still share a view
-    wide_angle_per_m_rad: float = 0.35  # ranking: this much view angle weighs like 1 m along the path
+    widen_after_m: float = setting(1.0, gt=0)
+    wide_search_m: float = setting(8.0, gt=0)
+    # ~70 deg: round a corner the next leg's keyframes still share a view
+    wide_view_angle_rad: float = setting(1.2, gt=0)
+    # ranking: this much view angle weighs like 1 m along the path
+    wide_angle_per_m_rad: float = setting(0.35, gt=0)
     heading_fallback: bool = True  # when PnP fails, correct the heading alone
-    heading_sigma_rad: float = 0.04
+    heading_sigma_rad: float = setting(0.04, gt=0)
     # The two-view measurement (ablation): its error is mostly along the line of sight.
-    two_view_sigma_along_m: float = 0.5
-    two_view_sigma_lateral_m: float = 0.25
-    two_view_sigma_yaw_rad: float = 0.02  # looser, and the filter lags the odometry's yaw drift
+    two_view_sigma_along_m: float = setting(0.5, gt=0)
+    two_view_sigma_lateral_m: float = setting(0.25, gt=0)
+    # looser, and the filter lags the odometry's yaw drift
+    two_view_sigma_yaw_rad: float = setting(0.02, gt=0)
     pnp: PnPConfig = field(default_factory=PnPConfig)
     heading: HeadingConfig = field(default_factory=HeadingConfig)
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise GuideNavError(f"measurement.mode {self.mode!r} is not one of: {', '.join(MODES)}")
-        if self.keyframes < 1:
-            raise GuideNavError("measurement.keyframes must be >= 1")
-        for name in ("widen_after_m", "wide_search_m", "wide_view_angle_rad", "wide_angle_per_m_rad"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise GuideNavError(f"measurement.{name} must be a number > 0, got {value}")
+        check_ranges(self, "measurement")
 
 
 def points_in_path_frame(points: KeyframePoints, keyframe_pose: Pose2D, mount: CameraMount) -> np.ndarray:

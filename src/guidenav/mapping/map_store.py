@@ -5,8 +5,35 @@ Why SQLite: transactional writes, so ``teach`` commits each keyframe as it goes 
 with any SQLite tool; and no pickle anywhere: images are JPEG blobs, descriptors float16
 little-endian blobs, everything else plain columns or JSON text.
 
+One file, always: writers use a rollback journal (``journal_mode=DELETE``) with
+``synchronous=FULL``, so a committed keyframe is in the main ``.gnav`` file when the commit
+returns, and between commits no other file exists beside it. A trainer who copies or mails only
+``NAME.gnav``, even right after a crash, has every committed keyframe. (WAL, used before, kept
+committed keyframes in ``NAME.gnav-wal`` until a checkpoint: a copied ``.gnav`` lost them.) The
+cost, three fsyncs per commit, is small at a few keyframes per second (``bench/teach.py``
+measures it against WAL). An old file in WAL mode is converted by its first write, and a
+leftover ``NAME.gnav-wal`` of an old crash (or the ``NAME.gnav-journal`` of a crash mid-commit)
+is folded back into the file by the first open of a user who may write it.
+
+No SQLite journal mode can do better than this: a crash while a commit writes its pages into
+the file (some 0.05-0.3 ms of each commit, 1 % of the time when commits come back to back, 0.1 %
+at a teach's pace) leaves a file whose unfinished commit only its ``-journal`` can undo. The
+first open by its owner (any ``guidenav map`` command) rolls it back; copied after that, the
+file alone is whole.
+
+Readers never create files: they open the file read-only (SQLite ``mode=ro``), or
+``immutable=1`` where nothing can change under them (the folder is read-only, or an old WAL-mode
+file has no ``-wal`` beside it), so a map read by another user, or in a read-only folder, is
+left exactly as it was. The first write of a store switches it to a read-write connection.
+
 Every way a file can be wrong (missing, truncated, garbage, a newer schema, an unknown
-route, keyframes built by another descriptor configuration) is a one-line MapFileError.
+route, keyframes built by another descriptor configuration, a gap in a route's keyframe
+numbering) is a one-line MapFileError. "Damaged" is said only when the content is damaged:
+permission and disk problems (unreadable file, read-only file or folder, disk full, I/O error)
+say so, and what to do.
+
+``begin_route`` records the teach process (host, pid, start time) in ``route_writers`` until
+``finish_route``, so that listings can tell a route being taught from an interrupted teach.
 
 Schema 2 adds the route's metric structure (built at the end of teach, see mapping.structure):
 per keyframe its refined path pose and its 3D points, in the table ``keyframe_structure`` (one
@@ -25,7 +52,9 @@ hidden from listings and is removed by the next teach of the same name.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import platform
 import sqlite3
 from dataclasses import dataclass, field
@@ -37,6 +66,7 @@ import cv2
 import numpy as np
 
 from guidenav import __version__
+from guidenav.config import check_ranges, setting
 from guidenav.errors import MapFileError
 from guidenav.mapping.topomap import TopoMap
 from guidenav.registry import config_hash
@@ -101,6 +131,18 @@ _MIGRATE_1_TO_2 = [
     ("ALTER TABLE routes ADD COLUMN structure TEXT NOT NULL DEFAULT '{}'", ()),
     ("UPDATE schema_version SET version=2", ()),
 ]
+# Who is teaching a route: one row from begin_route to finish_route (older files lack the table;
+# older GuideNav versions ignore it, and deleting the route deletes its row).
+_WRITERS_TABLE = (
+    "CREATE TABLE IF NOT EXISTS route_writers ("
+    "route_id INTEGER PRIMARY KEY REFERENCES routes(id) ON DELETE CASCADE, "
+    "host TEXT NOT NULL, pid INTEGER NOT NULL, process_start TEXT NOT NULL, started_at TEXT NOT NULL)"
+)
+
+# SQLite result codes (sqlite3.h) that tell a permission or disk problem from damaged content.
+_SQLITE_PERM, _SQLITE_BUSY, _SQLITE_LOCKED, _SQLITE_READONLY = 3, 5, 6, 8
+_SQLITE_IOERR, _SQLITE_CORRUPT, _SQLITE_FULL, _SQLITE_CANTOPEN, _SQLITE_NOTADB = 10, 11, 13, 14, 26
+_SQLITE_READONLY_ROLLBACK = 776  # a hot journal that a read-only connection cannot roll back
 
 
 @dataclass(frozen=True)
@@ -112,9 +154,13 @@ class KeyframeImageConfig:
     Point descriptors as int8: 99 % of the float32 mutual-NN matches, as many inliers (4-bit
     kept 84 % of them, 2 % fewer inliers; float16 doubles their bytes for nothing)."""
 
-    max_width: int = 320
-    jpeg_quality: int = 60
-    descriptor_encoding: str = "int8"  # of the 3D points' local descriptors: int8 | float16
+    max_width: int = setting(320, ge=16)  # the feature stages need 16 px at least
+    jpeg_quality: int = setting(60, ge=1, le=100)
+    # of the 3D points' local descriptors
+    descriptor_encoding: str = setting("int8", choices=DESCRIPTOR_ENCODINGS)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "keyframe_images")
 
 
 @dataclass(frozen=True)
@@ -137,6 +183,9 @@ class RouteInfo:
     points: int = 0  # 3D points over all keyframes
     points_bytes: int = 0  # of which the 3D points take this many bytes
     structure: dict[str, Any] = field(default_factory=dict)
+    # complete | being taught | interrupted | "interrupted, or being taught on HOST"
+    teach_state: str = "complete"
+    numbering_gap: str = ""  # what is wrong with the keyframe numbering ("" when it is 0..N-1)
 
     @property
     def mean_points(self) -> float:
@@ -176,6 +225,30 @@ def _decode_jpeg(blob: bytes, where: str) -> np.ndarray:
     if bgr is None:
         raise MapFileError(f"{where}: keyframe image is damaged")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _jpeg_problem(blob: object) -> tuple[str, tuple[int, int] | None]:
+    """("", (width, height)) for a whole JPEG, else what is wrong with it. The end marker
+    catches a truncated file that OpenCV still decodes (its missing part comes out flat grey)."""
+    if not isinstance(blob, bytes) or not blob:
+        return "image is not a JPEG blob", None
+    bgr = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        return "image does not decode", None
+    size = (int(bgr.shape[1]), int(bgr.shape[0]))
+    if not blob.rstrip(b"\0").endswith(b"\xff\xd9"):
+        return "image does not end with a JPEG end marker (truncated)", size
+    return "", size
+
+
+def _descriptor_problem(blob: object, dim: int) -> str:
+    """What is wrong with a descriptor blob ("" where it holds ``dim`` finite float16 values)."""
+    if not isinstance(blob, bytes) or len(blob) != 2 * dim:
+        size = len(blob) if isinstance(blob, bytes) else 0
+        return f"descriptor has {size} bytes, expected {2 * dim} ({dim} float16 values)"
+    if not np.all(np.isfinite(np.frombuffer(blob, "<f2"))):
+        return "descriptor is not finite"
+    return ""
 
 
 def encode_points(points: KeyframePoints, encoding: str = "int8") -> tuple[int, int, bytes, bytes, bytes]:
@@ -229,8 +302,95 @@ def decode_points(
     return KeyframePoints(points, uv, desc / norms)
 
 
+def _annotations_problem(text: object) -> str:
+    try:
+        return "" if isinstance(json.loads(text), dict) else "annotations are not a JSON object"
+    except (TypeError, json.JSONDecodeError):
+        return "annotations are damaged"
+
+
+def _points_problem(row: tuple, encoding: str) -> str:
+    """What is wrong with a keyframe_structure row, less its keyframe id ("" where it decodes)."""
+    px, py, pyaw, count, pdim, xyz, uv, desc = row
+    if px is not None and not all(isinstance(v, (int, float)) and np.isfinite(v) for v in (px, py, pyaw)):
+        return "path pose is damaged"
+    if not all(isinstance(b, bytes) for b in (xyz, uv, desc)):
+        return "3D points are damaged (not blobs)"
+    try:
+        decode_points(int(count), int(pdim), xyz, uv, desc, encoding, "3D points")
+    except (MapFileError, ValueError, TypeError) as exc:
+        return str(exc).removeprefix("3D points: ")
+    return ""
+
+
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _sidecar(path: Path, suffix: str) -> Path:
+    """``NAME.gnav-wal``, ``NAME.gnav-shm`` or ``NAME.gnav-journal`` beside ``path``."""
+    return path.with_name(path.name + suffix)
+
+
+def _nonempty(path: Path) -> bool:
+    try:
+        return path.stat().st_size > 0
+    except OSError:
+        return False
+
+
+def _process_start(pid: int) -> str | None:
+    """When process ``pid`` started (clock ticks since boot, Linux /proc): with the pid it tells
+    a live teach from a later process that got the same pid. None: gone or a zombie (a killed
+    child not yet reaped still answers ``os.kill``); "": this system cannot tell."""
+    if not Path("/proc/self/stat").is_file():
+        return ""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return None if fields[0] in ("Z", "X") else fields[19]
+
+
+def _alive(pid: int, start: str) -> bool:
+    """Whether process ``pid`` of this host, started at ``start``, still runs."""
+    try:
+        os.kill(pid, 0)
+    except PermissionError:
+        pass  # it runs, as another user
+    except OSError:
+        return False
+    now = _process_start(pid)
+    return now is not None and (not now or not start or now == start)
+
+
+def sqlite_failure(path: Path, exc: sqlite3.Error, doing: str) -> MapFileError:
+    """The one-line error for a failed SQLite call on ``path`` while ``doing`` (read | write).
+
+    "Damaged" only where the content is: a permission, lock or disk problem says what it is
+    and what to do, because the cure (chmod, free space, another disk) is not a re-teach."""
+    code = getattr(exc, "sqlite_errorcode", None) or 0
+    where = f"cannot {doing} map file {path}"
+    if code == _SQLITE_READONLY_ROLLBACK:
+        return MapFileError(
+            f"{where}: a crash left an unfinished change in {_sidecar(path, '-journal').name}; "
+            "open the map once as a user who may write it and its folder (e.g. guidenav map ls) "
+            "to roll it back"
+        )
+    messages = {
+        _SQLITE_FULL: f"{where}: the disk is full; free some space and try again (committed work is kept)",
+        _SQLITE_IOERR: f"{where}: disk I/O error ({exc}); check the disk and copy the map to a sound one",
+        _SQLITE_READONLY: f"{where}: it or its folder is read-only ({exc}); make both writable or copy it",
+        _SQLITE_PERM: f"{where}: permission denied ({exc}); ask the map's owner for access",
+        _SQLITE_CANTOPEN: f"{where}: permission denied or a missing folder ({exc}); check {path.parent}",
+        _SQLITE_BUSY: f"{where}: another process holds it locked ({exc}); try again when it has finished",
+        _SQLITE_LOCKED: f"{where}: another process holds it locked ({exc}); try again when it has finished",
+    }
+    if code & 0xFF in messages:
+        return MapFileError(messages[code & 0xFF])
+    if doing == "write" and code & 0xFF not in (_SQLITE_CORRUPT, _SQLITE_NOTADB):
+        return MapFileError(f"cannot write {path} ({exc})")
+    return MapFileError(f"{path} is damaged ({exc})")
 
 
 class MapStore:
@@ -238,35 +398,135 @@ class MapStore:
 
     def __init__(self, path: str | Path, create: bool = False) -> None:
         self.path = Path(path)
-        exists = self.path.is_file() and self.path.stat().st_size > 0
-        if not exists and not create:
-            reason = "is empty" if self.path.is_file() else "not found"
-            raise MapFileError(f"map file {self.path} {reason}")
-        if not exists and not self.path.parent.is_dir():
-            raise MapFileError(f"cannot create map file {self.path}: no folder {self.path.parent}")
-        if exists:
-            with self.path.open("rb") as fh:
-                if fh.read(16) != SQLITE_MAGIC:
-                    raise MapFileError(f"{self.path} is not a GuideNav map file (not SQLite)")
+        exists = self._exists(create)
+        wal_header = self._read_header() if exists else False
+        self._db: sqlite3.Connection | None = None
+        self._writable = False  # readers stay read-only until their first write
         try:
-            self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
-        except sqlite3.Error as exc:
-            raise MapFileError(f"cannot open map file {self.path} ({exc})") from exc
-        try:
-            self._db.execute("PRAGMA foreign_keys=ON")
+            if exists and not create:
+                self._db = self._open_reader(wal_header)
+            else:
+                self._check_may_write()
+                self._db = self._open_writer()
+                self._writable = True
             if exists:
                 self._check()
             else:
                 self._create()
         except (sqlite3.DatabaseError, MapFileError) as exc:
-            self._db.close()
+            self.close()
             if isinstance(exc, MapFileError):
                 raise
-            raise MapFileError(f"{self.path} is damaged or not a GuideNav map ({exc})") from exc
+            raise sqlite_failure(self.path, exc, "write" if self._writable else "read") from exc
+
+    def _exists(self, create: bool) -> bool:
+        """Whether the file exists with content; one-line errors where it cannot be used at all."""
+        try:
+            exists = self.path.is_file() and self.path.stat().st_size > 0
+        except OSError as exc:  # e.g. a folder on the way that this user may not enter
+            raise MapFileError(
+                f"cannot read map file {self.path}: {exc.strerror}; ask for access to {self.path.parent}"
+            ) from exc
+        if not exists and not create:
+            reason = "is empty" if self.path.is_file() else "not found"
+            raise MapFileError(f"map file {self.path} {reason}")
+        if not exists and not self.path.parent.is_dir():
+            raise MapFileError(f"cannot create map file {self.path}: no folder {self.path.parent}")
+        return exists
+
+    def _read_header(self) -> bool:
+        """Check the file is SQLite; True where its header says WAL mode (a file of an older GuideNav)."""
+        if not os.access(self.path, os.R_OK):
+            raise MapFileError(
+                f"cannot read map file {self.path}: permission denied; ask its owner to let you read it"
+            )
+        try:
+            with self.path.open("rb") as fh:
+                head = fh.read(100)
+        except PermissionError as exc:
+            raise MapFileError(
+                f"cannot read map file {self.path}: permission denied; ask its owner to let you read it"
+            ) from exc
+        except OSError as exc:
+            raise MapFileError(f"cannot read map file {self.path}: {exc.strerror}; check the disk") from exc
+        if head[:16] != SQLITE_MAGIC:
+            raise MapFileError(f"{self.path} is not a GuideNav map file (not SQLite)")
+        return len(head) > 18 and head[18] == 2
+
+    def _folder_writable(self) -> bool:
+        return os.access(self.path.parent, os.W_OK | os.X_OK)
+
+    def _may_write(self) -> bool:
+        return os.access(self.path, os.W_OK) and self._folder_writable()
+
+    def _check_may_write(self) -> None:
+        """Say which permission is missing, before SQLite fails with "readonly database". The
+        folder must be writable too: each change writes its rollback journal beside the map."""
+        folder = self.path.parent
+        if not self._folder_writable():
+            raise MapFileError(
+                f"cannot write map file {self.path}: its folder {folder} is read-only (each change "
+                "writes a journal beside the map); copy the map to a folder you may write, or ask for access"
+            )
+        if self.path.exists() and not os.access(self.path, os.W_OK):
+            raise MapFileError(
+                f"cannot write map file {self.path}: the file is read-only; make it writable "
+                "(chmod u+w) or copy it"
+            )
+
+    def _open_writer(self) -> sqlite3.Connection:
+        """A read-write connection in rollback-journal mode with synchronous=FULL (see the module
+        docstring). Switching an old WAL-mode file checkpoints its ``-wal`` into the file and
+        removes it; opening it rolls back the journal of a commit a crash cut short."""
+        db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
+        try:
+            mode = str(db.execute("PRAGMA journal_mode=DELETE").fetchone()[0]).lower()
+            if mode != "delete":  # SQLite keeps WAL while another connection has the file open
+                raise MapFileError(
+                    f"cannot write map file {self.path}: it is in {mode} mode and another process has it "
+                    "open; try again when that has finished"
+                )
+            db.execute("PRAGMA synchronous=FULL")
+            db.execute("PRAGMA foreign_keys=ON")
+        except BaseException:
+            db.close()
+            raise
+        return db
+
+    def _open_reader(self, wal_header: bool) -> sqlite3.Connection:
+        """A connection that creates no file and changes none, so a read by another user leaves
+        nothing the owner cannot write. What a crash left beside the file (a ``-wal`` or a hot
+        ``-journal``) is first folded back into it, where this user may write it."""
+        if (_nonempty(_sidecar(self.path, "-wal")) or _nonempty(_sidecar(self.path, "-journal"))) and (
+            self._may_write()
+        ):
+            self._fold_in()
+            wal_header = self._read_header()
+        uri = f"{self.path.resolve().as_uri()}?{self._reader_mode(wal_header)}"
+        return sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0)
+
+    def _fold_in(self) -> None:
+        """Best effort: where another process holds the file, the read goes on as it is."""
+        with contextlib.suppress(sqlite3.Error, MapFileError):
+            self._open_writer().close()
+
+    def _reader_mode(self, wal_header: bool) -> str:
+        """``immutable=1`` where nothing beside the file holds part of the map and either nobody can
+        change it (read-only folder) or SQLite would otherwise create ``-wal``/``-shm`` files (an old
+        WAL-mode file); else ``mode=ro``, which locks like any reader and creates nothing."""
+        wal = _sidecar(self.path, "-wal")
+        alone = not _nonempty(wal) and not _nonempty(_sidecar(self.path, "-journal"))
+        if alone and (wal_header or not self._folder_writable()):
+            return "immutable=1"
+        if wal_header and not _sidecar(self.path, "-shm").exists():
+            raise MapFileError(
+                f"cannot read map file {self.path}: {wal.name} holds keyframes not yet in the file; open the "
+                "map once as a user who may write it and its folder (e.g. guidenav map ls) to fold them in"
+            )
+        return "mode=ro"
 
     # -- file level -----------------------------------------------------------------------
     def _create(self) -> None:
-        self._use_wal()
         self._db.execute("BEGIN")
         for statement in _SCHEMA.split(";"):
             if statement.strip():
@@ -291,38 +551,51 @@ class MapStore:
                 "upgrade guidenav"
             )
         self.version = int(version)
-        self._use_wal()
-
-    def _use_wal(self) -> None:
-        # WAL with synchronous=NORMAL: each commit survives a crash of the process (SIGKILL)
-        # and costs no fsync, so teach can afford one commit per keyframe.
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
 
     def _query(self, sql: str, params: tuple = ()) -> list[tuple]:
         try:
             return self._db.execute(sql, params).fetchall()
         except sqlite3.DatabaseError as exc:
-            raise MapFileError(f"{self.path} is damaged ({exc})") from exc
+            raise sqlite_failure(self.path, exc, "read") from exc
+
+    def _become_writer(self) -> None:
+        """Reopen read-write before the first write of a store opened for reading (readers stay
+        read-only, see the module docstring); an old WAL-mode file is converted here."""
+        if self._writable:
+            return
+        self._check_may_write()
+        try:
+            writer = self._open_writer()
+        except sqlite3.DatabaseError as exc:
+            raise sqlite_failure(self.path, exc, "write") from exc
+        self._db.close()
+        self._db, self._writable = writer, True
+        self.version = int(self._query("SELECT MAX(version) FROM schema_version")[0][0])
+
+    def _rollback(self) -> None:
+        """End a failed transaction (a failed COMMIT, e.g. on a full disk, leaves it open)."""
+        if self._db.in_transaction:
+            with contextlib.suppress(sqlite3.Error):
+                self._db.execute("ROLLBACK")
 
     def _write(self, statements: list[tuple[str, tuple]]) -> None:
         """Run ``statements`` as one transaction: all of them land, or none.
 
         The first write to a schema-1 file upgrades it to schema 2 in the same transaction."""
+        self._become_writer()
         migrate = self.version < SCHEMA_VERSION
         if migrate:
             statements = _MIGRATE_1_TO_2 + statements
         try:
             self._db.execute("BEGIN IMMEDIATE")
-            try:
-                for sql, params in statements:
-                    self._db.execute(sql, params)
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
+            for sql, params in statements:
+                self._db.execute(sql, params)
             self._db.execute("COMMIT")
-        except sqlite3.DatabaseError as exc:
-            raise MapFileError(f"cannot write {self.path} ({exc})") from exc
+        except BaseException as exc:
+            self._rollback()
+            if isinstance(exc, sqlite3.DatabaseError):
+                raise sqlite_failure(self.path, exc, "write") from exc
+            raise
         if migrate:
             self.version = SCHEMA_VERSION
 
@@ -336,7 +609,8 @@ class MapStore:
         return dict(zip(("guidenav_version", "created_at", "host"), rows[0], strict=True)) if rows else {}
 
     def close(self) -> None:
-        self._db.close()
+        if self._db is not None:
+            self._db.close()
 
     def __enter__(self) -> MapStore:
         return self
@@ -425,9 +699,45 @@ class MapStore:
                         *cam,
                     ),
                 ),
+                *self._writer_record(target),
             ]
         )
         return target
+
+    @staticmethod
+    def _writer_record(route: str) -> list[tuple[str, tuple]]:
+        """Statements that record this process as the teach of ``route``, for ``teach_state``."""
+        pid = os.getpid()
+        return [
+            (_WRITERS_TABLE, ()),
+            (
+                "INSERT OR REPLACE INTO route_writers (route_id, host, pid, process_start, started_at) "
+                "SELECT id, ?, ?, ?, ? FROM routes WHERE name=?",
+                (platform.node(), pid, _process_start(pid) or "", _now(), route),
+            ),
+        ]
+
+    def _has_table(self, name: str) -> bool:
+        return bool(self._query("SELECT 1 FROM sqlite_master WHERE type='table' AND name=?", (name,)))
+
+    def teach_state(self, name: str) -> str:
+        """The route's teach: complete; "being taught" while the teach that began it still runs on
+        this host; else "interrupted" (or, for a teach on another host, which this host cannot tell)."""
+        row = self._route_row(name)
+        route_id, complete = row[0], row[5]
+        if complete:
+            return "complete"
+        rows = (
+            self._query("SELECT host, pid, process_start FROM route_writers WHERE route_id=?", (route_id,))
+            if self._has_table("route_writers")
+            else []
+        )
+        if not rows:
+            return "interrupted"
+        host, pid, start = rows[0]
+        if host != platform.node():
+            return f"interrupted, or being taught on {host}"
+        return "being taught" if _alive(int(pid), str(start)) else "interrupted"
 
     def add_keyframe(self, route: str, keyframe: Keyframe, image_config: KeyframeImageConfig) -> None:
         """Append one keyframe and commit it, so it survives a crash of the teach run."""
@@ -464,8 +774,9 @@ class MapStore:
         """Mark ``route`` (a name from ``begin_route``) complete; a staging route replaces the
         route it stands in for, in the same transaction. Returns the final name."""
         route_id = self._route_row(route)[0]
+        done = [(_WRITERS_TABLE, ()), ("DELETE FROM route_writers WHERE route_id=?", (route_id,))]
         if not route.startswith(STAGING_PREFIX):
-            self._write([("UPDATE routes SET complete=1 WHERE id=?", (route_id,))])
+            self._write([("UPDATE routes SET complete=1 WHERE id=?", (route_id,)), *done])
             return route
         name = route[len(STAGING_PREFIX) :]
         old = "(SELECT id FROM routes WHERE name=?)"
@@ -474,6 +785,7 @@ class MapStore:
                 (f"DELETE FROM keyframes WHERE route_id IN {old}", (name,)),
                 ("DELETE FROM routes WHERE name=?", (name,)),
                 ("UPDATE routes SET name=?, complete=1 WHERE id=?", (name, route_id)),
+                *done,
             ]
         )
         return name
@@ -535,6 +847,8 @@ class MapStore:
             points=int(points),
             points_bytes=int(points_bytes),
             structure=structure,
+            teach_state=self.teach_state(name),
+            numbering_gap=self._numbering_gap(route_id),
         )
 
     def _structure_json(self, text: str, route: str) -> dict[str, Any]:
@@ -570,10 +884,88 @@ class MapStore:
         return config
 
     # -- keyframes --------------------------------------------------------------------------
+    def _numbering_gap(self, route_id: int) -> str:
+        """What is wrong with the route's keyframe numbers, "" where they are 0..N-1: repeat,
+        ``map drop`` and ``map annotate`` address keyframes by index, so a gap (a row deleted
+        outside GuideNav) would shift every index after it."""
+        indices = [
+            r[0] for r in self._query("SELECT idx FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,))
+        ]
+        if indices == list(range(len(indices))):
+            return ""
+        missing = next((i for i, idx in enumerate(indices) if idx != i), len(indices))
+        return (
+            f"keyframe {missing} is missing ({len(indices)} keyframes numbered "
+            f"{indices[0]}..{indices[-1]}, not 0..{len(indices) - 1})"
+        )
+
+    def numbering_gap(self, name: str) -> str:
+        """What is wrong with the route's keyframe numbering, "" where it is 0..N-1."""
+        return self._numbering_gap(self._route_row(name)[0])
+
+    def _check_numbering(self, route_id: int, name: str) -> None:
+        gap = self._numbering_gap(route_id)
+        if gap:
+            raise MapFileError(
+                f"{self.path}: route {name!r} keyframe numbering has a gap: {gap}; "
+                f"run `guidenav map check {self.path} {name} --repair` to renumber it"
+            )
+
+    def verify_route(self, name: str) -> list[str]:
+        """Every problem of a route's stored content, one line each ([] for a sound route).
+
+        ``load_route`` stops at the first problem; ``map check`` lists them all: the keyframe
+        numbering, the descriptor fingerprint, and per keyframe that its JPEG decodes whole at
+        the route's size, its descriptor has descriptor_dim finite values, its annotations parse
+        and its 3D point blobs fit their point count."""
+        route_id, d_name, d_config_text, fp, dim, *_ = self._route_row(name)
+        problems = [gap] if (gap := self._numbering_gap(route_id)) else []
+        try:
+            if config_hash(d_name, self._config_json(d_config_text, name)) != fp:
+                problems.append("descriptor configuration does not match its fingerprint")
+            _, structure, structure_rows = self._structure_rows(route_id, name)
+        except MapFileError as exc:
+            return [*problems, str(exc)]
+        encoding = str(structure.get("descriptor_encoding", "int8"))
+        rows = self._query(
+            "SELECT id, idx, jpeg, descriptor, annotations FROM keyframes WHERE route_id=? ORDER BY idx",
+            (route_id,),
+        )
+        route_size = None
+        for kf_id, idx, jpeg, blob, notes in rows:
+            image_problem, size = _jpeg_problem(jpeg)
+            route_size = route_size or size
+            found = [image_problem, _descriptor_problem(blob, dim), _annotations_problem(notes)]
+            if size and size != route_size:
+                found.append(f"image is {size[0]}x{size[1]}, the route's are {route_size[0]}x{route_size[1]}")
+            if kf_id in structure_rows:
+                found.append(_points_problem(structure_rows[kf_id], encoding))
+            problems += [f"keyframe {idx}: {p}" for p in found if p]
+        return problems
+
+    def renumber(self, name: str) -> int:
+        """Renumber a route's keyframes 0..N-1 in index order (one transaction); returns how many
+        changed number. Nothing else changes: a keyframe keeps its image, distance and notes."""
+        route_id = self._route_row(name)[0]
+        rows = self._query("SELECT id, idx FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,))
+        if all(idx == new for new, (_, idx) in enumerate(rows)):
+            return 0
+        # First move every row above both the old and the new numbers, then into place: no step
+        # collides with the UNIQUE (route_id, idx), whatever the old numbers were.
+        low, high = rows[0][1], rows[-1][1]
+        shift = high - low + 1 + max(0, len(rows) - low)
+        statements = [("UPDATE keyframes SET idx = idx + ? WHERE route_id=?", (shift, route_id))]
+        statements += [
+            ("UPDATE keyframes SET idx=? WHERE id=?", (new, kf_id)) for new, (kf_id, _) in enumerate(rows)
+        ]
+        self._write(statements)
+        return sum(idx != new for new, (_, idx) in enumerate(rows))
+
     def load_route(self, name: str, expect_fingerprint: str | None = None) -> TopoMap:
         """The route as a TopoMap. With ``expect_fingerprint`` (``fingerprint(descriptor)`` of the
         descriptor about to be used), keyframes built any other way are refused."""
         route_id, d_name, d_config_text, fp, dim, complete, *cam = self._route_row(name)
+        self._check_numbering(route_id, name)
         d_config = self._config_json(d_config_text, name)
         if config_hash(d_name, d_config) != fp:
             raise MapFileError(
@@ -732,7 +1124,9 @@ class MapStore:
         self._write(statements)
 
     def keyframe_indices(self, route: str) -> list[int]:
+        """The route's keyframe indices, 0..N-1 (a gap in the numbering is refused)."""
         route_id = self._route_row(route)[0]
+        self._check_numbering(route_id, route)
         return [
             r[0] for r in self._query("SELECT idx FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,))
         ]
@@ -772,6 +1166,7 @@ class MapStore:
         if landmark not in LANDMARKS:
             raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
         route_id = self._route_row(route)[0]
+        self._check_numbering(route_id, route)
         rows = self._query("SELECT annotations FROM keyframes WHERE route_id=? AND idx=?", (route_id, index))
         if not rows:
             raise MapFileError(f"route {route!r} has no keyframe {index}")

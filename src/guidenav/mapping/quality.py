@@ -14,16 +14,26 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from guidenav.config import check_ranges, setting
+from guidenav.errors import GuideNavError
+
 
 @dataclass(frozen=True)
 class QualityConfig:
-    analysis_width: int = 320
-    min_sharpness: float = 20.0  # variance of the Laplacian below this = motion blur / defocus
-    sharpness_half_score: float = 100.0  # sharpness at which the sharpness score reaches 0.5
-    min_mean_intensity: float = 15.0  # mean grey level below this = black frame (lens cap, tunnel)
-    dark_level: int = 10
-    saturated_level: int = 250
-    max_clipped_fraction: float = 0.6  # share of pixels at dark_level- or saturated_level+ allowed
+    analysis_width: int = setting(320, ge=16)  # the smallest image the feature stages take is 16 px
+    min_sharpness: float = setting(20.0, ge=0)  # variance of the Laplacian below this = motion blur / defocus
+    sharpness_half_score: float = setting(100.0, gt=0)  # sharpness at which the sharpness score reaches 0.5
+    # mean grey level below this = black frame (lens cap, tunnel)
+    min_mean_intensity: float = setting(15.0, ge=0, le=255)
+    dark_level: int = setting(10, ge=0, le=255)
+    saturated_level: int = setting(250, ge=0, le=255)
+    # share of pixels at dark_level- or saturated_level+ allowed
+    max_clipped_fraction: float = setting(0.6, ge=0, le=1)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "quality")
+        if self.dark_level >= self.saturated_level:
+            raise GuideNavError("quality.dark_level must be below saturated_level")
 
 
 @dataclass(frozen=True)

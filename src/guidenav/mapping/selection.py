@@ -29,6 +29,7 @@ from typing import Protocol
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.geometry import wrap_angle
 from guidenav.registry import Registry
@@ -62,19 +63,26 @@ DEFAULT_SELECTOR = "adaptive"
 
 @dataclass(frozen=True)
 class AdaptiveConfig:
-    min_spacing_s: float = 0.5  # never two keyframes closer in time than this
-    max_gap_s: float = 4.0  # a keyframe is forced when this long has passed since the last
-    buffer_size: int = 4  # recent keyframes a candidate must differ from
-    novelty: float = 2.0  # required distance to the buffer, in typical frame-to-frame steps, at min_spacing_s
-    novelty_decay: float = 1.0  # exponent of the decay of the required novelty towards 0 at max_gap_s
-    scale_window: int = 1000  # recent frames whose consecutive distances give the typical step
+    min_spacing_s: float = setting(0.5, ge=0)  # never two keyframes closer in time than this
+    max_gap_s: float = setting(4.0, gt=0)  # a keyframe is forced when this long has passed since the last
+    buffer_size: int = setting(4, ge=1)  # recent keyframes a candidate must differ from
+    # required distance to the buffer, in typical frame-to-frame steps, at min_spacing_s
+    novelty: float = setting(2.0, ge=0)
+    # exponent of the decay of the required novelty towards 0 at max_gap_s
+    novelty_decay: float = setting(1.0, ge=0)
+    scale_window: int = setting(1000, ge=1)  # recent frames whose consecutive distances give the typical step
     # With odometry: a candidate closer than this to the last keyframe (and turned less than
     # min_turn_deg from it) is not kept, however novel it looks. Novelty is measured in typical
     # frame-to-frame steps, i.e. per unit of time, so a slow walk past a varied street kept a
     # keyframe every 0.45 m in the simulator (30 MB/km, and relative poses at baselines too short
     # to see translation). 0 turns the rule off; frames without odometry are not affected.
-    min_spacing_m: float = 0.75
-    min_turn_deg: float = 10.0
+    min_spacing_m: float = setting(0.75, ge=0)
+    min_turn_deg: float = setting(10.0, ge=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "keyframe selector adaptive")
+        if not self.min_spacing_s < self.max_gap_s:
+            raise GuideNavError("selector adaptive: need min_spacing_s < max_gap_s")
 
 
 # Float32 cosine similarity of unit vectors resolves about 1e-7; a typical step below this is a
@@ -110,14 +118,6 @@ class AdaptiveSelector:
     name = "adaptive"
 
     def __init__(self, config: AdaptiveConfig) -> None:
-        if not 0 <= config.min_spacing_s < config.max_gap_s:
-            raise GuideNavError("selector adaptive: need 0 <= min_spacing_s < max_gap_s")
-        if config.buffer_size < 1 or config.scale_window < 1:
-            raise GuideNavError("selector adaptive: buffer_size and scale_window must be at least 1")
-        if config.novelty < 0:
-            raise GuideNavError("selector adaptive: novelty must not be negative")
-        if config.min_spacing_m < 0 or config.min_turn_deg < 0:
-            raise GuideNavError("selector adaptive: min_spacing_m and min_turn_deg must not be negative")
         self.config = config
         self._buffer: deque[np.ndarray] = deque(maxlen=config.buffer_size)
         self._last_time: float | None = None
@@ -178,19 +178,15 @@ class AdaptiveSelector:
 
 @dataclass(frozen=True)
 class DistanceConfig:
-    min_distance_m: float = 1.0
-    min_yaw_deg: float = 15.0
-    every_n_frames: int = 10  # used when a frame has no odometry
+    min_distance_m: float = setting(1.0, gt=0)
+    min_yaw_deg: float = setting(15.0, gt=0)
+    every_n_frames: int = setting(10, ge=1)  # used when a frame has no odometry
 
 
 class DistanceSelector:
     name = "distance"
 
     def __init__(self, config: DistanceConfig) -> None:
-        if config.min_distance_m <= 0 or config.min_yaw_deg <= 0 or config.every_n_frames < 1:
-            raise GuideNavError(
-                "selector distance: min_distance_m, min_yaw_deg and every_n_frames must be positive"
-            )
         self.config = config
         self._last: Candidate | None = None
 

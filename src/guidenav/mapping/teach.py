@@ -29,12 +29,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError, SourceError
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import FrameQuality, QualityConfig, assess
 from guidenav.mapping.selection import Candidate, KeyframeSelector
 from guidenav.mapping.structure import StructureConfig, build_structure
 from guidenav.perception.descriptors.base import GlobalDescriptor, fingerprint
+from guidenav.progress import progress_bar
 from guidenav.sources import FrameSource
 from guidenav.sources.recording import bag_directory
 from guidenav.types import Frame, Keyframe, Odometry
@@ -44,7 +46,10 @@ from guidenav.types import Frame, Keyframe, Odometry
 class RecordConfig:
     """How ``teach --record`` stores the raw frames: JPEG, close to lossless for re-teaching."""
 
-    jpeg_quality: int = 90
+    jpeg_quality: int = setting(90, ge=1, le=100)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "record")
 
 
 @dataclass(frozen=True)
@@ -53,8 +58,11 @@ class TeachConfig:
     keyframe_images: KeyframeImageConfig = field(default_factory=KeyframeImageConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     structure: StructureConfig = field(default_factory=StructureConfig)
-    batch_size: int = 16  # frames per descriptor call
+    batch_size: int = setting(16, ge=1)  # frames per descriptor call
     keep_last_frame: bool = True  # the route's end (the destination) is always a keyframe
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "teach")
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,9 @@ class TeachResult:
     mean_points: float = 0.0  # 3D points per keyframe, over all keyframes
     structure_seconds: float = 0.0
     structure_reason: str = ""  # why there are no 3D points, where there are none
+    skipped: dict[str, int] = field(default_factory=dict)  # unusable frames left out, by reason
+    first_skipped: str = ""  # the first of them, in words
+    stopped_by_user: bool = False  # a live teach ended with Ctrl-C (its usual end)
 
     @property
     def fps(self) -> float:
@@ -102,8 +113,6 @@ class _Recorder:
         # Imported here: the ROS type store costs a quarter second, and only recording needs it.
         from guidenav.sources import bag_writer
 
-        if not 1 <= config.jpeg_quality <= 100:
-            raise GuideNavError(f"teach: record.jpeg_quality must be 1..100, got {config.jpeg_quality}")
         self.jpeg_quality = config.jpeg_quality
         self.writer = bag_writer.BagWriter(bag_directory(path), storage="mcap")
         self.topics = (
@@ -137,6 +146,10 @@ class _RouteBuilder:
         self.prev_odometry: Odometry | None = None
         self.last_good: _Pending | None = None
         self.last_kept_index = -1
+        self.size: tuple[int, int] | None = None  # (width, height) of the route: its first frame's
+        self.skipped: Counter[str] = Counter()
+        self.first_skipped = ""
+        self.strict = False
 
     def add(self, pending: _Pending, reason: str) -> None:
         f = pending.frame
@@ -155,10 +168,36 @@ class _RouteBuilder:
         self.last_kept_index = f.index
         self.kept[reason] += 1
 
-    def _gate(self, frame: Frame) -> tuple[FrameQuality, float]:
-        """Record the frame, advance the odometry distance, and judge its quality."""
+    def _unusable(self, frame: Frame) -> str:
+        """Why ``frame`` cannot become part of the route ("" when it can)."""
+        if frame.defect:
+            return frame.defect
         _check_image(frame)
+        height, width = frame.image.shape[:2]
+        if self.size is None:
+            self.size = (width, height)
+        elif (width, height) != self.size:
+            route_w, route_h = self.size
+            return f"frame {frame.index} is {width}x{height}, the route's frames are {route_w}x{route_h}"
+        return ""
+
+    def _skip(self, frame: Frame, why: str) -> None:
+        """Leave an unusable frame out and count it; ``strict`` teaches stop at the first."""
+        if self.strict:
+            raise SourceError(f"{why} (teach --strict stops at the first unusable frame)")
+        kind = "wrong size" if frame.defect == "" else "unreadable"
+        if not self.skipped:
+            self.first_skipped = why
+            tqdm.write(f"teach: warning: skipping {why}; later unusable frames are counted", file=sys.stderr)
+        self.skipped[kind] += 1
+
+    def _gate(self, frame: Frame) -> tuple[FrameQuality, float] | None:
+        """Record the frame, advance the odometry distance, and judge its quality (None: unusable)."""
         self.frames += 1
+        why = self._unusable(frame)
+        if why:
+            self._skip(frame, why)
+            return None
         if self.recorder:
             self.recorder.write(frame)
         odom = frame.odometry
@@ -172,7 +211,10 @@ class _RouteBuilder:
         """One descriptor call for the batch's usable frames, then selection frame by frame."""
         passed: list[tuple[Frame, FrameQuality, float]] = []
         for frame in batch:
-            quality, distance = self._gate(frame)
+            judged = self._gate(frame)
+            if judged is None:
+                continue
+            quality, distance = judged
             if quality.passed:
                 passed.append((frame, quality, distance))
             else:
@@ -208,13 +250,18 @@ def teach(
     overwrite: bool = False,
     record: str | Path | None = None,
     progress: bool = True,
+    strict: bool = False,
+    keep_partial: bool = False,
 ) -> TeachResult:
     """Teach ``route`` from ``source`` into ``store``; returns what was kept and rejected.
 
-    ``record`` is a bag directory to create (a ``.mcap`` suffix is dropped from its name)."""
+    ``record`` is a bag directory to create (a ``.mcap`` suffix is dropped from its name).
+    Unusable frames (damaged, or not the route's size) are skipped and counted; ``strict``
+    makes the first one fatal. A teach that fails leaves no route behind, unless
+    ``keep_partial`` asks to keep what was taught as an incomplete route. A live source has
+    no end of its own: Ctrl-C ends its teach, and the route is finished as usual.
+    """
     config = config or TeachConfig()
-    if config.batch_size < 1:
-        raise GuideNavError("teach: batch_size must be at least 1")
     target = store.begin_route(
         route,
         source=source_spec,
@@ -234,41 +281,34 @@ def teach(
         store.delete_route(target)  # nothing was taught: leave no empty route behind
         raise
     run = _RouteBuilder(descriptor, selector, store, target, config, recorder)
+    run.strict = strict
     start = time.perf_counter()
-    bar = tqdm(
+    bar = progress_bar(
         total=source.frame_count, unit="frame", desc=f"teach {route}", file=sys.stderr, disable=not progress
     )
-    batch: list[Frame] = []
+    stopped = False
     try:
-        for frame in source:
-            batch.append(frame)
-            if len(batch) == config.batch_size:
-                run.process(batch)
-                bar.update(len(batch))
-                bar.set_postfix(keyframes=run.keyframes)
-                batch = []
-        run.process(batch)
-        bar.update(len(batch))
+        try:
+            stopped = _read_frames(source, run, bar, config.batch_size)
+        finally:
+            bar.close()
+            if recorder:
+                recorder.writer.close()
         if config.keep_last_frame:
             run.keep_destination()
-    except BaseException:
-        if staging:  # an overwrite that did not finish keeps the old route and no half of the new
-            store.delete_route(target)
-        raise
-    finally:
-        bar.close()
-        if recorder:
-            recorder.writer.close()
-    if run.keyframes == 0:
-        store.delete_route(target)
-        if run.frames == 0:
-            raise SourceError(f"source {source_spec or '(in memory)'} gave no frames")
-        reasons = ", ".join(f"{n} {r}" for r, n in sorted(run.rejected.items()))
-        raise SourceError(f"every one of the {run.frames} frames failed the quality gate ({reasons})")
-    try:
+        if run.keyframes == 0:
+            if run.frames == 0:
+                raise SourceError(f"source {source_spec or '(in memory)'} gave no frames")
+            reasons = ", ".join(f"{n} {r}" for r, n in sorted((run.rejected + run.skipped).items()))
+            if not run.skipped:
+                raise SourceError(f"every one of the {run.frames} frames failed the quality gate ({reasons})")
+            raise SourceError(f"none of the {run.frames} frames could be kept ({reasons})")
         structure = _build_structure(store, target, route, config, progress)
     except BaseException:
-        if staging:
+        # An overwrite that did not finish keeps the old route and no half of the new one; a
+        # new route that did not finish is removed, so that teaching it again needs no
+        # --overwrite and nobody repeats a route that ends where the teach failed.
+        if staging or not keep_partial or run.keyframes == 0:
             store.delete_route(target)
         raise
     store.finish_route(target)
@@ -286,7 +326,35 @@ def teach(
         mean_points=structure.mean_points,
         structure_seconds=float(sum(structure.info.get("seconds", {}).values())),
         structure_reason=str(structure.info.get("reason", "")),
+        skipped=dict(run.skipped),
+        first_skipped=run.first_skipped,
+        stopped_by_user=stopped,
     )
+
+
+def _read_frames(source: FrameSource, run: _RouteBuilder, bar: tqdm, batch_size: int) -> bool:
+    """Feed the source to ``run`` in batches; True when Ctrl-C ended a live source's teach."""
+    batch: list[Frame] = []
+    processing = False
+    try:
+        for frame in source:
+            batch.append(frame)
+            if len(batch) == batch_size:
+                processing = True
+                run.process(batch)
+                processing = False
+                bar.update(len(batch))
+                bar.set_postfix(keyframes=run.keyframes)
+                batch = []
+    except KeyboardInterrupt:
+        if not getattr(source, "live", False):
+            raise  # a recording has its own end: Ctrl-C there means stop, not "done"
+        if not processing:  # interrupted mid-batch, some of it is in already: the rest is dropped
+            run.process(batch)
+        return True
+    run.process(batch)
+    bar.update(len(batch))
+    return False
 
 
 def _build_structure(store: MapStore, target: str, route: str, config: TeachConfig, progress: bool):

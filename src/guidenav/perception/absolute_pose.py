@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.geometry import rotation_z, wrap_angle
 from guidenav.perception.twoview.essential import camera_dict
 from guidenav.perception.twoview.mounting import CameraMount
@@ -22,21 +23,25 @@ from guidenav.types import CameraIntrinsics, Pose2D
 
 @dataclass(frozen=True)
 class PnPConfig:
-    min_matches: int = 20
-    min_inliers: int = 15
+    min_matches: int = setting(20, ge=3)
+    min_inliers: int = setting(15, ge=3)
     # Outdoor scenes with trees and traffic keep 20-35 % of their 2D-3D matches even at the true pose
     # (KITTI); below 15 % a solve is more likely a coincidence than a place.
-    min_inlier_ratio: float = 0.15
-    max_reprojection_px: float = 2.0  # RANSAC inlier threshold
-    ransac_iterations: int = 300
-    max_tilt_deg: float = 10.0  # a solve that tips the camera further than this is not a ground robot's
-    refine_iterations: int = 5
-    pixel_sigma: float = 1.0
+    min_inlier_ratio: float = setting(0.15, ge=0, le=1)
+    max_reprojection_px: float = setting(2.0, gt=0)  # RANSAC inlier threshold
+    ransac_iterations: int = setting(300, ge=1, le=1_000_000)
+    # a solve that tips the camera further than this is not a ground robot's
+    max_tilt_deg: float = setting(10.0, gt=0, le=180)
+    refine_iterations: int = setting(5, ge=0, le=1000)
+    pixel_sigma: float = setting(1.0, gt=0)
     # Neighbouring points share their triangulation error (one baseline, one refinement), so the
     # residuals are not independent; the information of N inliers is worth about N / inflation.
-    covariance_inflation: float = 8.0
-    min_sigma_m: float = 0.03
-    min_sigma_rad: float = 0.005
+    covariance_inflation: float = setting(8.0, gt=0)
+    min_sigma_m: float = setting(0.03, ge=0)
+    min_sigma_rad: float = setting(0.005, ge=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "measurement.pnp")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.perception.features import FeatureExtractor, FeatureMatcher, LocalFeatures, create_extractor
 from guidenav.perception.features import create_matcher as _create_matcher
@@ -33,12 +34,18 @@ class HeadingConfig:
     extractor_config: dict[str, Any] = field(default_factory=lambda: {"max_keypoints": 4096})
     matcher: str = "mnn"
     matcher_config: dict[str, Any] = field(default_factory=lambda: {"min_similarity": 0.0})
-    vote: str = "shift2d"  # shift2d (our default) | histogram (BearNav/GRIEF) | median (plain)
-    window_x: float = 10.0 / 1024  # half-width of the dx inlier window, fraction of the image width
-    window_y: float = 20.0 / 1024  # half-width of the dy inlier window, fraction of the image width
-    histogram_bin: float = 20.0 / 1024  # histogram-vote bin width, fraction of the image width
-    max_hypotheses: int = 2048  # shift2d: matches tried as hypotheses (all when fewer)
-    min_inliers: int = 6
+    # shift2d (our default) | histogram (BearNav/GRIEF) | median (plain)
+    vote: str = setting("shift2d", choices=VOTES)
+    # half-width of the dx inlier window, fraction of the image width
+    window_x: float = setting(10.0 / 1024, gt=0)
+    # half-width of the dy inlier window, fraction of the image width
+    window_y: float = setting(20.0 / 1024, gt=0)
+    histogram_bin: float = setting(20.0 / 1024, gt=0)  # histogram-vote bin width, fraction of the image width
+    max_hypotheses: int = setting(2048, ge=1)  # shift2d: matches tried as hypotheses (all when fewer)
+    min_inliers: int = setting(6, ge=1)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "measurement.heading")
 
 
 @dataclass(frozen=True)
@@ -98,10 +105,6 @@ class HeadingEstimator:
         matcher: FeatureMatcher | None = None,
     ) -> None:
         self.config = config or HeadingConfig()
-        if self.config.vote not in VOTES:
-            raise GuideNavError(
-                f"unknown heading vote {self.config.vote!r}; choose one of: {', '.join(VOTES)}"
-            )
         self.extractor = extractor or create_extractor(
             self.config.extractor, dict(self.config.extractor_config)
         )

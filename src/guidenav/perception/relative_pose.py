@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.geometry import rotation_angle_deg
 from guidenav.perception.features import (
@@ -53,20 +54,28 @@ class PoseConfig:
     matcher: str = "mnn"
     matcher_config: dict[str, Any] = field(default_factory=lambda: {"min_similarity": 0.82})
     # planar (ours: yaw vote, then the step direction; twoview.planar) | poselib | opencv (essential matrix)
-    solver: str = "planar"
+    solver: str = setting("planar", choices=POSE_SOLVERS)
     planar: PlanarConfig = field(default_factory=PlanarConfig)
-    max_epipolar_error_px: float = 1.0
-    ransac_iterations: int = 1000  # cap per frame; see twoview.essential
-    min_matches: int = 20
-    min_inliers: int = 15
-    min_inlier_ratio: float = 0.2
-    max_rotation_deg: float = 60.0  # a subgoal keyframe further round than this is not a neighbour
-    max_tilt_deg: float = 15.0  # roll/pitch change between two poses of a ground robot
-    min_parallax_deg: float = 0.3  # median inlier parallax below which translation is not observable
-    scale_sources: tuple[str, ...] = SCALE_SOURCES  # tried in order; unit length when none applies
-    max_scale_ratio: float = 2.0  # ground-plane scale this far (either way) from the teach gap: refused
+    max_epipolar_error_px: float = setting(1.0, gt=0)
+    ransac_iterations: int = setting(1000, ge=1, le=1_000_000)  # cap per frame; see twoview.essential
+    min_matches: int = setting(20, ge=3)
+    min_inliers: int = setting(15, ge=0)
+    min_inlier_ratio: float = setting(0.2, ge=0, le=1)
+    # a subgoal keyframe further round than this is not a neighbour
+    max_rotation_deg: float = setting(60.0, gt=0, le=180)
+    max_tilt_deg: float = setting(15.0, gt=0, le=180)  # roll/pitch change between two poses of a ground robot
+    # median inlier parallax below which translation is not observable
+    min_parallax_deg: float = setting(0.3, ge=0)
+    # tried in order; unit length when none applies
+    scale_sources: tuple[str, ...] = setting(SCALE_SOURCES, choices=SCALE_SOURCES)
+    # ground-plane scale this far (either way) from the teach gap: refused
+    max_scale_ratio: float = setting(2.0, ge=1)
     ground: GroundPlaneConfig = field(default_factory=GroundPlaneConfig)
-    ground_min_depression_deg: float = 3.0  # ground candidates: rays at least this far below the horizon
+    # ground candidates: rays at least this far below the horizon
+    ground_min_depression_deg: float = setting(3.0, ge=0, le=90)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "pose")
 
 
 def _invalid(reason: str, matches: int = 0, inliers: int = 0) -> PoseEstimate:
@@ -92,13 +101,6 @@ class RelativePoseEstimator:
         matcher: FeatureMatcher | None = None,
     ) -> None:
         check_intrinsics(intrinsics)
-        if config.solver not in POSE_SOLVERS:
-            raise GuideNavError(
-                f"unknown pose solver {config.solver!r}; choose one of: {', '.join(POSE_SOLVERS)}"
-            )
-        unknown = [s for s in config.scale_sources if s not in SCALE_SOURCES]
-        if unknown:
-            raise GuideNavError(f"unknown scale source(s) {unknown}; choose from: {', '.join(SCALE_SOURCES)}")
         self.config = config
         self.intrinsics = intrinsics
         self.mount = mount or CameraMount()

@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass
 from typing import IO, Protocol
 
+from guidenav.config import setting
 from guidenav.errors import GuideNavError
 from guidenav.registry import Registry
 
@@ -73,7 +74,8 @@ class TextAnnouncer:
 @dataclass(frozen=True)
 class SpeechConfig:
     binary: str = "espeak-ng"
-    words_per_minute: int = 150  # a little slower than espeak's 175: outdoors, with traffic noise
+    # a little slower than espeak's 175: outdoors, with traffic noise
+    words_per_minute: int = setting(150, ge=80, le=450)
     voice: str = "en"
 
 

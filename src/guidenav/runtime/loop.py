@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import IO
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import Announcer
 from guidenav.runtime.pipeline import RepeatPipeline, StepResult
@@ -29,9 +30,13 @@ from guidenav.types import Frame
 
 @dataclass(frozen=True)
 class LoopConfig:
-    rate_hz: float = 10.0
-    max_seconds: float | None = None  # stop (gently) after this long; None: until the route ends
-    wind_down_s: float = 3.0  # longest time spent bringing the robot to rest before exiting
+    rate_hz: float = setting(10.0, gt=0)
+    # stop (gently) after this long; None: until the route ends
+    max_seconds: float | None = setting(None, gt=0)
+    wind_down_s: float = setting(3.0, ge=0)  # longest time spent bringing the robot to rest before exiting
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "loop")
 
 
 class LatestFrameSlot:
@@ -133,6 +138,7 @@ class RepeatLoop:
         self.stats = StageStats()
         self.ticks = 0
         self.processed = 0
+        self.defective = 0  # frames that arrived damaged (undecodable, truncated)
 
     def _traveller_commands(self) -> None:
         for cmd in self.traveller.poll():
@@ -148,6 +154,11 @@ class RepeatLoop:
     def _tick(self, hold: bool) -> StepResult:
         now = self.clock()
         frame = self.slot.take()
+        if frame is not None and frame.defect:
+            # A damaged image is no image: the tick goes on without a fresh frame, and a run of
+            # them trips the stale-frame watchdog ("Camera problem. Stopping.").
+            self.defective += 1
+            frame = None
         result = self.pipeline.step(frame, now, paused=hold)
         self.ticks += 1
         if result.fresh:
@@ -211,6 +222,11 @@ class RepeatLoop:
                 deadline = self._sleep_until(deadline)
             self._wind_down(deadline)
             self.announcer.announce("finished")
+        except KeyboardInterrupt:
+            raise
+        except BaseException:
+            self.exit_reason = "stopped by an error"  # the error itself is the CLI's one line
+            raise
         finally:
             # Runs on every exit, Ctrl-C and SIGTERM included: the robot is told to stop first.
             self.capture.halt()
@@ -238,10 +254,12 @@ class RepeatLoop:
         print(
             f"repeat: {report.exit_reason}; {report.ticks} ticks in {report.seconds:.1f} s "
             f"({report.rate_hz:.2f} Hz), {report.frames_processed} frames processed, "
-            f"{report.frames_dropped} dropped",
+            f"{report.frames_dropped} dropped"
+            + (f", {self.defective} damaged" if self.defective else ""),
             file=out,
         )
-        print(self.stats.table(), file=out, flush=True)
+        if report.frames_processed:
+            print(self.stats.table(), file=out, flush=True)
 
 
 __all__ = ["CaptureThread", "LatestFrameSlot", "LoopConfig", "LoopReport", "RepeatLoop"]

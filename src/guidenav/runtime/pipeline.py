@@ -26,9 +26,8 @@ from typing import Any, Protocol
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
-from guidenav.config import dataclass_from_dict
+from guidenav.config import check_ranges, dataclass_from_dict, setting
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig
 from guidenav.control.path_follower import PathFollower, PathFollowerConfig
 from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, SafetyLayer
@@ -51,6 +50,7 @@ from guidenav.perception.descriptors.base import fingerprint
 from guidenav.perception.features.base import FeatureExtractor
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.progress import progress_bar
 from guidenav.runtime.robots import Robot, create_robot
 from guidenav.types import (
     Belief,
@@ -89,11 +89,13 @@ class RouteContext:
     ``turn_angles_rad``: heading change from each keyframe to the next, None without
     odometry. ``image_size``: (width, height) of the keyframe images; live frames are
     resized to it so that descriptors and features see the same scale as at teach time.
+    ``complete``: False for a route whose teach was interrupted (it ends short of the destination).
     """
 
     distances_m: np.ndarray
     turn_angles_rad: np.ndarray | None
     image_size: tuple[int, int] | None
+    complete: bool = True
 
 
 @dataclass
@@ -111,24 +113,36 @@ class RouteNavigation:
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    turn_lookahead_keyframes: int = 4  # without a metric path: route heading change over this many keyframes
-    turn_lookahead_m: float = 4.0  # with one: the path's heading change this far ahead
-    announce_turn_rad: float = 0.6  # ~35 deg ahead: tell the traveller a turn is coming
+    # without a metric path: route heading change over this many keyframes
+    turn_lookahead_keyframes: int = setting(4, ge=0)
+    turn_lookahead_m: float = setting(4.0, ge=0)  # with one: the path's heading change this far ahead
+    announce_turn_rad: float = setting(0.6, gt=0)  # ~35 deg ahead: tell the traveller a turn is coming
     move_while_localizing: bool = False  # subgoal mode only: drive before the localizer is sure
     warm_features: bool = True  # extract every keyframe's features at load, not on first use in the loop
     # Repeat odometry predicts the route-frame state; off, the commanded motion does (vision only).
     use_odometry: bool = True
-    # torch intra-op threads (0: torch's default). One thread, because on a 2-core robot computer
+    # torch intra-op threads. One thread, because on a 2-core robot computer
     # the capture thread, the ROS/DDS stack and other processes share the cores, and two torch
     # threads that wait on each other made XFeat's p95 several times worse than one (measured
     # on this machine under load: median 88 ms with 1 thread vs 757 ms with 2).
-    torch_threads: int = 1
+    torch_threads: int = setting(1, ge=1, le=1024)
+    # "Arrived" is earned. Without a metric path: the last keyframe confirmed by a valid pose on
+    # this many frames in a row (a belief that jumps to the end on look-alike views has none).
+    arrival_confirm_frames: int = setting(3, ge=1)
+    # Without a metric path, a TRACKING lock is checked by the pose stage: over the last
+    # ``lock_window_frames`` TRACKING frames, fewer than ``lock_min_valid`` valid poses is LOST
+    # (and the route is searched again), and LOST then holds until ``arrival_confirm_frames``
+    # valid poses in a row. A look-alike place (the same railway, another street of the same
+    # town) can hold the Bayes filter's lock while the geometry agrees only by chance.
+    lock_window_frames: int = setting(15, ge=1)
+    lock_min_valid: float = setting(0.2, ge=0, le=1)
+    # With one: the end reached while tracking, with a PnP fix within ``arrival_fix_within_m``,
+    # after tracking without a break over ``arrival_approach_m`` of the route (or half the route).
+    arrival_fix_within_m: float = setting(1.0, gt=0)
+    arrival_approach_m: float = setting(3.0, ge=0)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.turn_lookahead_m) and self.turn_lookahead_m >= 0):
-            raise GuideNavError(
-                f"pipeline.turn_lookahead_m must be a number >= 0, got {self.turn_lookahead_m}"
-            )
+        check_ranges(self, "pipeline")
 
 
 @dataclass(frozen=True)
@@ -175,6 +189,10 @@ class _Memory:
     pose_estimated: bool = False  # the pose stage ran on the latest frame (not skipped: lost/localizing)
     yaw_ahead: float = 0.0  # taught heading change ahead of the robot
     target: int | None = None  # keyframe the latest pose refers to
+    arrival_streak: int = 0  # frames in a row at the goal with a valid pose (no metric path)
+    lock_checks: list[bool] = field(default_factory=list)  # valid pose, per recent TRACKING frame
+    lock_doubted: bool = False  # LOST since a lock went unverified, until confirmed again
+    tracked_from_m: float | None = None  # along-track place where the current tracking began
 
 
 class RepeatPipeline:
@@ -233,6 +251,53 @@ class RepeatPipeline:
             return None
         gap = float(d[target] - d[node])
         return gap if math.isfinite(gap) and gap > 1e-3 else None
+
+    def _verify_lock(
+        self, belief: Belief, pose: PoseEstimate, proposal: Command
+    ) -> tuple[Belief, Command]:
+        """Without a metric path, a lock the pose stage does not confirm is LOST (see PipelineConfig)."""
+        memory, config = self._memory, self.config
+        checks = memory.lock_checks
+        if belief.state is not LocalizerState.TRACKING:
+            checks.clear()
+        else:
+            checks.append(pose.valid)
+            del checks[: -config.lock_window_frames]
+            confirm = config.arrival_confirm_frames
+            if memory.lock_doubted and len(checks) >= confirm and all(checks[-confirm:]):
+                memory.lock_doubted = False
+            full = len(checks) == config.lock_window_frames
+            if full and sum(checks) < config.lock_min_valid * len(checks):
+                checks.clear()
+                memory.lock_doubted = True
+                relocalize = getattr(self.localizer, "relocalize", None)
+                if relocalize is not None:
+                    relocalize()
+        if not memory.lock_doubted:
+            return belief, proposal
+        lost = dataclasses.replace(belief, state=LocalizerState.LOST, goal_reached=False)
+        return lost, Command.stop("lost")
+
+    def _confirm_arrival(self, belief: Belief, pose: PoseEstimate) -> Belief:
+        """Without a metric path, the localizer's "at the goal" holds once the pose stage agrees."""
+        memory = self._memory
+        confirmed = belief.goal_reached and pose.valid
+        memory.arrival_streak = memory.arrival_streak + 1 if confirmed else 0
+        goal = memory.arrival_streak >= self.config.arrival_confirm_frames
+        return belief if goal == belief.goal_reached else dataclasses.replace(belief, goal_reached=goal)
+
+    def _arrived_on_path(self, route: RouteFrameState, follower: PathFollower) -> bool:
+        """With a metric path: at its end, freshly fixed, after an approach along it."""
+        memory = self._memory
+        along = route.projection.along_m
+        if memory.tracked_from_m is None:
+            memory.tracked_from_m = along
+        approach = min(self.config.arrival_approach_m, 0.5 * follower.path.length_m)
+        return (
+            follower.done(along)
+            and route.since_position_m <= self.config.arrival_fix_within_m
+            and along - memory.tracked_from_m >= approach
+        )
 
     def _yaw_ahead(self, belief: Belief | None) -> float:
         route = self._memory.route
@@ -329,9 +394,10 @@ class RepeatPipeline:
         memory.measurement = localization.measurement
         follower = navigation.follower
         tracking = localization.state is LocalizerState.TRACKING and route is not None
-        goal = tracking and follower.done(route.projection.along_m)  # type: ignore[union-attr]
+        goal = tracking and self._arrived_on_path(route, follower)  # type: ignore[arg-type]
         combined = dataclasses.replace(belief, state=localization.state, goal_reached=goal)
         if not tracking:
+            memory.tracked_from_m = None
             follower.reset()
             reason = "lost" if localization.state is LocalizerState.LOST else "localizing"
             return combined, _no_pose(reason), Command.stop(reason)
@@ -365,6 +431,8 @@ class RepeatPipeline:
             belief, pose, proposal = self._route_steering(self.navigation, image, belief, motion, dt)
         else:
             pose, proposal = self._subgoal_steering(image, belief, dt)
+            belief, proposal = self._verify_lock(belief, pose, proposal)
+            belief = self._confirm_arrival(belief, pose)
         t3 = time.perf_counter()
         memory.belief, memory.pose, memory.frame_index = belief, pose, frame.index
         memory.yaw_ahead = self._yaw_ahead(belief)
@@ -470,14 +538,23 @@ def build_pipeline(
     settings: RepeatSettings | None = None,
     robot: Robot | None = None,
     progress: bool = True,
+    allow_incomplete: bool = False,
 ) -> RepeatPipeline:
     """Load the route and make every stage from ``settings``; ``robot`` defaults to the null robot.
 
     Keyframe features are extracted here, once per map load (``pipeline.warm_features``), so
-    that reaching a new subgoal never costs an extraction inside the control loop.
+    that reaching a new subgoal never costs an extraction inside the control loop. An
+    incomplete route (its teach was interrupted) ends where the teach stopped, not at the
+    destination, and has no 3D points: it is refused unless ``allow_incomplete``.
     """
     settings = settings or RepeatSettings()
     topo, descriptor = load_route_map(map_path, route)
+    if not topo.complete and not allow_incomplete:
+        raise MapFileError(
+            f"route {route!r} in {map_path} is incomplete (its teach was interrupted after "
+            f"{len(topo)} keyframes, so it ends short of the destination); teach it again, "
+            "or repeat it anyway with --allow-incomplete"
+        )
     images = [k.image for k in topo.keyframes]
     height, width = images[0].shape[:2]
     intrinsics = topo.intrinsics or CameraIntrinsics.from_fov(width, height)
@@ -485,11 +562,12 @@ def build_pipeline(
     estimator = RelativePoseEstimator(settings.pose, intrinsics, settings.mount, keyframes=images)
     _set_torch_threads(settings.pipeline.torch_threads)
     if settings.pipeline.warm_features and estimator.cache is not None:
-        for index in tqdm(range(len(images)), desc="keyframe features", unit="kf", disable=not progress):
+        warming = progress_bar(range(len(images)), desc="keyframe features", unit="kf", disable=not progress)
+        for index in warming:
             estimator.cache.get(index)
     robot = robot if robot is not None else create_robot("null", settings.robot)
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
-    context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height))
+    context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), topo.complete)
     pipeline = RepeatPipeline(
         descriptor,
         localizer,
@@ -549,8 +627,6 @@ def _route_navigation(
 
 def _set_torch_threads(count: int) -> None:
     """Process-wide, and only if a stage already uses torch (ORB-only pipelines never import it)."""
-    if count < 0:
-        raise GuideNavError(f"pipeline.torch_threads must be >= 0, got {count}")
     torch = sys.modules.get("torch")
-    if count > 0 and torch is not None:
+    if torch is not None:
         torch.set_num_threads(count)

@@ -27,10 +27,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
 from guidenav.geometry import relative_odometry, wrap_angle
 from guidenav.mapping.topomap import TopoMap
+from guidenav.progress import progress_bar
 from guidenav.runtime.pipeline import RepeatPipeline
 from guidenav.sim.conditions import Conditions
 from guidenav.sim.paths import Polyline
@@ -317,7 +317,7 @@ def run_closed_loop(
     s_prev = 0.0
     observer = Observer(cfg)
     next_snapshot = 0.0
-    bar = tqdm(
+    bar = progress_bar(
         total=int(taught.length_m),
         unit="m",
         desc=f"repeat {log.route}",

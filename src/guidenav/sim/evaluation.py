@@ -24,11 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from guidenav.config import dataclass_from_dict, merge
 from guidenav.errors import GuideNavError
 from guidenav.localization.localizer import LocalizerConfig
+from guidenav.progress import progress_bar
 from guidenav.runtime.pipeline import settings_from_dict
 from guidenav.sim.metrics import RouteResult, summarise
 from guidenav.sim.scenario import ScenarioConfig, repeat_route, teach_route
@@ -184,8 +183,10 @@ def evaluate(
                 results[name].append(result)
         return EvalRun(results, split, seeds)
 
-    bar = tqdm(total=n_routes + n_ablated * len(variants), unit="run", desc="sim eval", file=sys.stderr,
-               disable=not progress)
+    bar = progress_bar(
+        total=n_routes + n_ablated * len(variants), unit="run", desc="sim eval", file=sys.stderr,
+        disable=not progress,
+    )
     with tempfile.TemporaryDirectory(prefix="guidenav-sim-") as tmp:
         root = work_dir or Path(tmp)
         route_jobs = [

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from guidenav.geometry import wrap_angle
+from guidenav.progress import progress_bar
 from guidenav.sim.conditions import Conditions
 from guidenav.sim.paths import Polyline
 from guidenav.sim.pedestrians import Crowd
@@ -112,7 +112,7 @@ def record_teach(
     times, poses = [], []
     limit_s = cfg.timeout_factor * line.length_m / (cfg.speed_m_s * cfg.corner_speed_scale)
     intr = camera.intrinsics()
-    bar = tqdm(
+    bar = progress_bar(
         total=int(line.length_m),
         unit="m",
         desc=f"teach drive {route.name}",

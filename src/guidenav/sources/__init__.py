@@ -10,6 +10,7 @@ the evaluations never care whether frames come from a robot or from a recording.
 from __future__ import annotations
 
 import importlib
+import math
 import time
 from collections.abc import Iterator, Sequence
 from typing import Any, Protocol, runtime_checkable
@@ -39,6 +40,7 @@ class SourceBase:
 
     intrinsics: CameraIntrinsics | None = None
     frame_count: int | None = None
+    live: bool = False  # a camera or topic with no end of its own: Ctrl-C is how a teach from it ends
 
     def close(self) -> None:
         """Release the device or file; the default has nothing to release."""
@@ -107,6 +109,8 @@ def open_source(
         )
     if kwargs and scheme not in _EXTERNAL_SCHEMES:
         raise SourceError(f"source '{scheme}:' takes no settings ({', '.join(sorted(kwargs))})")
+    if fps is not None and not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
+        raise SourceError(f"--fps must be a positive number, got {fps}")
     if scheme == "folder":
         from guidenav.sources.folder import FolderSource
 

@@ -21,11 +21,12 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
-from guidenav.errors import SourceError
+from guidenav.errors import FrameDefect, SourceError
 from guidenav.geometry import wrap_angle
 from guidenav.sources import SourceBase, paced
 from guidenav.sources.bag_writer import CAMERA_INFO, COMPRESSED, IMAGE, ODOMETRY, TYPESTORE
-from guidenav.types import CameraIntrinsics, Frame, Odometry
+from guidenav.sources.image_bytes import decode_image_bytes
+from guidenav.types import CameraIntrinsics, Frame, Odometry, defective_frame
 
 ODOM_EDGE_TOLERANCE_S = 0.1  # nearest sample used this far before the first / after the last
 ODOM_MAX_BRACKET_S = 1.0  # do not interpolate across a longer odometry dropout
@@ -48,10 +49,7 @@ def _stamp_s(msg, bag_time_ns: int) -> float:
 def decode_image(msg, msgtype: str, topic: str) -> np.ndarray:
     """An Image or CompressedImage message as RGB uint8; unsupported encodings are a SourceError."""
     if msgtype == COMPRESSED:
-        bgr = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise SourceError(f"{topic}: cannot decode a compressed image of format {msg.format!r}")
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return decode_image_bytes(bytes(msg.data), f"{topic}: compressed image ({msg.format})")
     if msg.encoding not in _CHANNELS:
         raise SourceError(
             f"{topic}: image encoding {msg.encoding!r} is not supported; use one of {', '.join(_CHANNELS)}"
@@ -172,13 +170,13 @@ class BagSource(SourceBase):
     def _frames(self) -> Iterator[Frame]:
         for index, (msg, bag_ns) in enumerate(self._messages(self._image_conn)):
             stamp = _stamp_s(msg, bag_ns)
-            yield Frame(
-                image=decode_image(msg, self._image_conn.msgtype, self.topic),
-                timestamp=stamp,
-                index=index,
-                odometry=self._odometry.at(stamp) if self._odometry else None,
-                intrinsics=self.intrinsics,
-            )
+            odometry = self._odometry.at(stamp) if self._odometry else None
+            try:
+                image = decode_image(msg, self._image_conn.msgtype, self.topic)
+            except FrameDefect as defect:
+                yield defective_frame(str(defect), stamp, index, odometry)
+                continue
+            yield Frame(image, stamp, index, odometry, self.intrinsics)
 
     def __iter__(self) -> Iterator[Frame]:
         return paced(self._frames()) if self.realtime else self._frames()

@@ -10,11 +10,10 @@ import re
 from collections.abc import Iterator
 from pathlib import Path
 
-import cv2
-
-from guidenav.errors import SourceError
+from guidenav.errors import FrameDefect, SourceError
 from guidenav.sources import SourceBase, paced
-from guidenav.types import Frame
+from guidenav.sources.image_bytes import decode_image_bytes
+from guidenav.types import Frame, defective_frame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 DEFAULT_FOLDER_FPS = 10.0
@@ -33,11 +32,12 @@ def list_images(folder: Path) -> list[Path]:
 
 
 def read_rgb(path: Path):
-    """An image file as RGB uint8 (H, W, 3); unreadable files are a SourceError naming the file."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise SourceError(f"cannot decode image {path}")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    """An image file as RGB uint8 (H, W, 3); a damaged or unreadable file is a FrameDefect naming it."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise FrameDefect(f"cannot read image {path} ({exc.strerror or exc})") from exc
+    return decode_image_bytes(data, f"image {path}")
 
 
 class FolderSource(SourceBase):
@@ -57,7 +57,10 @@ class FolderSource(SourceBase):
 
     def _frames(self) -> Iterator[Frame]:
         for index, path in enumerate(self.paths):
-            yield Frame(image=read_rgb(path), timestamp=index / self.fps, index=index)
+            try:
+                yield Frame(image=read_rgb(path), timestamp=index / self.fps, index=index)
+            except FrameDefect as defect:
+                yield defective_frame(str(defect), index / self.fps, index)
 
     def __iter__(self) -> Iterator[Frame]:
         return paced(self._frames()) if self.realtime else self._frames()

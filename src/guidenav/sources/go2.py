@@ -92,6 +92,8 @@ def _check_settings(interface: str, config: Go2CameraConfig, fps: float) -> None
 class Go2CameraSource(SourceBase):
     """Frames polled from the Go2's video service at ``fps``; iterate once, until the camera stops."""
 
+    live = True
+
     def __init__(self, interface: str, config: Go2CameraConfig, fps: float = DEFAULT_FPS) -> None:
         _check_settings(interface, config, fps)
         # Imported here: the DDS package checks the binding on import, and decode_jpeg needs no DDS.

@@ -72,6 +72,8 @@ class VideoFileSource(SourceBase):
 
 
 class CameraSource(SourceBase):
+    live = True
+
     def __init__(self, device: str, fps: float | None = None) -> None:
         if not device.strip().isdigit():
             raise SourceError(f"cam: expects a camera number such as cam:0, got cam:{device}")

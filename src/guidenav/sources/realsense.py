@@ -29,6 +29,8 @@ def _import_pyrealsense2():
 
 
 class RealSenseSource(SourceBase):
+    live = True
+
     def __init__(self, serial: str = "", fps: float | None = None) -> None:
         rs = _import_pyrealsense2()
         devices = rs.context().query_devices()

@@ -33,9 +33,10 @@ import cv2
 import numpy as np
 
 from guidenav.config import dataclass_from_dict
-from guidenav.errors import SourceError
+from guidenav.errors import FrameDefect, SourceError
 from guidenav.sources import SourceBase
-from guidenav.types import CameraIntrinsics, Frame, Odometry
+from guidenav.sources.image_bytes import decode_image_bytes
+from guidenav.types import CameraIntrinsics, Frame, Odometry, defective_frame
 
 log = logging.getLogger(__name__)
 
@@ -109,16 +110,13 @@ def decode_image(msg: Any, where: str) -> np.ndarray:
 
 def decode_compressed(msg: Any, where: str) -> np.ndarray:
     """A ``sensor_msgs/CompressedImage`` (JPEG, PNG) as RGB uint8 (H, W, 3)."""
-    image = cv2.imdecode(np.frombuffer(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise SourceError(
-            f"{where}: cannot decode compressed image (format {msg.format!r}); expected JPEG or PNG"
-        )
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return decode_image_bytes(bytes(msg.data), f"{where}: compressed image (format {msg.format!r})")
 
 
 class Ros2ImageSource(SourceBase):
     """Frames from a ROS 2 image topic; iterate once, newest image first, until the stream stops."""
+
+    live = True
 
     def __init__(
         self, topic: str, config: Ros2SourceConfig, fps: float | None = None, odom_topic: str | None = None
@@ -208,7 +206,12 @@ class Ros2ImageSource(SourceBase):
             if last_stamp is not None and stamp - last_stamp < self.min_interval_s:
                 continue
             last_stamp = stamp
-            image = self._decode(msg, self.where)
+            try:
+                image = self._decode(msg, self.where)
+            except FrameDefect as defect:  # one damaged message: the stream goes on
+                yield defective_frame(str(defect), stamp, index, self._latest_odometry(odometry))
+                index += 1
+                continue
             yield Frame(
                 image=image,
                 timestamp=stamp,

@@ -19,13 +19,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from guidenav.errors import GuideNavError
 from guidenav.eval.vpr_datasets import default_data_root, load_nordland_640x360
 from guidenav.localization.localizer import Localizer, LocalizerConfig
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
+from guidenav.progress import progress_bar
 from guidenav.types import CameraIntrinsics
 
 WIDTH, HEIGHT = 320, 240
@@ -48,7 +48,7 @@ def measure(map_km: float, spacing_m: float, descriptor_name: str, live: list[np
     pose = RelativePoseEstimator(PoseConfig(), CameraIntrinsics.from_fov(WIDTH, HEIGHT), keyframes=keyframes)
     pose.cache.warm()  # once per map load, not per frame
     totals, cpu, stages = [], [], {"descriptor": [], "filter": [], "pose": []}
-    for i in tqdm(range(frames), desc=f"{map_km:g} km ({nodes} nodes)", unit="frame", leave=False,
+    for i in progress_bar(range(frames), desc=f"{map_km:g} km ({nodes} nodes)", unit="frame", leave=False,
                   mininterval=2.0):
         image = live[i % len(live)]
         c0, t0 = time.process_time(), time.perf_counter()

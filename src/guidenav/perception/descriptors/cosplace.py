@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from guidenav.config import setting
 from guidenav.errors import GuideNavError, ModelWeightsError
 from guidenav.perception.descriptors.base import DESCRIPTORS
 from guidenav.perception.descriptors.learned import describe_batched, load_checkpoint_into
@@ -35,11 +36,12 @@ _RESNETS = {
 @dataclass(frozen=True)
 class CosPlaceConfig:
     weights: str = ""  # the user's CosPlace checkpoint (.pth state dict), e.g. resnet18_512.pth
-    backbone: str = "resnet18"  # resnet18/34/50/101/152, as the checkpoint was trained
-    fc_output_dim: int = 512
-    width: int = 320  # working size every image is resized to
-    height: int = 240
-    batch_size: int = 16
+    # resnet18/34/50/101/152, as the checkpoint was trained
+    backbone: str = setting("resnet18", choices=tuple(_RESNETS))
+    fc_output_dim: int = setting(512, ge=1)
+    width: int = setting(320, ge=32, le=4096)  # working size every image is resized to
+    height: int = setting(240, ge=32, le=4096)
+    batch_size: int = setting(16, ge=1)
 
 
 class _Basic(nn.Module):
@@ -138,8 +140,6 @@ class CosPlaceDescriptor:
     name = "cosplace"
 
     def __init__(self, config: CosPlaceConfig, network: nn.Module | None = None) -> None:
-        if config.width < 32 or config.height < 32 or config.batch_size < 1 or config.fc_output_dim < 1:
-            raise GuideNavError("cosplace: width/height must be >= 32, batch_size and fc_output_dim >= 1")
         self.config = config
         self.net = (network if network is not None else load_cosplace(config)).eval()
 

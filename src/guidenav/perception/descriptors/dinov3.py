@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from guidenav.config import setting
 from guidenav.errors import GuideNavError, ModelWeightsError
 from guidenav.perception.descriptors.base import DESCRIPTORS
 from guidenav.perception.descriptors.learned import describe_batched, imagenet_batch, load_checkpoint_into
@@ -28,9 +29,9 @@ class DinoV3Config:
     hub_dir: str = ""  # local clone of github.com/facebookresearch/dinov3 (holds hubconf.py)
     weights: str = ""  # the user's checkpoint for ``model``, e.g. dinov3_vits16_pretrain_lvd1689m.pth
     model: str = "dinov3_vits16"  # hub entry point matching the checkpoint
-    width: int = 224  # working size, multiples of the 16-pixel patch
-    height: int = 224
-    batch_size: int = 8
+    width: int = setting(224, ge=_PATCH, le=4096)  # working size, multiples of the 16-pixel patch
+    height: int = setting(224, ge=_PATCH, le=4096)
+    batch_size: int = setting(8, ge=1)
 
 
 class DinoV3Descriptor:
@@ -39,12 +40,10 @@ class DinoV3Descriptor:
     name = "dinov3"
 
     def __init__(self, config: DinoV3Config, network: nn.Module | None = None) -> None:
-        if config.width % _PATCH or config.height % _PATCH or min(config.width, config.height) < _PATCH:
+        if config.width % _PATCH or config.height % _PATCH:
             raise GuideNavError(
                 f"dinov3: width/height must be multiples of {_PATCH}, got {config.width}x{config.height}"
             )
-        if config.batch_size < 1:
-            raise GuideNavError("dinov3: batch_size must be >= 1")
         self.config = config
         self.net = (network if network is not None else load_dinov3(config)).eval()
         with torch.inference_mode():

@@ -12,14 +12,26 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from guidenav.config import check_ranges, setting
+from guidenav.errors import GuideNavError
 from guidenav.perception.descriptors.base import DESCRIPTORS, normalise_rows
 
 
 @dataclass(frozen=True)
 class ThumbnailConfig:
-    width: int = 32
-    height: int = 16
-    patch: int = 8  # side of the square patches normalised independently (pixels of the thumbnail)
+    width: int = setting(32, ge=1, le=4096)
+    height: int = setting(16, ge=1, le=4096)
+    # side of the square patches normalised independently (pixels of the thumbnail)
+    patch: int = setting(8, ge=2)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "descriptor thumbnail")
+        # A patch is a square inside the thumbnail; a 1-pixel patch normalises to zero.
+        if self.patch > min(self.width, self.height):
+            raise GuideNavError(
+                f"descriptor thumbnail.patch must be at most min(width, height) = "
+                f"{min(self.width, self.height)}, got {self.patch}"
+            )
 
 
 class ThumbnailDescriptor:

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from guidenav.config import setting
 from guidenav.errors import GuideNavError, ModelWeightsError
 from guidenav.perception.descriptors.base import DESCRIPTORS, normalise_rows
 
@@ -32,15 +33,16 @@ _FEATURE_DIM = 64
 
 @dataclass(frozen=True)
 class XFeatPoolConfig:
-    width: int = 256  # working size every image is resized to (multiples of 32 keep XFeat aligned)
-    height: int = 128
-    pooling: str = "gem"  # "gem" or "vlad"
-    gem_p: float = 3.0
-    grid_rows: int = 2  # spatial cells pooled separately (gem), then concatenated
-    grid_cols: int = 2
-    vlad_clusters: int = 16
+    # working size every image is resized to (multiples of 32 keep XFeat aligned)
+    width: int = setting(256, ge=32, le=4096)
+    height: int = setting(128, ge=32, le=4096)
+    pooling: str = setting("gem", choices=("gem", "vlad"))  # "gem" or "vlad"
+    gem_p: float = setting(3.0, ge=1, le=100)
+    grid_rows: int = setting(2, ge=1)  # spatial cells pooled separately (gem), then concatenated
+    grid_cols: int = setting(2, ge=1)
+    vlad_clusters: int = setting(16, ge=1, le=4096)
     vlad_seed: int = 0
-    batch_size: int = 32
+    batch_size: int = setting(32, ge=1)
 
 
 def bundled_xfeat_network() -> torch.nn.Module:
@@ -68,16 +70,11 @@ class XFeatPoolDescriptor:
     name = "xfeat"
 
     def __init__(self, config: XFeatPoolConfig, network: torch.nn.Module | None = None) -> None:
-        if config.pooling not in ("gem", "vlad"):
-            raise GuideNavError(f"xfeat descriptor: pooling must be 'gem' or 'vlad', got {config.pooling!r}")
-        if config.width < 32 or config.height < 32 or config.width % 32 or config.height % 32:
+        # The ranges are declared with the settings (guidenav.config.setting); these are not ranges.
+        if config.width % 32 or config.height % 32:
             raise GuideNavError(
                 f"xfeat descriptor: width/height must be multiples of 32, got {config.width}x{config.height}"
             )
-        if config.grid_rows < 1 or config.grid_cols < 1 or config.vlad_clusters < 1 or config.batch_size < 1:
-            raise GuideNavError("xfeat: grid_rows, grid_cols, vlad_clusters and batch_size must be >= 1")
-        if config.gem_p < 1.0:
-            raise GuideNavError(f"xfeat descriptor: gem_p must be >= 1, got {config.gem_p}")
         if config.grid_rows > config.height // 8 or config.grid_cols > config.width // 8:
             raise GuideNavError("xfeat descriptor: the grid is finer than the feature map (size/8)")
         self.config = config

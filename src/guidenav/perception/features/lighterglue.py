@@ -11,14 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from guidenav.config import setting
 from guidenav.perception.features.base import MATCHERS, LocalFeatures, Matches
 from guidenav.perception.features.xfeat import load_state_dict
 
 
 @dataclass(frozen=True)
 class LighterGlueConfig:
-    min_confidence: float = 0.1
-    layers: int = 6
+    min_confidence: float = setting(0.1, ge=0, le=1)
+    layers: int = setting(6, ge=1, le=6)  # the bundled checkpoint has 6
 
 
 def _renamed(state: dict, layers: int) -> dict:

@@ -10,13 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from guidenav.config import setting
 from guidenav.perception.features.base import MATCHERS, LocalFeatures, Matches
 
 
 @dataclass(frozen=True)
 class MnnConfig:
-    min_similarity: float = 0.82  # cosine for float descriptors; 1 - hamming/bits for binary ones
-    max_ratio: float = 1.0  # Lowe ratio on distances; 1.0 disables it
+    # cosine for float descriptors; 1 - hamming/bits for binary ones
+    min_similarity: float = setting(0.82, ge=-1, le=1)
+    max_ratio: float = setting(1.0, gt=0, le=1)  # Lowe ratio on distances; 1.0 disables it
 
 
 def _similarity(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:

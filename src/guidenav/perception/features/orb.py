@@ -7,15 +7,28 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from guidenav.config import check_ranges, setting
+from guidenav.errors import GuideNavError
 from guidenav.perception.features.base import EXTRACTORS, LocalFeatures, check_image, to_gray
 
 
 @dataclass(frozen=True)
 class OrbConfig:
-    max_keypoints: int = 2048
-    scale_factor: float = 1.2
-    levels: int = 8
-    fast_threshold: int = 10  # lower than OpenCV's 20 so low-contrast (winter, dusk) frames still get points
+    max_keypoints: int = setting(2048, ge=1, le=1_000_000)
+    scale_factor: float = setting(1.2, gt=1, le=2)
+    levels: int = setting(8, ge=1, le=32)
+    # lower than OpenCV's 20 so low-contrast (winter, dusk) frames still get points
+    fast_threshold: int = setting(10, ge=0, le=255)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "feature extractor orb")
+        # OpenCV fails on a pyramid level that rounds to 0 pixels: keep the coarsest level of the
+        # smallest image the extractors take (16 px, features.base.check_image) at least 1 px.
+        if self.scale_factor ** (self.levels - 1) > 32:
+            raise GuideNavError(
+                f"feature extractor orb: scale_factor ** (levels - 1) must be <= 32, got "
+                f"{self.scale_factor} ** {self.levels - 1}"
+            )
 
 
 class OrbExtractor:

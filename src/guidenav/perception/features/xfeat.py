@@ -12,17 +12,18 @@ from typing import Any
 
 import numpy as np
 
+from guidenav.config import setting
 from guidenav.errors import ModelWeightsError
 from guidenav.perception.features.base import EXTRACTORS, LocalFeatures, check_image
 
 
 @dataclass(frozen=True)
 class XFeatConfig:
-    max_keypoints: int = 2048
-    detection_threshold: float = 0.05
+    max_keypoints: int = setting(2048, ge=1, le=1_000_000)
+    detection_threshold: float = setting(0.05, ge=0, le=1)
     # torch intra-op threads (process-wide). One thread, because on a shared 2-core machine torch's
     # spinning worker threads made XFeat and LighterGlue 5-10x slower under load; 0 keeps torch's default.
-    threads: int = 1
+    threads: int = setting(1, ge=0, le=1024)
 
 
 def bundled_weights(file_name: str) -> Any:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.geometry import CAM_TO_ROBOT, pitch_rotation, wrap_angle
 from guidenav.types import Pose2D
 
@@ -19,8 +20,11 @@ from guidenav.types import Pose2D
 class CameraMount:
     """Where the camera sits on the robot: height above the floor, and pitch (positive = down)."""
 
-    height_m: float = 0.4
-    pitch_deg: float = 0.0
+    height_m: float = setting(0.4, gt=0)
+    pitch_deg: float = setting(0.0, ge=-90, le=90)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "mount")
 
     def camera_to_robot(self) -> np.ndarray:
         """Rotation taking optical-frame vectors of the pitched camera to robot-frame vectors."""

@@ -31,17 +31,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.perception.twoview.essential import TwoViewPose
 from guidenav.perception.twoview.mounting import CameraMount
 
 
 @dataclass(frozen=True)
 class PlanarConfig:
-    yaw_window_deg: float = 0.6  # half-width of the azimuth window of the yaw vote
-    elevation_window_deg: float = 1.2  # half-width of the elevation window (parallax spreads near points)
-    min_yaw_inliers: int = 8
-    max_hypotheses: int = 512  # matches tried as hypotheses in each vote (all when fewer)
-    min_informative_deg: float = 0.5  # a match proposes a direction only with at least this parallax
+    yaw_window_deg: float = setting(0.6, gt=0)  # half-width of the azimuth window of the yaw vote
+    # half-width of the elevation window (parallax spreads near points)
+    elevation_window_deg: float = setting(1.2, gt=0)
+    min_yaw_inliers: int = setting(8, ge=1)
+    max_hypotheses: int = setting(512, ge=1)  # matches tried as hypotheses in each vote (all when fewer)
+    # a match proposes a direction only with at least this parallax
+    min_informative_deg: float = setting(0.5, ge=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "pose.planar")
 
 
 def _rot_z(theta: float) -> np.ndarray:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.types import CameraIntrinsics
 
 
@@ -47,11 +48,15 @@ def triangulate(
 
 @dataclass(frozen=True)
 class GroundPlaneConfig:
-    min_points: int = 12
-    max_tilt_deg: float = 20.0  # plane normal vs the camera's vertical, after the mount pitch
-    inlier_frac_of_distance: float = 0.05  # RANSAC threshold relative to the plane distance
-    iterations: int = 200
-    min_inlier_ratio: float = 0.4
+    min_points: int = setting(12, ge=3)
+    # plane normal vs the camera's vertical, after the mount pitch
+    max_tilt_deg: float = setting(20.0, ge=0, le=90)
+    inlier_frac_of_distance: float = setting(0.05, gt=0)  # RANSAC threshold relative to the plane distance
+    iterations: int = setting(200, ge=1, le=1_000_000)
+    min_inlier_ratio: float = setting(0.4, ge=0, le=1)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "pose.ground")
 
 
 def ground_distance(

@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.runtime.dds.participant import MAX_DOMAIN_ID, joined_domains
 from guidenav.runtime.dds.unitree import import_unitree_sdk
@@ -82,8 +83,8 @@ def init_unitree_channels(domain_id: int, network_interface: str) -> None:
 class Go2RobotConfig:
     domain_id: int = 0  # the Go2 talks on DDS domain 0
     network_interface: str = ""  # NIC wired to the Go2 (e.g. eth0, enp2s0); "": Cyclone picks one
-    connect_timeout_s: float = 5.0  # the first StopMove must be answered within this long
-    rpc_timeout_s: float = 1.0  # bound on every later SDK call (SportClient.SetTimeout)
+    connect_timeout_s: float = setting(5.0, gt=0)  # the first StopMove must be answered within this long
+    rpc_timeout_s: float = setting(1.0, gt=0)  # bound on every later SDK call (SportClient.SetTimeout)
 
 
 class Go2Robot:
@@ -96,8 +97,7 @@ class Go2Robot:
 
     def __init__(self, config: Go2RobotConfig | None = None) -> None:
         self.config = config or Go2RobotConfig()
-        if self.config.connect_timeout_s <= 0 or self.config.rpc_timeout_s <= 0:
-            raise GuideNavError("robot go2: connect_timeout_s and rpc_timeout_s must be positive")
+        check_ranges(self.config, "robot go2")
         init_unitree_channels(self.config.domain_id, self.config.network_interface)
         from unitree_sdk2py.go2.sport.sport_client import SportClient
 
@@ -156,8 +156,9 @@ class Go2OdometryConfig:
     domain_id: int = 0
     network_interface: str = ""  # must match the robot's when both run in one process
     topic: str = SPORT_STATE_TOPIC
-    first_state_timeout_s: float = 3.0  # no sport-mode state within this long after opening -> error
-    max_age_s: float = 0.5  # latest() returns None when the newest state is older than this
+    # no sport-mode state within this long after opening -> error
+    first_state_timeout_s: float = setting(3.0, gt=0)
+    max_age_s: float = setting(0.5, gt=0)  # latest() returns None when the newest state is older than this
 
 
 class Go2Odometry:
@@ -165,8 +166,7 @@ class Go2Odometry:
 
     def __init__(self, config: Go2OdometryConfig | None = None) -> None:
         self.config = config or Go2OdometryConfig()
-        if self.config.first_state_timeout_s <= 0 or self.config.max_age_s <= 0:
-            raise GuideNavError("go2 odometry: first_state_timeout_s and max_age_s must be positive")
+        check_ranges(self.config, "go2 odometry")
         init_unitree_channels(self.config.domain_id, self.config.network_interface)
         from unitree_sdk2py.core.channel import ChannelSubscriber
         from unitree_sdk2py.idl.unitree_go.msg.dds_ import SportModeState_

@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from guidenav.config import setting
 from guidenav.errors import GuideNavError
 from guidenav.runtime.robots.base import ROBOTS
 from guidenav.types import Command
@@ -24,7 +25,7 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class NullRobotConfig:
     log_path: str = ""  # JSONL file of every command; empty: debug logging only
-    keep_last: int = 1000  # commands kept in memory for inspection (a bounded deque)
+    keep_last: int = setting(1000, ge=1)  # commands kept in memory for inspection (a bounded deque)
 
 
 class NullRobot:

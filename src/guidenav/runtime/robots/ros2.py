@@ -23,6 +23,7 @@ import math
 import time
 from dataclasses import dataclass
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.runtime.dds.msgs import Header, Time, Twist, TwistStamped, Vector3
 from guidenav.runtime.dds.participant import Participant, default_qos, ros2_topic_name
@@ -38,10 +39,12 @@ class Ros2RobotConfig:
     topic: str = "cmd_vel"  # ROS 2 topic name; "cmd_vel" and "/cmd_vel" are the same topic
     stamped: bool = False  # publish geometry_msgs/TwistStamped (Jazzy diff_drive_controller, Nav2)
     frame_id: str = "base_link"  # header.frame_id of TwistStamped
-    depth: int = 10  # keep-last depth, rmw's default
-    wait_for_subscriber_s: float = 2.0  # at start, how long to wait for the base to subscribe
-    stop_ack_timeout_s: float = 0.5  # on close, how long to wait for subscribers to acknowledge the zero
-    robot_timeout_s: float = 0.5  # the base's own cmd_vel timeout (diff_drive_controller: cmd_vel_timeout)
+    depth: int = setting(10, ge=1)  # keep-last depth, rmw's default
+    wait_for_subscriber_s: float = setting(2.0, ge=0)  # at start, how long to wait for the base to subscribe
+    # on close, how long to wait for subscribers to acknowledge the zero
+    stop_ack_timeout_s: float = setting(0.5, ge=0)
+    # the base's own cmd_vel timeout (diff_drive_controller: cmd_vel_timeout)
+    robot_timeout_s: float = setting(0.5, gt=0)
 
 
 class Ros2Robot:
@@ -49,12 +52,7 @@ class Ros2Robot:
 
     def __init__(self, config: Ros2RobotConfig | None = None) -> None:
         self.config = config or Ros2RobotConfig()
-        if self.config.robot_timeout_s <= 0:
-            raise GuideNavError(
-                f"robot ros2: robot_timeout_s must be positive, got {self.config.robot_timeout_s}"
-            )
-        if self.config.depth < 1:
-            raise GuideNavError(f"robot ros2: depth must be at least 1, got {self.config.depth}")
+        check_ranges(self.config, "robot ros2")
         self.command_timeout_s = self.config.robot_timeout_s
         self.timeout_note = (
             f"the base's own cmd_vel timeout, assumed {self.config.robot_timeout_s:g} s "

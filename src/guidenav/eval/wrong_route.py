@@ -1,0 +1,283 @@
+"""Repeat on the wrong route: how soon the robot says it is lost, and whether it ever "arrives".
+
+A traveller acts on "You have arrived", so a false one is the worst thing the robot can say.
+Each case teaches a map from one place and plays the frames of another place through the
+whole repeat pipeline, as ``guidenav repeat`` runs it (descriptor, Bayes filter, pose stage or
+route-frame estimator, arrival rule, safety layer). Per case it records the frame at which
+the robot first reported LOST (and so told the traveller), and any arrival.
+
+Cases:
+- real images from ../shared/data: a Nordland map against corridor frames and the reverse,
+  and Nordland summer segments against winter frames of other segments of the same railway
+  (a look-alike place: the hardest case, since the images resemble the route);
+- simulated towns: each short route's map against the teach recording of another town's
+  route, frames with their odometry. Either the routes of a ``sim eval --work-dir`` folder
+  (``--sim-dir``), or short routes taught here on the ``test`` split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from guidenav.commands import add_parser
+from guidenav.errors import GuideNavError
+from guidenav.eval.pose_report import default_data_dir, markdown_table, write_json
+from guidenav.eval.vpr_datasets import load_corridor, load_images, load_nordland_64x32, load_nordland_640x360
+from guidenav.mapping.map_store import MapStore
+from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
+from guidenav.mapping.teach import teach
+from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
+from guidenav.progress import progress_bar
+from guidenav.provenance import source_commit
+from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
+from guidenav.sources import FrameListSource, open_source
+from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
+from guidenav.types import Frame, LocalizerState
+
+RATE_HZ = 10.0  # frames are played at the loop's default rate
+LOST_TARGET_FRAMES = 20  # the issue's target: LOST within this many frames (p95)
+STAND_AT_END_FRAMES = 10  # controls: the last frame again, as a robot standing at the end sees it
+
+
+@dataclass(frozen=True)
+class WrongRouteResult:
+    """One case: a map, frames from somewhere else, and what the robot said."""
+
+    set: str
+    case: str
+    frames: int
+    frames_to_lost: int | None  # 1-based frame of the first LOST; None: never LOST
+    lost_announced: bool  # the safety layer emitted "lost" (what the traveller hears)
+    false_arrival: bool
+    arrival_frame: int | None
+    tracking_frames: int  # frames the robot reported TRACKING (and might have moved)
+    wrong: bool = True  # False for a control: the right route's own frames, which should arrive
+
+
+def play(map_path: Path, route: str, frames: Iterator[Frame], set_name: str, case: str,
+         wrong: bool = True, settings: RepeatSettings | None = None) -> WrongRouteResult:
+    """Play ``frames`` through the repeat pipeline of ``route``; stop at the first arrival."""
+    pipeline = build_pipeline(map_path, route, settings or RepeatSettings(), progress=False)
+    first_lost = arrival = None
+    announced = False
+    tracking = count = 0
+    try:
+        for count, frame in enumerate(frames, start=1):
+            result = pipeline.step(frame, count / RATE_HZ)
+            state = result.belief.state if result.belief is not None else None
+            announced = announced or "lost" in result.events
+            if state is LocalizerState.LOST and first_lost is None:
+                first_lost = count
+            tracking += int(state is LocalizerState.TRACKING)
+            if result.belief is not None and result.belief.goal_reached:
+                arrival = count
+                break
+    finally:
+        pipeline.driver.close()
+    arrived = arrival is not None
+    return WrongRouteResult(
+        set_name, case, count, first_lost, announced, arrived and wrong, arrival, tracking, wrong
+    )
+
+
+def _frames(images: list[np.ndarray]) -> list[Frame]:
+    return [Frame(image=image, timestamp=i / RATE_HZ, index=i) for i, image in enumerate(images)]
+
+
+def _teach_map(images: list[np.ndarray], path: Path, route: str) -> None:
+    """A map from ``images`` with the default descriptor and selector, as ``guidenav teach`` makes it."""
+    with MapStore(path, create=True) as store:
+        teach(
+            FrameListSource(_frames(images)),
+            create_descriptor(DEFAULT_DESCRIPTOR),
+            SELECTORS.create(DEFAULT_SELECTOR),
+            store,
+            route,
+            progress=False,
+        )
+
+
+def real_cases(data: Path, work: Path, segments: int, progress: bool) -> list[WrongRouteResult]:
+    """Nordland against corridor both ways, and Nordland segments against far-away winter frames."""
+    results = []
+    nordland = load_nordland_640x360(data)
+    corridor = load_corridor(data)
+    n_map, n_query = nordland.load_map(False), nordland.load_queries(False)
+    c_map, c_query = corridor.load_map(False), corridor.load_queries(False)
+    pairs = [
+        ("nordland_640x360 map, corridor frames", n_map, c_query, True),
+        ("corridor map, nordland_640x360 winter", c_map, n_query, True),
+        # controls: the same rules on the right route, which must still arrive
+        ("control nordland_640x360 summer map, winter", n_map, n_query, False),
+        ("control corridor ref map, query", c_map, c_query, False),
+    ]
+    small = load_nordland_64x32(data)
+    n = len(small.map_paths)
+    length = 100
+    for k in range(segments):  # map segment k, winter frames from the opposite side of the line
+        a = (k * n) // max(1, segments)
+        b = (a + n // 2) % (n - length)
+        a = min(a, n - length)
+        pairs.append((
+            f"nordland_64x32 summer {a}-{a + length}, winter {b}-{b + length}",
+            load_images(small.map_paths[a : a + length], "map", False),
+            load_images(small.query_paths[b : b + length], "queries", False),
+            True,
+        ))
+    for case, map_images, query_images, wrong in progress_bar(pairs, desc="real wrong-route", unit="case",
+                                                              disable=not progress):
+        path = work / f"real{len(results)}.gnav"
+        _teach_map(map_images, path, "r")
+        set_name = case.split(",")[0].replace(" map", "") if not wrong else case.split(" ")[0]
+        # The robot's camera gives the map's image size; another set's frames are resized to it.
+        height, width = map_images[0].shape[:2]
+        shown = [cv2.resize(q, (width, height), interpolation=cv2.INTER_AREA) for q in query_images]
+        if not wrong:  # a recording stops at the end; a robot stands there and keeps seeing it
+            shown += [shown[-1]] * STAND_AT_END_FRAMES
+        results.append(play(path, "r", iter(_frames(shown)), set_name, case, wrong))
+    return results
+
+
+def _bag_frames(bag: Path, limit: int) -> Iterator[Frame]:
+    with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
+        for i, frame in enumerate(source):
+            if i >= limit:
+                return
+            yield frame
+
+
+def sim_routes_from_dir(sim_dir: Path) -> list[tuple[Path, str, Path]]:
+    """(map, route name, teach bag) of each route a ``sim eval --work-dir`` folder kept."""
+    found = []
+    for folder in sorted(p for p in sim_dir.iterdir() if p.is_dir()):
+        bag, gnav = folder / f"{folder.name}_teach", folder / "routes.gnav"
+        if bag.is_dir() and gnav.is_file():
+            found.append((gnav, folder.name, bag))
+    if len(found) < 2:
+        raise GuideNavError(f"{sim_dir}: need the folders of two or more routes from `sim eval --work-dir`")
+    return found
+
+
+def teach_sim_routes(work: Path, count: int, seed: int, progress: bool) -> list[tuple[Path, str, Path]]:
+    """``count`` short (60 m, 2 turns) simulated routes on the test split, each in its own town."""
+    from guidenav.sim.evaluation import route_seed
+    from guidenav.sim.scenario import ScenarioConfig, teach_route
+    from guidenav.sim.world import TownConfig
+
+    cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
+    routes = []
+    for k in progress_bar(range(count), desc="teach sim routes", unit="route", disable=not progress):
+        name = f"route{k + 1:02d}"
+        taught, _ = teach_route(cfg, work / name, name, seed=route_seed(seed, "test", k), progress=False)
+        routes.append((taught.map_path, name, taught.teach_run.bag))
+    return routes
+
+
+def sim_cases(routes: list[tuple[Path, str, Path]], runs: int, frames: int, progress: bool
+              ) -> list[WrongRouteResult]:
+    """Map of route i against the frames of route i+1 (then i+2, ...), ``runs`` pairs in all."""
+    pairs = []
+    shift = 1
+    while len(pairs) < runs and shift < len(routes):
+        for i in range(len(routes)):
+            if len(pairs) < runs:
+                pairs.append((routes[i], routes[(i + shift) % len(routes)]))
+        shift += 1
+    results = []
+    for (gnav, name, _), (_, other, bag) in progress_bar(pairs, desc="sim wrong-route", unit="case",
+                                                         disable=not progress):
+        results.append(play(gnav, name, _bag_frames(bag, frames), "sim", f"{name} map, {other} frames"))
+    return results
+
+
+def summarise(results: list[WrongRouteResult]) -> list[dict]:
+    """One row per set: frames until LOST (p50 / p95, never-LOST counted as the run's length)."""
+    rows = []
+    for set_name in dict.fromkeys(r.set for r in results):
+        group = [r for r in results if r.set == set_name]
+        to_lost = np.array([r.frames_to_lost if r.frames_to_lost is not None else math.inf for r in group])
+        finite = np.where(np.isfinite(to_lost), to_lost, [r.frames for r in group])
+        wrong = all(r.wrong for r in group)
+        rows.append({
+            "set": set_name,
+            "runs": len(group),
+            "lost_p50": float(np.percentile(finite, 50)) if wrong else None,  # controls: not a target
+            "lost_p95": float(np.percentile(finite, 95)) if wrong else None,
+            "never_lost": int(np.sum(~np.isfinite(to_lost))),
+            "announced": sum(r.lost_announced for r in group),
+            "false_arrivals": sum(r.false_arrival for r in group),
+            "arrivals": sum(r.arrival_frame is not None for r in group),
+            "tracking_frames": sum(r.tracking_frames for r in group),
+            "frames": sum(r.frames for r in group),
+            "wrong_route": wrong,
+        })
+    return rows
+
+
+COLUMNS = [
+    ("set", "set"), ("runs", "runs"), ("lost_p50", "frames to LOST p50"), ("lost_p95", "p95"),
+    ("never_lost", "never LOST"), ("announced", "'lost' said"), ("false_arrivals", "false arrivals"),
+    ("arrivals", "arrivals"), ("tracking_frames", "frames TRACKING"), ("frames", "frames"),
+]
+
+
+def _main(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    results: list[WrongRouteResult] = []
+    with tempfile.TemporaryDirectory(prefix="guidenav-wrong-route-") as tmp:
+        work = Path(tmp)
+        if not args.no_real:
+            results += real_cases(Path(args.data), work, args.segments, not args.quiet)
+        if args.sim_runs > 0:
+            if args.sim_dir:
+                routes = sim_routes_from_dir(Path(args.sim_dir))
+            else:
+                routes = teach_sim_routes(work, args.sim_runs, args.seed, not args.quiet)
+            results += sim_cases(routes, args.sim_runs, args.frames, not args.quiet)
+    if not results:
+        raise GuideNavError("nothing to evaluate: drop --no-real or give --sim-runs > 0")
+    rows = summarise(results)
+    print(markdown_table(rows, COLUMNS))
+    wrong = [r for r in rows if r["wrong_route"]]
+    p95 = max((r["lost_p95"] for r in wrong), default=math.nan)
+    false = sum(r["false_arrivals"] for r in rows)
+    print(f"\nfalse arrivals: {false} (target 0); frames to LOST p95, worst set: {p95:.0f} "
+          f"(target <= {LOST_TARGET_FRAMES})")
+    write_json(args.json, {
+        "what": "repeat on the wrong route: frames until LOST and false arrivals",
+        "rate_hz": RATE_HZ,
+        "source": source_commit(),
+        "rows": rows,
+        "cases": [asdict(r) for r in results],
+        "seconds": time.perf_counter() - start,
+    })
+    return 0
+
+
+def register(evsub) -> None:
+    parser = add_parser(
+        evsub, "wrong-route",
+        "repeat on the wrong route (real images and simulated towns): frames until LOST, false arrivals",
+    )
+    parser.add_argument("--data", default=str(default_data_dir()), help="folder holding the shared datasets")
+    parser.add_argument("--no-real", action="store_true", help="skip the real-image cases")
+    parser.add_argument("--segments", type=int, default=5, help="Nordland 64x32 segment pairs")
+    parser.add_argument("--sim-runs", type=int, default=10, help="simulated wrong-route runs (0: none)")
+    parser.add_argument(
+        "--sim-dir", default=None,
+        help="a `sim eval --work-dir` folder whose routes to use (default: teach short routes here)",
+    )
+    parser.add_argument("--frames", type=int, default=200, help="frames played per simulated run")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated routes (test split)")
+    parser.add_argument("--json", default=None, help="write the rows and every case as JSON here")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.set_defaults(func=_main)
