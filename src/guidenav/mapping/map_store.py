@@ -2,35 +2,13 @@
 
 Why SQLite: transactional writes, so ``teach`` commits each keyframe as it goes and a crash
 (even SIGKILL) leaves the last committed state readable; one portable file; inspectable
-with any SQLite tool; and no pickle anywhere: images are JPEG blobs, descriptors float16
-little-endian blobs, everything else plain columns or JSON text.
-
-One file, always: writers use a rollback journal (``journal_mode=DELETE``) with
-``synchronous=FULL``, so a committed keyframe is in the main ``.gnav`` file when the commit
-returns, and between commits no other file exists beside it. A trainer who copies or mails only
-``NAME.gnav``, even right after a crash, has every committed keyframe. (WAL, used before, kept
-committed keyframes in ``NAME.gnav-wal`` until a checkpoint: a copied ``.gnav`` lost them.) The
-cost, three fsyncs per commit, is small at a few keyframes per second (``bench/teach.py``
-measures it against WAL). An old file in WAL mode is converted by its first write, and a
-leftover ``NAME.gnav-wal`` of an old crash (or the ``NAME.gnav-journal`` of a crash mid-commit)
-is folded back into the file by the first open of a user who may write it.
-
-No SQLite journal mode can do better than this: a crash while a commit writes its pages into
-the file (some 0.05-0.3 ms of each commit, 1 % of the time when commits come back to back, 0.1 %
-at a teach's pace) leaves a file whose unfinished commit only its ``-journal`` can undo. The
-first open by its owner (any ``guidenav map`` command) rolls it back; copied after that, the
-file alone is whole.
-
-Readers never create files: they open the file read-only (SQLite ``mode=ro``), or
-``immutable=1`` where nothing can change under them (the folder is read-only, or an old WAL-mode
-file has no ``-wal`` beside it), so a map read by another user, or in a read-only folder, is
-left exactly as it was. The first write of a store switches it to a read-write connection.
+with any SQLite tool; and no pickle anywhere (see map_blobs for how images, descriptors and
+3D points are stored). How the file is opened, journalled and recovered after a crash is
+map_file's; this module holds the schema and the ``MapStore`` that reads and edits routes.
 
 Every way a file can be wrong (missing, truncated, garbage, a newer schema, an unknown
 route, keyframes built by another descriptor configuration, a gap in a route's keyframe
-numbering) is a one-line MapFileError. "Damaged" is said only when the content is damaged:
-permission and disk problems (unreadable file, read-only file or folder, disk full, I/O error)
-say so, and what to do.
+numbering) is a one-line MapFileError.
 
 ``begin_route`` records the teach process (host, pid, start time) in ``route_writers`` until
 ``finish_route``, so that listings can tell a route being taught from an interrupted teach.
@@ -38,11 +16,8 @@ say so, and what to do.
 Schema 2 adds the route's metric structure (built at the end of teach, see mapping.structure):
 per keyframe its refined path pose and its 3D points, in the table ``keyframe_structure`` (one
 row per keyframe, deleted with it), and per route the scale source and how the structure was
-built. Points are stored compactly: xyz float16 metres (optical frame of their keyframe),
-keypoints uint16 in 1/8 pixel, local descriptors int8 (each row scaled to +-127 and
-renormalised on load: the scale cancels in the cosine). A schema-1 file opens as it is (its
-routes have no structure and say so) and is upgraded in place by the first write, in the same
-transaction as that write.
+built. A schema-1 file opens as it is (its routes have no structure and say so) and is upgraded
+in place by the first write, in the same transaction as that write.
 
 Overwriting a route is atomic: ``begin_route(..., overwrite=True)`` on an existing name teaches
 into a hidden *staging* route, and ``finish_route`` swaps it in and drops the old one in one
@@ -62,20 +37,37 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from guidenav import __version__
 from guidenav.config import check_ranges, setting
 from guidenav.errors import MapFileError
+from guidenav.mapping.map_blobs import (
+    DESCRIPTOR_ENCODINGS,
+    _annotations_problem,
+    _decode_jpeg,
+    _descriptor_problem,
+    _jpeg_problem,
+    _points_problem,
+    decode_points,
+    encode_keyframe_image,
+    encode_points,
+)
+from guidenav.mapping.map_file import (
+    _alive,
+    _process_start,
+    check_exists,
+    check_may_write,
+    open_reader,
+    open_writer,
+    read_header,
+    sqlite_failure,
+)
 from guidenav.mapping.topomap import TopoMap
 from guidenav.registry import config_hash
 from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry
 
 SCHEMA_VERSION = 2
-KEYPOINT_UNITS = 8  # stored keypoints are uint16 in 1/8 pixel: images up to 8191 pixels wide
-DESCRIPTOR_ENCODINGS = ("int8", "float16")
-SQLITE_MAGIC = b"SQLite format 3\x00"
 LANDMARKS = ("curb", "crossing", "turn", "door", "destination")
 # Staging routes of an overwrite are stored as STAGING_PREFIX + name; users cannot pick such names.
 STAGING_PREFIX = ".staging/"
@@ -139,11 +131,6 @@ _WRITERS_TABLE = (
     "host TEXT NOT NULL, pid INTEGER NOT NULL, process_start TEXT NOT NULL, started_at TEXT NOT NULL)"
 )
 
-# SQLite result codes (sqlite3.h) that tell a permission or disk problem from damaged content.
-_SQLITE_PERM, _SQLITE_BUSY, _SQLITE_LOCKED, _SQLITE_READONLY = 3, 5, 6, 8
-_SQLITE_IOERR, _SQLITE_CORRUPT, _SQLITE_FULL, _SQLITE_CANTOPEN, _SQLITE_NOTADB = 10, 11, 13, 14, 26
-_SQLITE_READONLY_ROLLBACK = 776  # a hot journal that a read-only connection cannot roll back
-
 
 @dataclass(frozen=True)
 class KeyframeImageConfig:
@@ -204,193 +191,8 @@ class RouteInfo:
         return self.megabytes / (self.length_m / 1000.0)
 
 
-def encode_keyframe_image(image: np.ndarray, config: KeyframeImageConfig) -> bytes:
-    height, width = image.shape[:2]
-    if width > config.max_width:
-        image = cv2.resize(
-            image,
-            (config.max_width, max(1, round(height * config.max_width / width))),
-            interpolation=cv2.INTER_AREA,
-        )
-    ok, buf = cv2.imencode(
-        ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality]
-    )
-    if not ok:
-        raise MapFileError("cannot JPEG-encode a keyframe image")
-    return buf.tobytes()
-
-
-def _decode_jpeg(blob: bytes, where: str) -> np.ndarray:
-    bgr = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise MapFileError(f"{where}: keyframe image is damaged")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
-def _jpeg_problem(blob: object) -> tuple[str, tuple[int, int] | None]:
-    """("", (width, height)) for a whole JPEG, else what is wrong with it. The end marker
-    catches a truncated file that OpenCV still decodes (its missing part comes out flat grey)."""
-    if not isinstance(blob, bytes) or not blob:
-        return "image is not a JPEG blob", None
-    bgr = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        return "image does not decode", None
-    size = (int(bgr.shape[1]), int(bgr.shape[0]))
-    if not blob.rstrip(b"\0").endswith(b"\xff\xd9"):
-        return "image does not end with a JPEG end marker (truncated)", size
-    return "", size
-
-
-def _descriptor_problem(blob: object, dim: int) -> str:
-    """What is wrong with a descriptor blob ("" where it holds ``dim`` finite float16 values)."""
-    if not isinstance(blob, bytes) or len(blob) != 2 * dim:
-        size = len(blob) if isinstance(blob, bytes) else 0
-        return f"descriptor has {size} bytes, expected {2 * dim} ({dim} float16 values)"
-    if not np.all(np.isfinite(np.frombuffer(blob, "<f2"))):
-        return "descriptor is not finite"
-    return ""
-
-
-def encode_points(points: KeyframePoints, encoding: str = "int8") -> tuple[int, int, bytes, bytes, bytes]:
-    """(count, descriptor dim, xyz, keypoints, descriptors) blobs of one keyframe's 3D points."""
-    if encoding not in DESCRIPTOR_ENCODINGS:
-        raise MapFileError(
-            f"descriptor_encoding must be one of {', '.join(DESCRIPTOR_ENCODINGS)}, got {encoding!r}"
-        )
-    xyz = np.asarray(points.xyz, np.float32)
-    uv = np.asarray(points.keypoints, np.float32)
-    desc = np.asarray(points.descriptors, np.float32)
-    n = len(xyz)
-    dim = int(desc.shape[1]) if desc.ndim == 2 else 0
-    if xyz.shape != (n, 3) or uv.shape != (n, 2) or desc.shape[0] != n or desc.ndim != 2:
-        raise MapFileError(
-            f"3D points need xyz (N, 3), keypoints (N, 2), descriptors (N, D); got {xyz.shape}, {uv.shape}, "
-            f"{desc.shape}"
-        )
-    if not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(uv)) and np.all(np.isfinite(desc))):
-        raise MapFileError("3D points must be finite")
-    if np.any(np.abs(xyz) > 60000.0):
-        raise MapFileError("3D points lie beyond the float16 range of the map file")
-    fixed = np.round(uv * KEYPOINT_UNITS)
-    if np.any(fixed < 0) or np.any(fixed > np.iinfo(np.uint16).max):
-        raise MapFileError(f"keypoints must lie in 0..{np.iinfo(np.uint16).max / KEYPOINT_UNITS:.0f} pixels")
-    if encoding == "int8":
-        peak = np.maximum(np.abs(desc).max(axis=1, keepdims=True), 1e-12) if n else np.ones((0, 1))
-        coded = np.round(desc / peak * 127.0).astype(np.int8).tobytes()
-    else:
-        coded = desc.astype("<f2").tobytes()
-    return n, dim, xyz.astype("<f2").tobytes(), fixed.astype("<u2").tobytes(), coded
-
-
-def decode_points(
-    count: int, dim: int, xyz: bytes, keypoints: bytes, descriptors: bytes, encoding: str, where: str
-) -> KeyframePoints:
-    """The inverse of ``encode_points``; anything inconsistent is a one-line MapFileError."""
-    width = {"int8": 1, "float16": 2}.get(encoding)
-    if width is None:
-        raise MapFileError(f"{where}: 3D points use an unknown descriptor encoding {encoding!r}")
-    sizes = (len(xyz), len(keypoints), len(descriptors))
-    if count < 0 or dim < 0 or sizes != (6 * count, 4 * count, width * dim * count):
-        raise MapFileError(f"{where}: 3D points are damaged (blob sizes {sizes} for {count} points)")
-    points = np.frombuffer(xyz, "<f2").astype(np.float32).reshape(count, 3)
-    uv = np.frombuffer(keypoints, "<u2").astype(np.float32).reshape(count, 2) / KEYPOINT_UNITS
-    raw = np.frombuffer(descriptors, np.int8 if encoding == "int8" else "<f2").astype(np.float32)
-    desc = raw.reshape(count, dim)
-    norms = np.linalg.norm(desc, axis=1, keepdims=True)
-    if not (np.all(np.isfinite(points)) and np.all(np.isfinite(norms))) or np.any(norms <= 0):
-        raise MapFileError(f"{where}: 3D points are damaged (non-finite or empty values)")
-    return KeyframePoints(points, uv, desc / norms)
-
-
-def _annotations_problem(text: object) -> str:
-    try:
-        return "" if isinstance(json.loads(text), dict) else "annotations are not a JSON object"
-    except (TypeError, json.JSONDecodeError):
-        return "annotations are damaged"
-
-
-def _points_problem(row: tuple, encoding: str) -> str:
-    """What is wrong with a keyframe_structure row, less its keyframe id ("" where it decodes)."""
-    px, py, pyaw, count, pdim, xyz, uv, desc = row
-    if px is not None and not all(isinstance(v, (int, float)) and np.isfinite(v) for v in (px, py, pyaw)):
-        return "path pose is damaged"
-    if not all(isinstance(b, bytes) for b in (xyz, uv, desc)):
-        return "3D points are damaged (not blobs)"
-    try:
-        decode_points(int(count), int(pdim), xyz, uv, desc, encoding, "3D points")
-    except (MapFileError, ValueError, TypeError) as exc:
-        return str(exc).removeprefix("3D points: ")
-    return ""
-
-
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
-def _sidecar(path: Path, suffix: str) -> Path:
-    """``NAME.gnav-wal``, ``NAME.gnav-shm`` or ``NAME.gnav-journal`` beside ``path``."""
-    return path.with_name(path.name + suffix)
-
-
-def _nonempty(path: Path) -> bool:
-    try:
-        return path.stat().st_size > 0
-    except OSError:
-        return False
-
-
-def _process_start(pid: int) -> str | None:
-    """When process ``pid`` started (clock ticks since boot, Linux /proc): with the pid it tells
-    a live teach from a later process that got the same pid. None: gone or a zombie (a killed
-    child not yet reaped still answers ``os.kill``); "": this system cannot tell."""
-    if not Path("/proc/self/stat").is_file():
-        return ""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    return None if fields[0] in ("Z", "X") else fields[19]
-
-
-def _alive(pid: int, start: str) -> bool:
-    """Whether process ``pid`` of this host, started at ``start``, still runs."""
-    try:
-        os.kill(pid, 0)
-    except PermissionError:
-        pass  # it runs, as another user
-    except OSError:
-        return False
-    now = _process_start(pid)
-    return now is not None and (not now or not start or now == start)
-
-
-def sqlite_failure(path: Path, exc: sqlite3.Error, doing: str) -> MapFileError:
-    """The one-line error for a failed SQLite call on ``path`` while ``doing`` (read | write).
-
-    "Damaged" only where the content is: a permission, lock or disk problem says what it is
-    and what to do, because the cure (chmod, free space, another disk) is not a re-teach."""
-    code = getattr(exc, "sqlite_errorcode", None) or 0
-    where = f"cannot {doing} map file {path}"
-    if code == _SQLITE_READONLY_ROLLBACK:
-        return MapFileError(
-            f"{where}: a crash left an unfinished change in {_sidecar(path, '-journal').name}; "
-            "open the map once as a user who may write it and its folder (e.g. guidenav map ls) "
-            "to roll it back"
-        )
-    messages = {
-        _SQLITE_FULL: f"{where}: the disk is full; free some space and try again (committed work is kept)",
-        _SQLITE_IOERR: f"{where}: disk I/O error ({exc}); check the disk and copy the map to a sound one",
-        _SQLITE_READONLY: f"{where}: it or its folder is read-only ({exc}); make both writable or copy it",
-        _SQLITE_PERM: f"{where}: permission denied ({exc}); ask the map's owner for access",
-        _SQLITE_CANTOPEN: f"{where}: permission denied or a missing folder ({exc}); check {path.parent}",
-        _SQLITE_BUSY: f"{where}: another process holds it locked ({exc}); try again when it has finished",
-        _SQLITE_LOCKED: f"{where}: another process holds it locked ({exc}); try again when it has finished",
-    }
-    if code & 0xFF in messages:
-        return MapFileError(messages[code & 0xFF])
-    if doing == "write" and code & 0xFF not in (_SQLITE_CORRUPT, _SQLITE_NOTADB):
-        return MapFileError(f"cannot write {path} ({exc})")
-    return MapFileError(f"{path} is damaged ({exc})")
 
 
 class MapStore:
@@ -398,16 +200,16 @@ class MapStore:
 
     def __init__(self, path: str | Path, create: bool = False) -> None:
         self.path = Path(path)
-        exists = self._exists(create)
-        wal_header = self._read_header() if exists else False
+        exists = check_exists(self.path, create)
+        wal_header = read_header(self.path) if exists else False
         self._db: sqlite3.Connection | None = None
         self._writable = False  # readers stay read-only until their first write
         try:
             if exists and not create:
-                self._db = self._open_reader(wal_header)
+                self._db = open_reader(self.path, wal_header)
             else:
-                self._check_may_write()
-                self._db = self._open_writer()
+                check_may_write(self.path)
+                self._db = open_writer(self.path)
                 self._writable = True
             if exists:
                 self._check()
@@ -418,112 +220,6 @@ class MapStore:
             if isinstance(exc, MapFileError):
                 raise
             raise sqlite_failure(self.path, exc, "write" if self._writable else "read") from exc
-
-    def _exists(self, create: bool) -> bool:
-        """Whether the file exists with content; one-line errors where it cannot be used at all."""
-        try:
-            exists = self.path.is_file() and self.path.stat().st_size > 0
-        except OSError as exc:  # e.g. a folder on the way that this user may not enter
-            raise MapFileError(
-                f"cannot read map file {self.path}: {exc.strerror}; ask for access to {self.path.parent}"
-            ) from exc
-        if not exists and not create:
-            reason = "is empty" if self.path.is_file() else "not found"
-            raise MapFileError(f"map file {self.path} {reason}")
-        if not exists and not self.path.parent.is_dir():
-            raise MapFileError(f"cannot create map file {self.path}: no folder {self.path.parent}")
-        return exists
-
-    def _read_header(self) -> bool:
-        """Check the file is SQLite; True where its header says WAL mode (a file of an older GuideNav)."""
-        if not os.access(self.path, os.R_OK):
-            raise MapFileError(
-                f"cannot read map file {self.path}: permission denied; ask its owner to let you read it"
-            )
-        try:
-            with self.path.open("rb") as fh:
-                head = fh.read(100)
-        except PermissionError as exc:
-            raise MapFileError(
-                f"cannot read map file {self.path}: permission denied; ask its owner to let you read it"
-            ) from exc
-        except OSError as exc:
-            raise MapFileError(f"cannot read map file {self.path}: {exc.strerror}; check the disk") from exc
-        if head[:16] != SQLITE_MAGIC:
-            raise MapFileError(f"{self.path} is not a GuideNav map file (not SQLite)")
-        return len(head) > 18 and head[18] == 2
-
-    def _folder_writable(self) -> bool:
-        return os.access(self.path.parent, os.W_OK | os.X_OK)
-
-    def _may_write(self) -> bool:
-        return os.access(self.path, os.W_OK) and self._folder_writable()
-
-    def _check_may_write(self) -> None:
-        """Say which permission is missing, before SQLite fails with "readonly database". The
-        folder must be writable too: each change writes its rollback journal beside the map."""
-        folder = self.path.parent
-        if not self._folder_writable():
-            raise MapFileError(
-                f"cannot write map file {self.path}: its folder {folder} is read-only (each change "
-                "writes a journal beside the map); copy the map to a folder you may write, or ask for access"
-            )
-        if self.path.exists() and not os.access(self.path, os.W_OK):
-            raise MapFileError(
-                f"cannot write map file {self.path}: the file is read-only; make it writable "
-                "(chmod u+w) or copy it"
-            )
-
-    def _open_writer(self) -> sqlite3.Connection:
-        """A read-write connection in rollback-journal mode with synchronous=FULL (see the module
-        docstring). Switching an old WAL-mode file checkpoints its ``-wal`` into the file and
-        removes it; opening it rolls back the journal of a commit a crash cut short."""
-        db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
-        try:
-            mode = str(db.execute("PRAGMA journal_mode=DELETE").fetchone()[0]).lower()
-            if mode != "delete":  # SQLite keeps WAL while another connection has the file open
-                raise MapFileError(
-                    f"cannot write map file {self.path}: it is in {mode} mode and another process has it "
-                    "open; try again when that has finished"
-                )
-            db.execute("PRAGMA synchronous=FULL")
-            db.execute("PRAGMA foreign_keys=ON")
-        except BaseException:
-            db.close()
-            raise
-        return db
-
-    def _open_reader(self, wal_header: bool) -> sqlite3.Connection:
-        """A connection that creates no file and changes none, so a read by another user leaves
-        nothing the owner cannot write. What a crash left beside the file (a ``-wal`` or a hot
-        ``-journal``) is first folded back into it, where this user may write it."""
-        if (_nonempty(_sidecar(self.path, "-wal")) or _nonempty(_sidecar(self.path, "-journal"))) and (
-            self._may_write()
-        ):
-            self._fold_in()
-            wal_header = self._read_header()
-        uri = f"{self.path.resolve().as_uri()}?{self._reader_mode(wal_header)}"
-        return sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0)
-
-    def _fold_in(self) -> None:
-        """Best effort: where another process holds the file, the read goes on as it is."""
-        with contextlib.suppress(sqlite3.Error, MapFileError):
-            self._open_writer().close()
-
-    def _reader_mode(self, wal_header: bool) -> str:
-        """``immutable=1`` where nothing beside the file holds part of the map and either nobody can
-        change it (read-only folder) or SQLite would otherwise create ``-wal``/``-shm`` files (an old
-        WAL-mode file); else ``mode=ro``, which locks like any reader and creates nothing."""
-        wal = _sidecar(self.path, "-wal")
-        alone = not _nonempty(wal) and not _nonempty(_sidecar(self.path, "-journal"))
-        if alone and (wal_header or not self._folder_writable()):
-            return "immutable=1"
-        if wal_header and not _sidecar(self.path, "-shm").exists():
-            raise MapFileError(
-                f"cannot read map file {self.path}: {wal.name} holds keyframes not yet in the file; open the "
-                "map once as a user who may write it and its folder (e.g. guidenav map ls) to fold them in"
-            )
-        return "mode=ro"
 
     # -- file level -----------------------------------------------------------------------
     def _create(self) -> None:
@@ -560,12 +256,12 @@ class MapStore:
 
     def _become_writer(self) -> None:
         """Reopen read-write before the first write of a store opened for reading (readers stay
-        read-only, see the module docstring); an old WAL-mode file is converted here."""
+        read-only, see map_file); an old WAL-mode file is converted here."""
         if self._writable:
             return
-        self._check_may_write()
+        check_may_write(self.path)
         try:
-            writer = self._open_writer()
+            writer = open_writer(self.path)
         except sqlite3.DatabaseError as exc:
             raise sqlite_failure(self.path, exc, "write") from exc
         self._db.close()
