@@ -33,6 +33,7 @@ from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS, create_descriptor, load_backends
+from guidenav.provenance import source_commit
 from guidenav.sources import FrameListSource, open_source
 from guidenav.types import Frame
 
@@ -197,5 +198,6 @@ def main(argv: list[str] | None = None) -> int:
         )
     _print_journals(journal)
     if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "journal": journal}, indent=2) + "\n")
+        payload = {"commit": source_commit(), "rows": rows, "journal": journal}
+        args.json.write_text(json.dumps(payload, indent=2) + "\n")
     return 0
