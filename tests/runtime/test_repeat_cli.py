@@ -109,8 +109,10 @@ def test_repeat_on_a_recorded_folder_keeps_its_control_rate(route, tmp_path):
 def test_a_terminated_repeat_sends_a_final_stop(route, tmp_path, sig):
     map_path, winter = route
     log = tmp_path / "commands.jsonl"
+    # 2 frames a second: the folder lasts long enough that the signal, not the end of the
+    # frames, ends the run even on a loaded machine
     proc = subprocess.Popen(
-        _repeat_args(map_path, winter, "--set", f"robot.log_path={log}"),
+        _repeat_args(map_path, winter, "--fps", "2", "--set", f"robot.log_path={log}"),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

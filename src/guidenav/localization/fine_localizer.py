@@ -92,6 +92,11 @@ class FineLocalizer:
             return Localization(LocalizerState.TRACKING, route, report)
         return Localization(self._waiting(), route, report)
 
+    @property
+    def lost_since_fix(self) -> bool:
+        """LOST, and retrying near the coarse belief until the next fix."""
+        return self._lost
+
     def _waiting(self) -> LocalizerState:
         return LocalizerState.LOST if self._lost else LocalizerState.LOCALIZING
 

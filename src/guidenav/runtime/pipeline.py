@@ -137,7 +137,8 @@ class PipelineConfig:
     lock_window_frames: int = setting(15, ge=1)
     lock_min_valid: float = setting(0.2, ge=0, le=1)
     # With one: the end reached while tracking, with a PnP fix within ``arrival_fix_within_m``,
-    # after tracking without a break over ``arrival_approach_m`` of the route (or half the route).
+    # by a robot that tracked at least ``arrival_approach_m`` before the end (or half the route's
+    # length) at some point of this route: a lock that starts at the end is no approach.
     arrival_fix_within_m: float = setting(1.0, gt=0)
     arrival_approach_m: float = setting(3.0, ge=0)
 
@@ -192,7 +193,7 @@ class _Memory:
     arrival_streak: int = 0  # frames in a row at the goal with a valid pose (no metric path)
     lock_checks: list[bool] = field(default_factory=list)  # valid pose, per recent TRACKING frame
     lock_doubted: bool = False  # LOST since a lock went unverified, until confirmed again
-    tracked_from_m: float | None = None  # along-track place where the current tracking began
+    approached: bool = False  # tracked on the path at least arrival_approach_m before its end
 
 
 class RepeatPipeline:
@@ -289,15 +290,11 @@ class RepeatPipeline:
     def _arrived_on_path(self, route: RouteFrameState, follower: PathFollower) -> bool:
         """With a metric path: at its end, freshly fixed, after an approach along it."""
         memory = self._memory
-        along = route.projection.along_m
-        if memory.tracked_from_m is None:
-            memory.tracked_from_m = along
-        approach = min(self.config.arrival_approach_m, 0.5 * follower.path.length_m)
-        return (
-            follower.done(along)
-            and route.since_position_m <= self.config.arrival_fix_within_m
-            and along - memory.tracked_from_m >= approach
-        )
+        along, length = route.projection.along_m, follower.path.length_m
+        if along <= length - min(self.config.arrival_approach_m, 0.5 * length):
+            memory.approached = True
+        fresh = route.since_position_m <= self.config.arrival_fix_within_m
+        return memory.approached and fresh and follower.done(along)
 
     def _yaw_ahead(self, belief: Belief | None) -> float:
         route = self._memory.route
@@ -382,9 +379,9 @@ class RepeatPipeline:
             localization = fine.update(belief, features, motion, dt if dt is not None else 0.0)
             memory.pose_estimated = True
         else:
-            localization = Localization(
-                belief.state if belief.state is LocalizerState.LOST else LocalizerState.LOCALIZING, None, None
-            )
+            lost = belief.state is LocalizerState.LOST or fine.lost_since_fix
+            state = LocalizerState.LOST if lost else LocalizerState.LOCALIZING
+            localization = Localization(state, None, None)
         if localization.relocalize and belief.state is not LocalizerState.LOST:
             relocalize = getattr(self.localizer, "relocalize", None)
             if relocalize is not None:
@@ -397,7 +394,6 @@ class RepeatPipeline:
         goal = tracking and self._arrived_on_path(route, follower)  # type: ignore[arg-type]
         combined = dataclasses.replace(belief, state=localization.state, goal_reached=goal)
         if not tracking:
-            memory.tracked_from_m = None
             follower.reset()
             reason = "lost" if localization.state is LocalizerState.LOST else "localizing"
             return combined, _no_pose(reason), Command.stop(reason)
