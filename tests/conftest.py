@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 import pytest
@@ -34,3 +35,30 @@ def go2_domain() -> int:
     """One DDS domain for every Go2 test of a pytest run: the Unitree SDK joins a single domain
     per process. 220..231 keeps clear of the ros2 tests' ids, which may already exist here."""
     return 220 + os.getpid() % 12
+
+
+@pytest.fixture
+def owner_bits(monkeypatch):
+    """Root may read and write anything, so as root ``os.access`` is made to answer from the
+    owner's permission bits: the checks behave as they do for an ordinary user."""
+    if os.geteuid() != 0:
+        return
+    real = os.access
+
+    def access(path, mode, *args, **kwargs):
+        if not real(path, os.F_OK):
+            return False
+        st_mode = os.stat(path).st_mode
+        bits = ((os.R_OK, stat.S_IRUSR), (os.W_OK, stat.S_IWUSR), (os.X_OK, stat.S_IXUSR))
+        return all(st_mode & bit for flag, bit in bits if mode & flag)
+
+    monkeypatch.setattr(os, "access", access)
+
+
+@pytest.fixture
+def restore_modes():
+    """chmod'ed paths get their write bit back, so that tmp_path can be removed."""
+    paths = []
+    yield paths
+    for path in paths:
+        path.chmod(0o755)

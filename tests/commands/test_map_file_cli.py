@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import sqlite3
-import stat
 import subprocess
 import sys
 import textwrap
@@ -58,31 +57,6 @@ def _error_line(capsys, *words: str) -> str:
     for word in words:
         assert word in lines[0], lines[0]
     return lines[0]
-
-
-@pytest.fixture
-def owner_bits(monkeypatch):
-    """As root, ``os.access`` answers from the owner's permission bits (root could do anything)."""
-    if os.geteuid() != 0:
-        return
-    real = os.access
-
-    def access(path, mode, *args, **kwargs):
-        if not real(path, os.F_OK):
-            return False
-        st_mode = os.stat(path).st_mode
-        bits = ((os.R_OK, stat.S_IRUSR), (os.W_OK, stat.S_IWUSR), (os.X_OK, stat.S_IXUSR))
-        return all(st_mode & bit for flag, bit in bits if mode & flag)
-
-    monkeypatch.setattr(os, "access", access)
-
-
-@pytest.fixture
-def restore_modes():
-    paths = []
-    yield paths
-    for path in paths:
-        path.chmod(0o755)
 
 
 # -- export ---------------------------------------------------------------------------------------

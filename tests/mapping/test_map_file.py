@@ -9,7 +9,6 @@ import re
 import shutil
 import signal
 import sqlite3
-import stat
 import subprocess
 import sys
 import textwrap
@@ -72,33 +71,6 @@ def store_path(tmp_path):
     path = tmp_path / "routes.gnav"
     _teach(path)
     return path
-
-
-@pytest.fixture
-def owner_bits(monkeypatch):
-    """Root may read and write anything, so as root ``os.access`` is made to answer from the
-    owner's permission bits: the checks behave as they do for an ordinary user."""
-    if os.geteuid() != 0:
-        return
-    real = os.access
-
-    def access(path, mode, *args, **kwargs):
-        if not real(path, os.F_OK):
-            return False
-        st_mode = os.stat(path).st_mode
-        bits = ((os.R_OK, stat.S_IRUSR), (os.W_OK, stat.S_IWUSR), (os.X_OK, stat.S_IXUSR))
-        return all(st_mode & bit for flag, bit in bits if mode & flag)
-
-    monkeypatch.setattr(os, "access", access)
-
-
-@pytest.fixture
-def restore_modes():
-    """chmod'ed paths get their write bit back, so that tmp_path can be removed."""
-    paths = []
-    yield paths
-    for path in paths:
-        path.chmod(0o755)
 
 
 # -- one file -----------------------------------------------------------------------------------
