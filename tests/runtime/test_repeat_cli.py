@@ -116,6 +116,9 @@ def test_a_terminated_repeat_sends_a_final_stop(route, tmp_path, sig):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        # a test run started in the background inherits SIGINT ignored, and so would the child;
+        # the child is meant to be a repeat started from a terminal
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         deadline = time.monotonic() + 60
