@@ -7,13 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from guidenav.eval.wrong_route import play, real_cases
-from guidenav.mapping.map_store import MapStore
-from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.teach import teach
-from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
-from guidenav.sources import FrameListSource
-from guidenav.types import Frame
+from guidenav.eval.wrong_route import frames_of, play, real_cases, teach_map
 
 
 def _street(seed: int, n: int) -> list[np.ndarray]:
@@ -24,23 +18,17 @@ def _street(seed: int, n: int) -> list[np.ndarray]:
     return [np.ascontiguousarray(fine[:, 4 * i : 4 * i + 160]) for i in range(n)]
 
 
-def _frames(images) -> list[Frame]:
-    return [Frame(image, i / 10.0, i) for i, image in enumerate(images)]
-
-
 @pytest.fixture(scope="module")
 def street_map(tmp_path_factory):
     path = tmp_path_factory.mktemp("arrival") / "m.gnav"
     images = _street(0, 40)
-    with MapStore(path, create=True) as store:
-        teach(FrameListSource(_frames(images)), create_descriptor(DEFAULT_DESCRIPTOR),
-              SELECTORS.create(DEFAULT_SELECTOR), store, "r", progress=False)
+    teach_map(images, path, "r")
     return path, images
 
 
 def test_frames_of_another_street_go_lost_and_never_arrive(street_map):
     path, _ = street_map
-    result = play(path, "r", iter(_frames(_street(7, 60))), "synthetic", "another street")
+    result = play(path, "r", iter(frames_of(_street(7, 60))), "synthetic", "another street")
     assert not result.false_arrival
     assert result.frames_to_lost is not None and result.frames_to_lost <= 20
     assert result.lost_announced  # the traveller is told
@@ -49,7 +37,7 @@ def test_frames_of_another_street_go_lost_and_never_arrive(street_map):
 def test_the_routes_own_frames_still_arrive(street_map):
     path, images = street_map
     shown = images + [images[-1]] * 10  # the robot stands at the end
-    result = play(path, "r", iter(_frames(shown)), "synthetic", "own frames", wrong=False)
+    result = play(path, "r", iter(frames_of(shown)), "synthetic", "own frames", wrong=False)
     assert result.arrival_frame is not None and result.frames_to_lost is None
 
 

@@ -18,6 +18,7 @@ Cases:
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import tempfile
 import time
@@ -89,15 +90,16 @@ def play(map_path: Path, route: str, frames: Iterator[Frame], set_name: str, cas
     )
 
 
-def _frames(images: list[np.ndarray]) -> list[Frame]:
+def frames_of(images: list[np.ndarray]) -> list[Frame]:
+    """Images as frames at ``RATE_HZ``, as a recording without a clock is played."""
     return [Frame(image=image, timestamp=i / RATE_HZ, index=i) for i, image in enumerate(images)]
 
 
-def _teach_map(images: list[np.ndarray], path: Path, route: str) -> None:
+def teach_map(images: list[np.ndarray], path: Path, route: str) -> None:
     """A map from ``images`` with the default descriptor and selector, as ``guidenav teach`` makes it."""
     with MapStore(path, create=True) as store:
         teach(
-            FrameListSource(_frames(images)),
+            FrameListSource(frames_of(images)),
             create_descriptor(DEFAULT_DESCRIPTOR),
             SELECTORS.create(DEFAULT_SELECTOR),
             store,
@@ -136,23 +138,20 @@ def real_cases(data: Path, work: Path, segments: int, progress: bool) -> list[Wr
     for case, map_images, query_images, wrong in progress_bar(pairs, desc="real wrong-route", unit="case",
                                                               disable=not progress):
         path = work / f"real{len(results)}.gnav"
-        _teach_map(map_images, path, "r")
+        teach_map(map_images, path, "r")
         set_name = case.split(",")[0].replace(" map", "") if not wrong else case.split(" ")[0]
         # The robot's camera gives the map's image size; another set's frames are resized to it.
         height, width = map_images[0].shape[:2]
         shown = [cv2.resize(q, (width, height), interpolation=cv2.INTER_AREA) for q in query_images]
         if not wrong:  # a recording stops at the end; a robot stands there and keeps seeing it
             shown += [shown[-1]] * STAND_AT_END_FRAMES
-        results.append(play(path, "r", iter(_frames(shown)), set_name, case, wrong))
+        results.append(play(path, "r", iter(frames_of(shown)), set_name, case, wrong))
     return results
 
 
 def _bag_frames(bag: Path, limit: int) -> Iterator[Frame]:
     with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
-        for i, frame in enumerate(source):
-            if i >= limit:
-                return
-            yield frame
+        yield from itertools.islice(source, limit)
 
 
 def sim_routes_from_dir(sim_dir: Path) -> list[tuple[Path, str, Path]]:

@@ -253,6 +253,12 @@ class RepeatPipeline:
         gap = float(d[target] - d[node])
         return gap if math.isfinite(gap) and gap > 1e-3 else None
 
+    def _relocalize(self) -> None:
+        """The coarse stage searches the whole route from the next frame (where it can)."""
+        relocalize = getattr(self.localizer, "relocalize", None)
+        if relocalize is not None:
+            relocalize()
+
     def _verify_lock(
         self, belief: Belief, pose: PoseEstimate, proposal: Command
     ) -> tuple[Belief, Command]:
@@ -271,9 +277,7 @@ class RepeatPipeline:
             if full and sum(checks) < config.lock_min_valid * len(checks):
                 checks.clear()
                 memory.lock_doubted = True
-                relocalize = getattr(self.localizer, "relocalize", None)
-                if relocalize is not None:
-                    relocalize()
+                self._relocalize()
         if not memory.lock_doubted:
             return belief, proposal
         lost = dataclasses.replace(belief, state=LocalizerState.LOST, goal_reached=False)
@@ -383,9 +387,7 @@ class RepeatPipeline:
             state = LocalizerState.LOST if lost else LocalizerState.LOCALIZING
             localization = Localization(state, None, None)
         if localization.relocalize and belief.state is not LocalizerState.LOST:
-            relocalize = getattr(self.localizer, "relocalize", None)
-            if relocalize is not None:
-                relocalize()  # the coarse stage searches the whole route again
+            self._relocalize()
         route = localization.route
         memory.route = route if localization.state is not LocalizerState.LOST else None
         memory.measurement = localization.measurement
