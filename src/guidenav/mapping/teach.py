@@ -136,7 +136,7 @@ class _Recorder:
 class _RouteBuilder:
     """The running state of one teach: distance travelled, counters, and the last usable frame."""
 
-    def __init__(self, descriptor, selector, store, route, config, recorder) -> None:
+    def __init__(self, descriptor, selector, store, route, config, recorder, strict: bool = False) -> None:
         self.descriptor, self.selector, self.store, self.route = descriptor, selector, store, route
         self.config, self.recorder = config, recorder
         self.kept: Counter[str] = Counter()
@@ -149,7 +149,7 @@ class _RouteBuilder:
         self.size: tuple[int, int] | None = None  # (width, height) of the route: its first frame's
         self.skipped: Counter[str] = Counter()
         self.first_skipped = ""
-        self.strict = False
+        self.strict = strict  # the first unusable frame is fatal
 
     def add(self, pending: _Pending, reason: str) -> None:
         f = pending.frame
@@ -280,8 +280,7 @@ def teach(
     except GuideNavError:
         store.delete_route(target)  # nothing was taught: leave no empty route behind
         raise
-    run = _RouteBuilder(descriptor, selector, store, target, config, recorder)
-    run.strict = strict
+    run = _RouteBuilder(descriptor, selector, store, target, config, recorder, strict)
     start = time.perf_counter()
     bar = progress_bar(
         total=source.frame_count, unit="frame", desc=f"teach {route}", file=sys.stderr, disable=not progress
