@@ -65,7 +65,7 @@ def test_strict_stops_at_the_first_unusable_frame_and_leaves_no_route(tmp_path, 
     assert main(args) == 2
     line = _one_error_line(capsys)
     assert "frame0012.jpg" in line and "truncated JPEG" in line and "--strict" in line
-    assert _routes(out) == []  # teaching it again needs no --overwrite
+    assert _routes(out) == [] and not out.exists()  # nothing half-made; teaching again needs no --overwrite
     assert main(args[:-1]) == 0  # and without --strict the same folder teaches
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from pathlib import Path
 
 from guidenav.commands import add_parser
 from guidenav.config import dataclass_from_dict, describe_defaults, parse_overrides
@@ -114,6 +115,17 @@ def model_files(args) -> dict:
     return {k: v for k, v in (("weights", args.weights), ("hub_dir", args.hub_dir)) if v is not None}
 
 
+def _remove_if_empty(path: Path) -> None:
+    """A map file this teach created and left without a route is removed: nothing is lost."""
+    try:
+        with MapStore(path) as store:
+            empty = not store.route_names() and not store.staging_routes()
+    except GuideNavError:
+        return
+    if empty:
+        path.unlink(missing_ok=True)
+
+
 def run(args) -> int:
     selector_overrides, descriptor_overrides, config = build_teach_config(parse_overrides(args.set))
     descriptor_overrides = {**descriptor_overrides, **model_files(args)}
@@ -122,21 +134,27 @@ def run(args) -> int:
     # and neither leaves an empty map file behind.
     with open_source(args.source, fps=args.fps, odom_topic=args.odom_topic, realtime=args.realtime) as source:
         descriptor = create_descriptor(args.descriptor, descriptor_overrides)
-        with MapStore(args.out, create=True) as store:
-            result = teach(
-                source,
-                descriptor,
-                selector,
-                store,
-                args.route,
-                config=config,
-                source_spec=args.source,
-                overwrite=args.overwrite,
-                record=args.record,
-                progress=not args.quiet,
-                strict=args.strict,
-                keep_partial=args.keep_partial,
-            )
+        created = not Path(args.out).exists()
+        try:
+            with MapStore(args.out, create=True) as store:
+                result = teach(
+                    source,
+                    descriptor,
+                    selector,
+                    store,
+                    args.route,
+                    config=config,
+                    source_spec=args.source,
+                    overwrite=args.overwrite,
+                    record=args.record,
+                    progress=not args.quiet,
+                    strict=args.strict,
+                    keep_partial=args.keep_partial,
+                )
+        except BaseException:
+            if created:
+                _remove_if_empty(Path(args.out))
+            raise
     kept = ", ".join(f"{n} {r}" for r, n in sorted(result.kept.items()))
     rejected = ", ".join(f"{n} {r}" for r, n in sorted(result.rejected.items())) or "none"
     length = f", {result.length_m:.1f} m" if result.length_m > 0 else ""
