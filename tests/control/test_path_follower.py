@@ -58,6 +58,16 @@ def test_it_slows_before_the_turn_and_respects_the_limits():
     assert dv.max() <= limits.accel_v + 1e-6 and dv.min() >= -limits.decel_v - 1e-6
 
 
+def test_a_state_held_on_headings_alone_drives_slower():
+    follower = PathFollower(PATH)
+    for _ in range(50):  # up to speed on a straight
+        fast = follower.command(Pose2D(2.0, 0.0, 0.0), 2.0, 0.1)
+    for _ in range(50):
+        slow = follower.command(Pose2D(2.0, 0.0, 0.0), 2.0, 0.1, held=True)
+    assert fast.v > 0.7
+    assert slow.v == pytest.approx(follower.limits.v_max * follower.config.held_speed_scale)
+
+
 def test_facing_away_turns_on_the_spot_first():
     follower = PathFollower(PATH)
     cmd = follower._pursuit(follower.target(Pose2D(2.0, 0.0, math.pi), 2.0), 0.0)

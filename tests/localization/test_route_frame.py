@@ -76,17 +76,60 @@ def test_a_far_measurement_is_set_aside_and_a_run_of_them_restarts_the_state():
 
 
 def test_no_position_fix_over_a_distance_is_lost():
-    est = started(lost_after_m=2.0)
+    est = started(lost_after_m=2.0, heading_gap_m=0.5)
     est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
     for _ in range(15):
         est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
-        est.correct_heading(0.0, 0.02)  # headings alone do not count as a position
         est.check(None)
-    assert est.status is EstimatorStatus.TRACKING
-    for _ in range(10):
+    assert est.status is EstimatorStatus.TRACKING and not est.state().held_by_heading
+    for _ in range(10):  # past lost_after_m, and no heading either
         est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
         est.check(None)
+    assert est.status is EstimatorStatus.LOST and est.lost_reason == "no_fix"
+
+
+def test_measured_headings_hold_the_state_up_to_heading_hold_m():
+    est = started(lost_after_m=2.0, heading_hold_m=4.0, heading_gap_m=0.5)
+    est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    for _ in range(35):  # 3.5 m on headings alone: past lost_after_m, held
+        est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
+        assert est.correct_heading(0.0, 0.02)
+        est.check(None)
+    state = est.state()
+    assert state.status is EstimatorStatus.TRACKING and state.held_by_heading
+    for _ in range(6):  # headings go on, but the hold's distance runs out
+        est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
+        est.correct_heading(0.0, 0.02)
+        est.check(None)
+    assert est.status is EstimatorStatus.LOST and est.lost_reason == "no_fix"
+    # and a gap in the headings ends a hold early
+    est = started(lost_after_m=2.0, heading_hold_m=10.0, heading_gap_m=0.5)
+    est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
+    for step in range(40):
+        est.predict(Pose2D(0.1, 0.0, 0.0), 0.1)
+        if step < 25:
+            est.correct_heading(0.0, 0.02)
+        est.check(None)
     assert est.status is EstimatorStatus.LOST
+
+
+def test_a_start_restarts_on_two_agreeing_fixes_the_gate_set_aside():
+    est = started(at=2, restart_after_rejections=5)  # awaiting its first fix, at x = 2
+    assert not est.correct_pose(Pose2D(3.0, 2.5, 0.5), POSE_COV)  # 2.5 m to the side: set aside, held
+    est.predict(Pose2D(0.1, 0.0, 0.0), 0.2)
+    assert not est.correct_pose(Pose2D(8.0, 0.3, 0.0), POSE_COV)  # 6 m ahead: disagrees with the held one
+    est.predict(Pose2D(0.1, 0.0, 0.0), 0.2)
+    assert est.correct_pose(Pose2D(8.1, 0.3, 0.0), POSE_COV)  # agrees (after the odometry): restart
+    assert est.status is EstimatorStatus.TRACKING and est.pose.x == pytest.approx(8.1)
+    # once tracking, a pair is not enough: the whole run of rejections is needed
+    assert not est.correct_pose(Pose2D(12.0, 0.0, 0.0), POSE_COV)
+    assert not est.correct_pose(Pose2D(12.0, 0.0, 0.0), POSE_COV)
+    assert est.pose.x == pytest.approx(8.1)
+    # weak fixes never restart a start
+    est = started(at=2)
+    assert not est.correct_pose(Pose2D(8.0, 0.0, 0.0), POSE_COV, strong=False)
+    assert not est.correct_pose(Pose2D(8.0, 0.0, 0.0), POSE_COV, strong=False)
+    assert est.status is EstimatorStatus.INITIALISED
 
 
 def test_a_strong_disagreement_with_the_coarse_stage_is_lost():

@@ -36,6 +36,10 @@ class PathFollowerConfig:
     turn_on_spot_rad: float = setting(1.0, ge=0)  # a path point further off than ~57 deg: turn before driving
     goal_tolerance_m: float = setting(0.3, ge=0)  # the route is done when the robot is this close to its end
     goal_slow_radius_m: float = setting(1.5, ge=0)  # slow down over the last metres of the route
+    # While the estimate is held on heading fixes alone (no position fix for a while), drive at
+    # this fraction of the speed limit: an along-track error from the odometry costs less at a
+    # turn, and each metre is seen on more frames for the next position fix.
+    held_speed_scale: float = setting(0.5, gt=0, le=1)
 
     def __post_init__(self) -> None:
         check_ranges(self, "follower")
@@ -82,8 +86,10 @@ class PathFollower:
     def done(self, along_m: float) -> bool:
         return along_m >= self.path.length_m - self.config.goal_tolerance_m
 
-    def command(self, pose: Pose2D, along_m: float, dt_s: float | None) -> Command:
-        """The next (v, w): the law at the path point, slowed for turns and the end, rate-limited."""
+    def command(self, pose: Pose2D, along_m: float, dt_s: float | None, held: bool = False) -> Command:
+        """The next (v, w): the law at the path point, slowed for turns and the end, rate-limited.
+
+        ``held``: the estimate has no recent position fix (``RouteFrameState.held_by_heading``)."""
         c, k = self.config, self.limits
         dt = dt_s if dt_s is not None and math.isfinite(dt_s) and dt_s > 0 else k.nominal_dt_s
         dt = min(dt, 3.0 * k.nominal_dt_s)
@@ -104,6 +110,8 @@ class PathFollower:
         v = wanted.v
         if goal.remaining_m < c.goal_slow_radius_m:  # brake smoothly onto the route's end
             v = min(v, k.v_max * max(0.25, goal.remaining_m / c.goal_slow_radius_m))
+        if held:
+            v = min(v, k.v_max * c.held_speed_scale)
         v, w = scale_to_limits(v, wanted.w, k.v_max, k.w_max)
         self._last = limit_rate(self._last, Command(v, w, wanted.reason), dt, k.rate_limits())
         return self._last

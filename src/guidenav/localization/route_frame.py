@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidenav.config import check_ranges, setting
-from guidenav.geometry import relative_odometry, rotation_z, wrap_angle
+from guidenav.geometry import compose, relative_odometry, rotation_z, wrap_angle
 from guidenav.localization.taught_path import PathProjection, TaughtPath
 from guidenav.types import Pose2D
 
@@ -58,7 +58,19 @@ class RouteFrameConfig:
     gate_heading: float = setting(CHI2_1DOF_99, gt=0)
     # this many strong pose measurements set aside in a row: restart
     restart_after_rejections: int = setting(3, ge=1)
-    lost_after_m: float = setting(6.0, ge=0)  # no position measurement over this distance driven: LOST
+    # While a start awaits its first fix, the start is only the coarse stage's guess: two strong
+    # fixes in a row that are both set aside and agree with each other (moved by the odometry
+    # in between) restart the state at the latest, rather than waiting out the whole run above.
+    start_restart_pairs: bool = True
+    lost_after_m: float = setting(6.0, ge=0)  # no position measurement over this distance driven: LOST ...
+    # ... unless the heading keeps being measured (a heading fix within ``heading_gap_m``): the
+    # views are still the route's, and by BearNav's argument the heading correction keeps the
+    # lateral error bounded while the odometry carries the along-track position. That holds
+    # up to ``heading_hold_m`` since the last position fix: at a legged base's few per cent of
+    # odometry scale error, 15 m is about 0.45 m along the path, inside the walking corridor.
+    # Without it a robot whose PnP fails on one stretch stands there, for ever, on views it has.
+    heading_hold_m: float = setting(15.0, ge=0)
+    heading_gap_m: float = setting(1.0, gt=0)
     disagreement_m: float = setting(8.0, ge=0)  # coarse and fine stage this far apart along the route ...
     disagreement_frames: int = setting(10, ge=1)  # ... on this many frames in a row: LOST
     # A start (from the coarse stage, or a stale pose) that no position measurement confirms
@@ -85,6 +97,8 @@ class RouteFrameState:
     pose_in_keyframe: Pose2D  # the robot in that keyframe's frame (what the simulator checks)
     measurement: str  # "pnp", "two_view", "heading", "rejected", "none": what corrected this frame
     since_position_m: float  # distance driven since the last position measurement
+    held_by_heading: bool = False  # TRACKING past ``lost_after_m`` on heading fixes alone
+
 
     @property
     def sigma_along_m(self) -> float:
@@ -122,7 +136,9 @@ class RouteFrameEstimator:
         self.x = np.zeros(3)
         self.P = np.eye(3)
         self.since_position_m = 0.0
+        self.since_heading_m = 0.0  # distance driven since the last heading (or position) measurement
         self._rejections = 0
+        self._held_fix: tuple[Pose2D, np.ndarray] | None = None  # a start's set-aside fix (see config)
         self._disagreements = 0
         self._segment: int | None = None
         self._last_measurement = "none"
@@ -150,7 +166,9 @@ class RouteFrameEstimator:
         self.P = rotate_covariance(cov_local, float(self.x[2]))
         self.status = EstimatorStatus.INITIALISED
         self.since_position_m = 0.0
+        self.since_heading_m = 0.0
         self._rejections = 0
+        self._held_fix = None
         self._disagreements = 0
         self._segment = segment
         self.lost_reason = ""
@@ -201,6 +219,10 @@ class RouteFrameEstimator:
         )
         self.P = F @ self.P @ F.T + rotate_covariance(q_local, yaw)
         self.since_position_m += dist
+        self.since_heading_m += dist
+        if self._held_fix is not None:  # the held fix moves with the robot, and spreads as the state does
+            held, held_cov = self._held_fix
+            self._held_fix = compose(held, motion), held_cov + rotate_covariance(q_local, held.yaw)
 
     def correct_pose(self, z: Pose2D, R: np.ndarray, label: str = "pnp", strong: bool = True) -> bool:
         """Fold in a full-pose measurement; False when it was set aside by the gate.
@@ -221,7 +243,7 @@ class RouteFrameEstimator:
             return False
         if d2 > self.config.gate_pose:
             self._rejections += int(strong)
-            if self._rejections < self.config.restart_after_rejections:
+            if not (self._confirms_held(z, R, strong) or self._rejections >= self.config.restart_after_rejections):
                 self._last_measurement = "rejected"
                 return False
             self.x = np.array([z.x, z.y, z.yaw], dtype=np.float64)  # the state was wrong: restart from z
@@ -234,10 +256,28 @@ class RouteFrameEstimator:
             self.P = (np.eye(3) - K) @ self.P
             self.P = 0.5 * (self.P + self.P.T)
         self._rejections = 0
+        self._held_fix = None
         self.since_position_m = 0.0
+        self.since_heading_m = 0.0
         self.status = EstimatorStatus.TRACKING
         self._last_measurement = label
         return True
+
+    def _confirms_held(self, z: Pose2D, R: np.ndarray, strong: bool) -> bool:
+        """A start's set-aside fix ``z`` agrees with the one held from the frame before (see the
+        config's ``start_restart_pairs``); otherwise ``z`` is held for the next frame."""
+        if not (self.config.start_restart_pairs and strong and self.status is EstimatorStatus.INITIALISED):
+            return False
+        held, self._held_fix = self._held_fix, (z, R.copy())
+        if held is None:
+            return False
+        pose, cov = held
+        innovation = np.array([z.x - pose.x, z.y - pose.y, wrap_angle(z.yaw - pose.yaw)])
+        try:
+            d2 = float(innovation @ np.linalg.inv(cov + R) @ innovation)
+        except np.linalg.LinAlgError:
+            return False
+        return math.isfinite(d2) and d2 <= self.config.gate_pose
 
     def correct_heading(self, yaw: float, sigma_rad: float, counts_as_position: bool = False) -> bool:
         """Fold in a heading measurement (the robot's yaw in the path frame)."""
@@ -254,6 +294,7 @@ class RouteFrameEstimator:
         self.x[2] = wrap_angle(float(self.x[2]))
         self.P = self.P - np.outer(K, self.P[2, :])
         self.P = 0.5 * (self.P + self.P.T)
+        self.since_heading_m = 0.0
         if counts_as_position:  # heading-only navigation (the BearNav ablation) has nothing better
             self.since_position_m = 0.0
             self.status = EstimatorStatus.TRACKING
@@ -272,7 +313,7 @@ class RouteFrameEstimator:
             if self._unconfirmed_frames > c.first_fix_frames:
                 self.status, self.lost_reason = EstimatorStatus.LOST, "unconfirmed"
                 return
-        if self.since_position_m > c.lost_after_m:
+        if self.since_position_m > c.lost_after_m and not self._held_by_heading():
             self.status, self.lost_reason = EstimatorStatus.LOST, "no_fix"
             return
         if coarse_along_m is None or not math.isfinite(coarse_along_m):
@@ -285,6 +326,11 @@ class RouteFrameEstimator:
                 self.status, self.lost_reason = EstimatorStatus.LOST, "disagreement"
         else:
             self._disagreements = 0
+
+    def _held_by_heading(self) -> bool:
+        """Past ``lost_after_m`` without a position, but the heading is still measured (see config)."""
+        c = self.config
+        return self.since_heading_m <= c.heading_gap_m and self.since_position_m <= c.heading_hold_m
 
     def state(self) -> RouteFrameState:
         """The route-frame reading of the current state (and the measurement of this frame)."""
@@ -302,4 +348,5 @@ class RouteFrameEstimator:
             relative_odometry(self.path.pose(keyframe), pose),
             label,
             self.since_position_m,
+            self.status is EstimatorStatus.TRACKING and self.since_position_m > self.config.lost_after_m,
         )

@@ -400,7 +400,7 @@ class RepeatPipeline:
             reason = "lost" if localization.state is LocalizerState.LOST else "localizing"
             return combined, _no_pose(reason), Command.stop(reason)
         assert route is not None
-        command = follower.command(route.pose, route.projection.along_m, dt)
+        command = follower.command(route.pose, route.projection.along_m, dt, held=route.held_by_heading)
         # The subgoal keyframe as the estimate places it, for telemetry and the simulator's checks.
         steered = follower.last_target
         assert steered is not None  # command() just set it
