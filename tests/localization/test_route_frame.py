@@ -146,6 +146,17 @@ def test_a_strong_disagreement_with_the_coarse_stage_is_lost():
     assert est.status is EstimatorStatus.LOST
 
 
+def test_an_estimate_off_the_taught_path_is_lost():
+    est = started(off_path_m=1.5)
+    est.correct_pose(Pose2D(2.0, 1.0, 0.0), POSE_COV)
+    est.check(None)
+    assert est.status is EstimatorStatus.TRACKING  # 1 m to the side: wide, but on the route
+    for _ in range(10):  # the frames go on to the side (another street that matched for a while)
+        est.predict(Pose2D(0.1, 0.1, 0.0), 0.1)
+        est.check(None)
+    assert est.status is EstimatorStatus.LOST and est.lost_reason == "off_path"
+
+
 def test_reset_and_carry():
     est = started()
     est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)

@@ -8,12 +8,15 @@ state for the safety layer:
 
 - TRACKING: the estimator holds a position measured within ``route_frame.lost_after_m``;
 - LOCALIZING: the coarse stage has not locked on yet, or the estimator awaits its first fix;
-- LOST: the coarse stage is lost, the two disagree, the estimator went without a fix too
-  long, or a start was not confirmed by a fix within ``route_frame.first_fix_frames``. The
-  robot stops, and LOST holds until the next fix. What follows depends on why:
+- LOST: the coarse stage is lost, the two disagree, the estimate left the taught path
+  (``route_frame.off_path_m``), the estimator went without a fix too long (measured headings
+  hold it up to ``route_frame.heading_hold_m``), or a start was not confirmed by a fix within
+  ``route_frame.first_fix_frames``. The robot stops, and LOST holds until the next fix. What
+  follows depends on why:
 
-  - the two disagree, or the coarse stage is lost: nobody knows the place, so the estimator
-    is dropped and the coarse stage searches the whole route (``relocalize``);
+  - the two disagree, the estimate is off the path, or the coarse stage is lost: nobody knows
+    the place, so the estimator is dropped and the coarse stage searches the whole route
+    (``relocalize``);
   - no fix over a distance, or an unconfirmed start, while the coarse stage tracks and
     agrees: the place is known to a few metres, only the fine pose is missing. The estimator
     restarts there (first where it was, then at the coarse belief) and waits for a fix, with

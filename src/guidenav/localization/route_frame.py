@@ -73,6 +73,10 @@ class RouteFrameConfig:
     heading_gap_m: float = setting(1.0, gt=0)
     disagreement_m: float = setting(8.0, ge=0)  # coarse and fine stage this far apart along the route ...
     disagreement_frames: int = setting(10, ge=1)  # ... on this many frames in a row: LOST
+    # An estimate this far to the side of the taught path is LOST: the walking corridor is about
+    # 0.75 m either side, so either the robot has left the route (frames from another street
+    # that happened to match) or the estimate is wrong; neither may steer a traveller.
+    off_path_m: float = setting(1.5, gt=0)
     # A start (from the coarse stage, or a stale pose) that no position measurement confirms
     # within this many frames is LOST: the coarse lock was wrong, or the robot is not on the
     # route at all. Without it a robot that stands while it waits would wait for ever.
@@ -142,7 +146,8 @@ class RouteFrameEstimator:
         self._disagreements = 0
         self._segment: int | None = None
         self._last_measurement = "none"
-        self.lost_reason = ""  # why the state went LOST: "no_fix", "unconfirmed" or "disagreement"
+        # why the state went LOST: "no_fix", "unconfirmed", "off_path" or "disagreement"
+        self.lost_reason = ""
         self._unconfirmed_frames = 0
 
     @property
@@ -243,7 +248,8 @@ class RouteFrameEstimator:
             return False
         if d2 > self.config.gate_pose:
             self._rejections += int(strong)
-            if not (self._confirms_held(z, R, strong) or self._rejections >= self.config.restart_after_rejections):
+            restart = self._rejections >= self.config.restart_after_rejections
+            if not (self._confirms_held(z, R, strong) or restart):
                 self._last_measurement = "rejected"
                 return False
             self.x = np.array([z.x, z.y, z.yaw], dtype=np.float64)  # the state was wrong: restart from z
@@ -303,8 +309,8 @@ class RouteFrameEstimator:
         return True
 
     def check(self, coarse_along_m: float | None) -> None:
-        """LOST when a start goes unconfirmed, no position was measured for ``lost_after_m``, or the
-        coarse stage disagrees."""
+        """LOST when a start goes unconfirmed, no position was measured for ``lost_after_m`` (nor
+        held by headings), the estimate is off the path, or the coarse stage disagrees."""
         c = self.config
         if self.status not in (EstimatorStatus.INITIALISED, EstimatorStatus.TRACKING):
             return
@@ -316,11 +322,14 @@ class RouteFrameEstimator:
         if self.since_position_m > c.lost_after_m and not self._held_by_heading():
             self.status, self.lost_reason = EstimatorStatus.LOST, "no_fix"
             return
+        projection = self.path.project(self.pose, self._segment)
+        if abs(projection.lateral_m) > c.off_path_m:
+            self.status, self.lost_reason = EstimatorStatus.LOST, "off_path"
+            return
         if coarse_along_m is None or not math.isfinite(coarse_along_m):
             self._disagreements = 0
             return
-        along = self.path.project(self.pose, self._segment).along_m
-        if abs(along - coarse_along_m) > c.disagreement_m:
+        if abs(projection.along_m - coarse_along_m) > c.disagreement_m:
             self._disagreements += 1
             if self._disagreements >= c.disagreement_frames:
                 self.status, self.lost_reason = EstimatorStatus.LOST, "disagreement"
