@@ -51,6 +51,28 @@ def test_a_pnp_fix_pins_along_track_lateral_and_heading():
     assert state.sigma_along_m < 0.1 and state.sigma_lateral_m < 0.1
 
 
+def test_a_weak_fix_corrects_a_start_but_does_not_confirm_it():
+    est = started()
+    assert est.correct_pose(Pose2D(2.5, 0.1, 0.0), POSE_COV, confirms=False)
+    est.check(None)
+    assert est.status is EstimatorStatus.INITIALISED and est.pose.x == pytest.approx(2.5, abs=0.01)
+    assert est.correct_pose(Pose2D(2.5, 0.1, 0.0), POSE_COV)  # a strong one confirms it
+    assert est.status is EstimatorStatus.TRACKING
+    assert est.correct_pose(Pose2D(2.5, 0.1, 0.0), POSE_COV, confirms=False)  # and weak ones keep it
+    assert est.status is EstimatorStatus.TRACKING
+
+
+@pytest.mark.parametrize(("fix_frames", "confirmed"), [((0, 2, 4), False), ((0, 3, 6, 9), False),
+                                                        ((0, 1, 3), True), ((5, 6, 7), True)])
+def test_weak_fixes_confirm_a_start_only_when_they_come_on_most_frames(fix_frames, confirmed):
+    est = started(confirm_fixes=3, confirm_window_frames=4, first_fix_frames=20)
+    for frame in range(10):
+        if frame in fix_frames:
+            assert est.correct_pose(Pose2D(2.0, 0.1, 0.0), POSE_COV, confirms=False)
+        est.check(None)
+    assert (est.status is EstimatorStatus.TRACKING) is confirmed
+
+
 def test_heading_alone_corrects_only_the_yaw():
     est = started()
     est.correct_pose(Pose2D(2.0, 0.2, 0.0), POSE_COV)

@@ -376,3 +376,23 @@ def test_teach_of_a_rendered_corridor_puts_metric_points_on_its_walls(tmp_path, 
     truth = poses[[k.source_index for k in topo.keyframes]]
     yaw_err = np.degrees(np.abs(_relative(est)[:, 2] - _relative(truth)[:, 2]))
     assert np.max(yaw_err) < 0.3, yaw_err  # the odometry's 0.6 deg/m yaw bias is gone
+
+
+def test_a_refined_step_the_odometry_contradicts_takes_the_odometry_step():
+    from guidenav.mapping.structure import _repair_steps
+
+    # keyframes 0.8 m apart along x, turning 2 deg a step; the refinement snapped step 3 by 40 deg
+    truth = np.array([(0.8 * i, 0.0, math.radians(2.0 * i)) for i in range(8)])
+    keyframes = [
+        Keyframe(i, np.zeros((4, 4, 3), np.uint8), np.zeros(4, np.float32), float(i), 0.8 * i, 1.0,
+                 odometry=Odometry(*truth[i]))
+        for i in range(8)
+    ]
+    refined = truth.copy()
+    refined[4:, 2] += math.radians(40.0)
+    repaired, bad = _repair_steps(refined, keyframes, StructureConfig())
+    assert bad.tolist() == [3]
+    steps = np.diff(repaired[:, 2])
+    assert np.allclose(steps, math.radians(2.0), atol=1e-9)  # every step turns as the odometry did
+    unchanged, none = _repair_steps(truth, keyframes, StructureConfig())
+    assert len(none) == 0 and np.allclose(unchanged, truth)

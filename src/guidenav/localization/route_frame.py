@@ -81,6 +81,12 @@ class RouteFrameConfig:
     # within this many frames is LOST: the coarse lock was wrong, or the robot is not on the
     # route at all. Without it a robot that stands while it waits would wait for ever.
     first_fix_frames: int = setting(15, ge=1)
+    # What confirms a start: one fix strong enough to (``correct_pose(confirms=True)``), or weaker
+    # fixes on ``confirm_fixes`` of the last ``confirm_window_frames`` frames. On another street
+    # that shares the route's facades PnP passed now and then (15-23 inliers, never three frames
+    # in five); on the route itself in poor light, fixes that weak came on frame after frame.
+    confirm_fixes: int = setting(3, ge=1)
+    confirm_window_frames: int = setting(5, ge=1)
     # This many unconfirmed starts in a row near the coarse belief: doubt the coarse lock and
     # search the whole route (fine_localizer).
     local_retries: int = setting(3, ge=1)
@@ -149,6 +155,8 @@ class RouteFrameEstimator:
         # why the state went LOST: "no_fix", "unconfirmed", "off_path" or "disagreement"
         self.lost_reason = ""
         self._unconfirmed_frames = 0
+        self._weak_fixes: list[bool] = []  # per frame while INITIALISED: a fix that did not confirm
+        self._weak_fix_now = False
 
     @property
     def state_segment(self) -> int | None:
@@ -178,6 +186,8 @@ class RouteFrameEstimator:
         self._segment = segment
         self.lost_reason = ""
         self._unconfirmed_frames = 0
+        self._weak_fixes = []
+        self._weak_fix_now = False
 
     @property
     def sigma_position_m(self) -> float:
@@ -229,11 +239,15 @@ class RouteFrameEstimator:
             held, held_cov = self._held_fix
             self._held_fix = compose(held, motion), held_cov + rotate_covariance(q_local, held.yaw)
 
-    def correct_pose(self, z: Pose2D, R: np.ndarray, label: str = "pnp", strong: bool = True) -> bool:
+    def correct_pose(
+        self, z: Pose2D, R: np.ndarray, label: str = "pnp", strong: bool = True, confirms: bool = True
+    ) -> bool:
         """Fold in a full-pose measurement; False when it was set aside by the gate.
 
         ``strong``: the measurement is good enough that a run of them, all far from the state,
         proves the state wrong (a restart from the latest), rather than the measurements.
+        ``confirms``: it confirms a start (INITIALISED to TRACKING) on its own. A weaker one
+        corrects the state, and a start is confirmed by a run of them (``confirm_fixes``).
         """
         if self.status is EstimatorStatus.UNINITIALISED:
             return False
@@ -265,7 +279,10 @@ class RouteFrameEstimator:
         self._held_fix = None
         self.since_position_m = 0.0
         self.since_heading_m = 0.0
-        self.status = EstimatorStatus.TRACKING
+        if confirms or self.status is EstimatorStatus.TRACKING:
+            self.status = EstimatorStatus.TRACKING
+        else:
+            self._weak_fix_now = True
         self._last_measurement = label
         return True
 
@@ -314,6 +331,12 @@ class RouteFrameEstimator:
         c = self.config
         if self.status not in (EstimatorStatus.INITIALISED, EstimatorStatus.TRACKING):
             return
+        if self.status is EstimatorStatus.INITIALISED:
+            self._weak_fixes.append(self._weak_fix_now)
+            del self._weak_fixes[: -c.confirm_window_frames]
+            if sum(self._weak_fixes) >= c.confirm_fixes:
+                self.status = EstimatorStatus.TRACKING
+        self._weak_fix_now = False
         if self.status is EstimatorStatus.INITIALISED:
             self._unconfirmed_frames += 1
             if self._unconfirmed_frames > c.first_fix_frames:

@@ -43,6 +43,9 @@ class MeasurementConfig:
     # a keyframe facing more than ~40 deg away shares little of the view
     max_view_angle_rad: float = setting(0.7, gt=0)
     min_points: int = setting(20, ge=0)  # a keyframe with fewer 3D points is not worth a PnP
+    # A PnP fix with this many inliers confirms a start on its own; weaker ones must come on
+    # several frames (``route_frame.confirm_fixes``). Above what look-alike streets gave (15-23).
+    confirm_min_inliers: int = setting(30, ge=0)
     # The wider search: while the estimate awaits its first fix, has gone ``widen_after_m``
     # without one, or no keyframe passes the narrow test (mid-corner), a second PnP tries
     # keyframes within 3 sigma of the estimate along the path (at most ``wide_search_m``) and
@@ -271,7 +274,8 @@ class RouteMeasurer:
                 "pnp", False, tuple(chosen), result.inliers, result.matches, result.reason
             )
         strong = may_restart and result.inliers >= 2 * self.config.pnp.min_inliers
-        accepted = estimator.correct_pose(result.pose, result.covariance, "pnp", strong)
+        confirms = result.inliers >= self.config.confirm_min_inliers
+        accepted = estimator.correct_pose(result.pose, result.covariance, "pnp", strong, confirms)
         return MeasurementReport(
             "pnp", accepted, tuple(chosen), result.inliers, result.matches,
             "" if accepted else "set aside by the gate", result.pose, result.covariance,

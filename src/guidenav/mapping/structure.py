@@ -56,7 +56,7 @@ import numpy as np
 
 from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
-from guidenav.geometry import wrap_angle
+from guidenav.geometry import compose, relative_odometry, wrap_angle
 from guidenav.perception.features import FeatureExtractor, LocalFeatures, create_extractor
 from guidenav.perception.twoview.essential import camera_dict, solve_poselib
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
@@ -65,7 +65,7 @@ from guidenav.perception.twoview.triangulation import (
     bearings,
 )
 from guidenav.progress import progress_bar
-from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry
+from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry, Pose2D
 
 SCALE_SOURCES = ("odometry", "ground_plane", "none")
 
@@ -912,6 +912,14 @@ def build_structure(
     points_out = _per_keyframe(
         builder.camera, poses, points, information, features, obs_cam, obs_kp, obs_pt, keep_obs, count, config
     )
+    if distances is not None:
+        poses, repaired = _repair_steps(poses, keyframes, config)
+        info["steps_repaired"] = [int(n) for n in repaired]
+        for n in repaired:  # points placed through a step the refinement got wrong: not trusted
+            for k in (n, n + 1):
+                kept = points_out[k]
+                if kept is not None:
+                    points_out[k] = _no_points(kept.descriptors.shape[1] if kept.descriptors.ndim == 2 else 0)
     if not any(p is not None and len(p) for p in points_out):
         # the path poses stand (odometry refined where vision could), but no metric points do
         info["reason"] = "no point passed the checks (too little texture or parallax)"
@@ -919,6 +927,47 @@ def build_structure(
     timings["ba_s"] = time.perf_counter() - start - sum(timings.values())
     info["seconds"] = {k: round(v, 2) for k, v in timings.items()}
     return RouteStructure(scale_source, _as_odometry(poses), points_out, info)
+
+
+def _repair_steps(
+    poses: np.ndarray, keyframes: Sequence[Keyframe], config: StructureConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Refined steps whose yaw change the teach odometry contradicts, replaced by the odometry's.
+
+    The refinement can still snap one weakly-seen step at a corner: on a dev route (overcast,
+    objects added) one 0.64 m step turned by 43 deg where the base turned by 9 and the odometry
+    said 10, and the robot followed that kink off the sidewalk. The odometry's yaw drifts by
+    about half a degree per metre, so a step that disagrees with it by more than the pair gate
+    (``gate_yaw_deg`` + ``gate_yaw_deg_per_m`` per metre) is the refinement's failure, not a
+    correction. Each such step takes the odometry's relative pose, and the poses after it
+    follow their refined steps from there: local geometry stays as refined. Returns the poses
+    and the index of each step replaced (keyframe n to n + 1).
+    """
+    odo = np.array([[k.odometry.x, k.odometry.y, k.odometry.yaw] for k in keyframes])  # type: ignore[union-attr]
+    a = np.arange(len(poses) - 1)
+    yaw_refined = _wrap(poses[a + 1, 2] - poses[a, 2])
+    yaw_odometry = _wrap(odo[a + 1, 2] - odo[a, 2])
+    length = np.linalg.norm(_step_in_a(odo[a], odo[a + 1]), axis=1)
+    limit = math.radians(config.gate_yaw_deg) + math.radians(config.gate_yaw_deg_per_m) * length
+    bad = np.flatnonzero(np.abs(_wrap(yaw_refined - yaw_odometry)) > limit)
+    if len(bad) == 0:
+        return poses, bad
+    source = poses.copy()
+    source_is_bad = np.zeros(len(a), bool)
+    source_is_bad[bad] = True
+    out = poses.copy()
+    for n in a:
+        frame = odo if source_is_bad[n] else source
+        step = relative_odometry(Pose2D(*frame[n]), Pose2D(*frame[n + 1]))
+        nxt = compose(Pose2D(*out[n]), step)
+        out[n + 1] = (nxt.x, nxt.y, nxt.yaw)
+    return out, bad
+
+
+def _no_points(dim: int) -> KeyframePoints:
+    return KeyframePoints(
+        np.zeros((0, 3), np.float32), np.zeros((0, 2), np.float32), np.zeros((0, dim), np.float32)
+    )
 
 
 def _as_odometry(poses: np.ndarray) -> list[Odometry | None]:
@@ -1174,9 +1223,7 @@ def _per_keyframe(
         f = features[k]
         dim = f.descriptors.shape[1] if f.descriptors.ndim == 2 else 0
         if len(mine) == 0:
-            out[k] = KeyframePoints(
-                np.zeros((0, 3), np.float32), np.zeros((0, 2), np.float32), np.zeros((0, dim), np.float32)
-            )
+            out[k] = _no_points(dim)
             continue
         xyz = camera.to_camera(np.repeat(poses[k : k + 1], len(mine), axis=0), points[obs_pt[mine]])
         desc = f.descriptors[obs_kp[mine]].astype(np.float32)
