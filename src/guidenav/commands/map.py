@@ -174,10 +174,14 @@ def _scale_line(info) -> str:
     """Where the 3D points' metres come from."""
     if info.scale_source == "none":
         return f"none ({info.structure.get('reason') or 'no 3D points'})"
-    return {
+    line = {
         "odometry": "odometry (teach odometry step lengths)",
         "ground_plane": "ground_plane (camera height)",
     }.get(info.scale_source, info.scale_source)
+    repaired = info.structure.get("steps_repaired") or []
+    if repaired:  # where the trainer may want to look: the refinement failed there
+        line += f"; {len(repaired)} step(s) kept the odometry's pose, after keyframe(s) {repaired}"
+    return line
 
 
 def _points_line(info) -> str:

@@ -249,7 +249,7 @@ def _main(args: argparse.Namespace) -> int:
     wrong = [r for r in rows if r["wrong_route"]]
     p95 = max((r["lost_p95"] for r in wrong), default=math.nan)
     false = sum(r["false_arrivals"] for r in rows)
-    print(f"\nfalse arrivals: {false} (target 0); frames to LOST p95, worst set: {p95:.0f} "
+    print(f"\nfalse arrivals: {false} (target 0); frames to LOST p95, worst set: {p95:.1f} "
           f"(target <= {LOST_TARGET_FRAMES})")
     write_json(args.json, {
         "what": "repeat on the wrong route: frames until LOST and false arrivals",

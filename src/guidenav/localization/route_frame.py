@@ -9,7 +9,9 @@ the path, lateral offset, heading error) are read off the state by projecting it
 
 The coarse Bayes filter over keyframes stays in charge of *where on the route* while
 localizing: it initialises this filter, with a wide spread along the route, and it checks it:
-a strong disagreement between the two, or no position measurement over a distance, is LOST.
+a strong disagreement between the two, or no position measurement over a distance (longer while
+headings are still measured), is LOST. A start is TRACKING only once a fix confirms it: one
+strong fix, or weaker ones on most of a few frames in a row.
 A measurement that is far from the state is set aside (chi-square gate); several strong ones
 in a row that all disagree mean the state is wrong, and it restarts from the latest.
 """
