@@ -98,3 +98,14 @@ def test_teach_help_shows_selector_thresholds():
     text = teach.format_help()
     assert "min_spacing_s=0.5" in text and "every_n_frames=10" in text and "min_sharpness=20.0" in text
     assert "(default: adaptive)" in text
+
+
+def test_map_info_names_the_steps_teach_took_from_the_odometry():
+    from types import SimpleNamespace
+
+    from guidenav.commands.map import _scale_line
+
+    plain = SimpleNamespace(scale_source="odometry", structure={})
+    repaired = SimpleNamespace(scale_source="odometry", structure={"steps_repaired": [88, 186]})
+    assert _scale_line(plain) == "odometry (teach odometry step lengths)"
+    assert "2 step(s) kept the odometry's pose, after keyframe(s) [88, 186]" in _scale_line(repaired)
