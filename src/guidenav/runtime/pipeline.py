@@ -141,6 +141,12 @@ class PipelineConfig:
     # length) at some point of this route: a lock that starts at the end is no approach.
     arrival_fix_within_m: float = setting(1.0, gt=0)
     arrival_approach_m: float = setting(3.0, ge=0)
+    # At the start of a route, before its first fix: while the heading is measured, creep along
+    # the taught path (at ``follower.held_speed_scale``) for at most this far. The handler put the
+    # robot at the start, and PnP often fails from a pose a little off the taught one (0.2 m and
+    # 3 deg halved the matches) while the heading still matches; a robot that stands there
+    # never sees another view. 0: stand until the first fix.
+    start_creep_m: float = setting(1.0, ge=0)
 
     def __post_init__(self) -> None:
         check_ranges(self, "pipeline")
@@ -194,6 +200,7 @@ class _Memory:
     lock_checks: list[bool] = field(default_factory=list)  # valid pose, per recent TRACKING frame
     lock_doubted: bool = False  # LOST since a lock went unverified, until confirmed again
     approached: bool = False  # tracked on the path at least arrival_approach_m before its end
+    tracked: bool = False  # TRACKING at least once on this route (the start creep is over)
 
 
 class RepeatPipeline:
@@ -395,21 +402,40 @@ class RepeatPipeline:
         tracking = localization.state is LocalizerState.TRACKING and route is not None
         goal = tracking and self._arrived_on_path(route, follower)  # type: ignore[arg-type]
         combined = dataclasses.replace(belief, state=localization.state, goal_reached=goal)
-        if not tracking:
+        creep = not tracking and self._may_creep(localization, route)
+        memory.tracked = memory.tracked or tracking
+        if not (tracking or creep):
             follower.reset()
             reason = "lost" if localization.state is LocalizerState.LOST else "localizing"
             return combined, _no_pose(reason), Command.stop(reason)
         assert route is not None
-        command = follower.command(route.pose, route.projection.along_m, dt, held=route.held_by_heading)
+        held = creep or route.held_by_heading
+        command = follower.command(route.pose, route.projection.along_m, dt, held=held)
         # The subgoal keyframe as the estimate places it, for telemetry and the simulator's checks.
         steered = follower.last_target
         assert steered is not None  # command() just set it
         target = follower.path.nearest_keyframe(steered.along_m)
         memory.target = target
         seen = relative_odometry(route.pose, follower.path.pose(target))
-        pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {route.measurement}")
+        what = "start creep" if creep else route.measurement
+        pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {what}")
         combined = dataclasses.replace(combined, subgoal=target)
         return combined, pose, command
+
+    def _may_creep(self, localization: Localization, route: RouteFrameState | None) -> bool:
+        """The start creep (``PipelineConfig.start_creep_m``): before the route's first fix,
+        LOCALIZING (never LOST), with this frame's heading measured, within the creep distance."""
+        m = localization.measurement
+        return (
+            not self._memory.tracked
+            and localization.state is LocalizerState.LOCALIZING
+            and route is not None
+            and route.status is EstimatorStatus.INITIALISED
+            and route.since_position_m < self.config.start_creep_m
+            and m is not None
+            and m.kind == "heading"
+            and m.accepted
+        )
 
     def _perceive_and_control(self, frame: Frame, dt: float | None, timings: dict[str, float]) -> Command:
         """Perceive, localize and steer for one fresh frame."""
