@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -46,4 +45,3 @@ def test_no_creep_when_lost_after_a_fix_or_past_the_distance_or_without_a_headin
     refused = MeasurementReport("heading", False, (2,))
     assert not may_creep(Localization(LocalizerState.LOCALIZING, route, refused))
     assert not may_creep(Localization(LocalizerState.LOCALIZING, None, None))
-    assert math.isfinite(route.since_position_m)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +112,6 @@ class RouteFrameState:
     since_position_m: float  # distance driven since the last position measurement
     held_by_heading: bool = False  # TRACKING past ``lost_after_m`` on heading fixes alone
 
-
     @property
     def sigma_along_m(self) -> float:
         return math.sqrt(max(0.0, self._sigmas()[0]))
@@ -157,7 +157,8 @@ class RouteFrameEstimator:
         # why the state went LOST: "no_fix", "unconfirmed", "off_path" or "disagreement"
         self.lost_reason = ""
         self._unconfirmed_frames = 0
-        self._weak_fixes: list[bool] = []  # per frame while INITIALISED: a fix that did not confirm
+        # per frame while INITIALISED, the last confirm_window_frames: a fix that did not confirm
+        self._weak_fixes: deque[bool] = deque(maxlen=self.config.confirm_window_frames)
         self._weak_fix_now = False
 
     @property
@@ -188,7 +189,7 @@ class RouteFrameEstimator:
         self._segment = segment
         self.lost_reason = ""
         self._unconfirmed_frames = 0
-        self._weak_fixes = []
+        self._weak_fixes.clear()
         self._weak_fix_now = False
 
     @property
@@ -335,7 +336,6 @@ class RouteFrameEstimator:
             return
         if self.status is EstimatorStatus.INITIALISED:
             self._weak_fixes.append(self._weak_fix_now)
-            del self._weak_fixes[: -c.confirm_window_frames]
             if sum(self._weak_fixes) >= c.confirm_fixes:
                 self.status = EstimatorStatus.TRACKING
         self._weak_fix_now = False

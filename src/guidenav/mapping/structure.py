@@ -919,7 +919,7 @@ def build_structure(
             for k in (n, n + 1):
                 kept = points_out[k]
                 if kept is not None:
-                    points_out[k] = _no_points(kept.descriptors.shape[1] if kept.descriptors.ndim == 2 else 0)
+                    points_out[k] = _no_points(kept.descriptors.shape[1])
     if not any(p is not None and len(p) for p in points_out):
         # the path poses stand (odometry refined where vision could), but no metric points do
         info["reason"] = "no point passed the checks (too little texture or parallax)"
@@ -949,19 +949,16 @@ def _repair_steps(
     yaw_odometry = _wrap(odo[a + 1, 2] - odo[a, 2])
     length = np.linalg.norm(_step_in_a(odo[a], odo[a + 1]), axis=1)
     limit = math.radians(config.gate_yaw_deg) + math.radians(config.gate_yaw_deg_per_m) * length
-    bad = np.flatnonzero(np.abs(_wrap(yaw_refined - yaw_odometry)) > limit)
-    if len(bad) == 0:
-        return poses, bad
-    source = poses.copy()
-    source_is_bad = np.zeros(len(a), bool)
-    source_is_bad[bad] = True
+    bad = np.abs(_wrap(yaw_refined - yaw_odometry)) > limit
+    if not bad.any():
+        return poses, np.flatnonzero(bad)
     out = poses.copy()
     for n in a:
-        frame = odo if source_is_bad[n] else source
+        frame = odo if bad[n] else poses
         step = relative_odometry(Pose2D(*frame[n]), Pose2D(*frame[n + 1]))
         nxt = compose(Pose2D(*out[n]), step)
         out[n + 1] = (nxt.x, nxt.y, nxt.yaw)
-    return out, bad
+    return out, np.flatnonzero(bad)
 
 
 def _no_points(dim: int) -> KeyframePoints:
