@@ -106,3 +106,20 @@ def test_bad_inputs_are_one_line_errors(route):
         Localizer(route, LocalizerConfig(filter="kalman"))
     with pytest.raises(GuideNavError, match="lost_frames"):
         Localizer(route, LocalizerConfig(lost_frames=0))
+
+
+def test_anchor_recentres_the_belief_on_a_confirmed_node_and_ends_a_loss():
+    rng = np.random.default_rng(3)
+    descriptors = rng.normal(size=(40, 16)).astype(np.float32)
+    descriptors /= np.linalg.norm(descriptors, axis=1, keepdims=True)
+    distances = np.arange(40, dtype=np.float64)
+    loc = Localizer(descriptors, LocalizerConfig(start_at="anywhere"), distances_m=distances)
+    loc.update(descriptors[30])  # the belief is on node 30
+    loc.state = LocalizerState.LOST
+    loc.anchor(5)
+    assert int(np.argmax(loc.belief)) == 5 and loc.state is LocalizerState.LOCALIZING
+    assert loc.belief[3:8].sum() > 0.9  # within ~2 sigma of 1 m
+    out = loc.update(descriptors[5], 0.0)  # the prior is the anchored belief, not a whole-map restart
+    assert out.node == 5
+    loc.anchor(99)  # not a node of the route: ignored
+    assert int(np.argmax(loc.belief)) == 5

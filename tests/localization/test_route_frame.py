@@ -159,11 +159,17 @@ def test_a_strong_disagreement_with_the_coarse_stage_is_lost():
     est.correct_pose(Pose2D(2.0, 0.0, 0.0), POSE_COV)
     est.check(4.0)  # 2 m apart: fine
     assert est.status is EstimatorStatus.TRACKING
-    for _ in range(2):
+    est.check(9.0)  # far apart, but this frame's fix confirms the estimate: the coarse stage is off
+    assert est.status is EstimatorStatus.TRACKING
+    still = Pose2D(0.0, 0.0, 0.0)
+    for _ in range(2):  # new frames, no fix
+        est.predict(still, 0.1)
         est.check(9.0)
     assert est.status is EstimatorStatus.TRACKING  # not yet: a run of frames is needed
+    est.predict(still, 0.1)
     est.check(3.0)  # agreement resets the run
     for _ in range(3):
+        est.predict(still, 0.1)
         est.check(9.0)
     assert est.status is EstimatorStatus.LOST
 

@@ -396,3 +396,30 @@ def test_a_refined_step_the_odometry_contradicts_takes_the_odometry_step():
     assert np.allclose(steps, math.radians(2.0), atol=1e-9)  # every step turns as the odometry did
     unchanged, none = _repair_steps(truth, keyframes, StructureConfig())
     assert len(none) == 0 and np.allclose(unchanged, truth)
+
+
+def test_the_pose_graph_starts_from_the_visual_turns_not_the_drifted_odometry():
+    from guidenav.mapping.structure import _chained_start, _Pair
+
+    # A straight 80 m route, keyframes 0.8 m apart; the odometry's yaw drifts 0.6 deg/m, so it
+    # believes the base curved (each step along half the step's drifted turn, as a base on an arc).
+    count, step = 100, 0.8
+    drift = math.radians(0.6) * step
+    odometry = np.zeros((count, 3))
+    for n in range(count - 1):
+        heading = odometry[n, 2] + 0.5 * drift
+        odometry[n + 1] = (
+            odometry[n, 0] + step * math.cos(heading),
+            odometry[n, 1] + step * math.sin(heading),
+            odometry[n, 2] + drift,
+        )
+    assert math.degrees(odometry[-1, 2]) > 45  # the far end turned by tens of degrees
+    empty = np.zeros(0, np.int64)
+    pairs = [_Pair(n, n + 1, empty, empty, 0.0, np.array([1.0, 0.0])) for n in range(count - 1)]
+    start = _chained_start(odometry, pairs)
+    assert np.allclose(start[:, 2], 0.0, atol=1e-12)  # vision saw no turn
+    assert np.allclose(start[:, 1], 0.0, atol=1e-9)  # so the chain is straight ...
+    assert np.allclose(np.diff(start[:, 0]), step)  # ... with the odometry's step lengths
+    # a step vision did not measure keeps the odometry's turn
+    gap = _chained_start(odometry, pairs[:10] + pairs[11:])
+    assert math.isclose(gap[11, 2] - gap[10, 2], drift, abs_tol=1e-12)

@@ -24,6 +24,14 @@ state for the safety layer:
     agreed on: among hundreds of look-alike keyframes in evening light it did not become
     confident again from a robot that stands. After ``route_frame.local_retries`` unconfirmed starts the
     coarse lock itself is doubted, and the whole route is searched after all.
+
+The check runs both ways. A confirming PnP fix (``measurement.confirm_min_inliers``) is the
+stronger evidence: it checks the robot's own view against the 3D points of the keyframes where
+the estimate stands. When the coarse belief disagrees with such a fix (or has not locked on),
+it is re-centred there (``Localization.anchor``) instead of the fine pose being declared LOST:
+on a test route the belief jumped 130 m to a look-alike facade within three frames while fixes
+of 120-140 inliers held the true place, and the disagreement that followed stopped the robot
+for 30 s, as the whole-route search that LOST started picked the look-alike again and again.
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from guidenav.localization.route_frame import EstimatorStatus, RouteFrameEstimator, RouteFrameState
-from guidenav.localization.route_measurement import MeasurementReport, RouteMeasurer
+from guidenav.localization.route_measurement import MeasurementReport, RouteMeasurer, proposed_places
 from guidenav.perception.features.base import LocalFeatures
 from guidenav.types import Belief, LocalizerState, Pose2D
 
@@ -44,6 +52,9 @@ class Localization:
     route: RouteFrameState | None  # None while the estimator has no pose
     measurement: MeasurementReport | None
     relocalize: bool = False  # LOST, and the coarse stage must search the whole route again
+    # a confirming fix placed the robot at this keyframe, and the coarse belief disagrees:
+    # re-centre it there (``Localizer.anchor``)
+    anchor: int | None = None
 
 
 class FineLocalizer:
@@ -64,13 +75,18 @@ class FineLocalizer:
         self._resume = None
 
     def update(
-        self, belief: Belief, features: LocalFeatures, motion: Pose2D | None, dt_s: float
+        self, belief: Belief, features: LocalFeatures | None, motion: Pose2D | None, dt_s: float
     ) -> Localization:
         estimator = self.estimator
         if belief.state is LocalizerState.LOST:
             self.reset()
             return Localization(LocalizerState.LOST, None, None)
+        if features is None:  # nothing seen this frame: nothing to start or correct from
+            return Localization(self._waiting(), None, None)
         if estimator.status is EstimatorStatus.UNINITIALISED:
+            found = self._search(belief, features)
+            if found is not None:
+                return found
             if belief.state is not LocalizerState.TRACKING:
                 self._resume = None
                 return Localization(self._waiting(), None, None)
@@ -92,13 +108,54 @@ class FineLocalizer:
             return self._lost_now(route, report, coarse)
         if route.status is EstimatorStatus.TRACKING:
             self._lost, self._retries = False, 0
-            return Localization(LocalizerState.TRACKING, route, report)
+            confirmed = estimator.confirmed_fix_now
+            anchor = route.keyframe if confirmed and not self._agrees(route, belief) else None
+            return Localization(LocalizerState.TRACKING, route, report, anchor=anchor)
         return Localization(self._waiting(), route, report)
 
-    @property
-    def lost_since_fix(self) -> bool:
-        """LOST, and retrying near the coarse belief until the next fix."""
-        return self._lost
+    def _search(self, belief: Belief, features: LocalFeatures | None) -> Localization | None:
+        """With no fine pose: test the places the search proposes by PnP (``RouteMeasurer.verify``);
+        a confirmed one starts the estimate there, TRACKING, with the coarse belief re-centred.
+
+        The places are the stale estimate's (the robot stood still since it went LOST), the
+        coarse lock's, and the coarse belief's separated peaks. Without this test the robot
+        waited for the Bayes filter alone to become confident again, from a standing robot, and
+        among the look-alike places of a town in evening light it locked onto a wrong one and
+        stayed there (test route01: 30 s, 8 interventions).
+        """
+        config = self.measurer.config
+        if features is None or config.search_places == 0:
+            return None
+        first = [] if self._resume is None else [self._resume.keyframe]
+        if belief.state is LocalizerState.TRACKING:
+            first.append(belief.node)
+        places = proposed_places(
+            belief.probabilities, self.estimator.path.along_m, config.search_places,
+            config.place_separation_m, first,
+        )
+        found = self.measurer.verify(features, places)
+        if found is None:
+            return None
+        _, fix = found
+        assert fix.pose is not None and fix.covariance is not None  # verify() returns valid fixes
+        estimator = self.estimator
+        estimator.start_from(fix.pose)
+        estimator.correct_pose(fix.pose, fix.covariance, "pnp", strong=True, confirms=True)
+        estimator.check(None)
+        route = estimator.state()
+        self._resume, self._lost, self._retries = None, False, 0
+        report = MeasurementReport(
+            "pnp", True, (), fix.inliers, fix.matches, "a place the search proposed", fix.pose, fix.covariance
+        )
+        anchor = None if self._agrees(route, belief) else route.keyframe
+        return Localization(LocalizerState.TRACKING, route, report, anchor=anchor)
+
+    def _agrees(self, route: RouteFrameState, belief: Belief) -> bool:
+        """The coarse stage tracks within ``route_frame.disagreement_m`` of the fine estimate."""
+        if belief.state is not LocalizerState.TRACKING:
+            return False
+        coarse = float(self.estimator.path.along_m[belief.node])
+        return abs(route.projection.along_m - coarse) <= self.estimator.config.disagreement_m
 
     def _waiting(self) -> LocalizerState:
         return LocalizerState.LOST if self._lost else LocalizerState.LOCALIZING

@@ -90,6 +90,8 @@ class LocalizerConfig:
     # goal reached: TRACKING at the last node with this confidence
     goal_confidence: float = setting(0.5, ge=0, le=1)
     goal_tolerance_nodes: int = setting(0, ge=0)  # "at the last node" means within this many nodes of it
+    # spread (1 sigma, metres along the route) of a belief re-centred on a confirmed fix (``anchor``)
+    anchor_sigma_m: float = setting(1.0, gt=0)
 
     def __post_init__(self) -> None:
         check_ranges(self, "localizer")
@@ -167,6 +169,28 @@ class Localizer:
         """Search the whole route again from the next frame (the fine stage lost the robot)."""
         if self.belief is not None:
             self.state = LocalizerState.LOST
+
+    def anchor(self, node: int) -> None:
+        """Re-centre the belief on ``node``, where a confirming metric fix (PnP) placed the robot.
+
+        Called when the fine stage holds a confirmed fix and this belief disagrees with it. A
+        view that resembles a far look-alike (a facade texture the town repeats) can pull the
+        belief there within two or three frames, faster than the odometry prior resists it; the
+        fix, by contrast, is a geometric check of the robot's own view against the points of the
+        keyframes where it stands. The belief then restarts there, spread by
+        ``anchor_sigma_m``; the state machine is untouched (a LOST belief resumes LOCALIZING),
+        so TRACKING still needs the views to look like the route (familiarity).
+        """
+        if self.belief is None or not 0 <= node < self.num_nodes:
+            return
+        here = self.positions_m[node]
+        spread = max(self.config.anchor_sigma_m, 1e-6)
+        belief = np.exp(-0.5 * ((self.positions_m - here) / spread) ** 2)
+        belief[node] = max(float(belief[node]), 1.0)
+        self.belief = belief / belief.sum()
+        if self.state is LocalizerState.LOST:
+            self.state = LocalizerState.LOCALIZING
+        self._streak = self._unfamiliar = 0
 
     def update(self, descriptor: np.ndarray, odom_delta_m: float | None = None) -> Belief:
         """Fold in one frame's descriptor and the distance driven since the previous frame."""

@@ -75,7 +75,10 @@ class RouteFrameConfig:
     heading_hold_m: float = setting(15.0, ge=0)
     heading_gap_m: float = setting(1.0, gt=0)
     disagreement_m: float = setting(8.0, ge=0)  # coarse and fine stage this far apart along the route ...
-    disagreement_frames: int = setting(10, ge=1)  # ... on this many frames in a row: LOST
+    # ... on this many frames in a row: LOST. A frame whose fix would confirm a start on its own
+    # (``correct_pose(confirms=True)``) does not count: the coarse belief is re-centred on it
+    # (``fine_localizer``).
+    disagreement_frames: int = setting(10, ge=1)
     # An estimate this far to the side of the taught path is LOST: the walking corridor is about
     # 0.75 m either side, so either the robot has left the route (frames from another street
     # that happened to match) or the estimate is wrong; neither may steer a traveller.
@@ -160,6 +163,7 @@ class RouteFrameEstimator:
         # per frame while INITIALISED, the last confirm_window_frames: a fix that did not confirm
         self._weak_fixes: deque[bool] = deque(maxlen=self.config.confirm_window_frames)
         self._weak_fix_now = False
+        self.confirmed_fix_now = False  # this frame's position fix would confirm a start on its own
 
     @property
     def state_segment(self) -> int | None:
@@ -191,6 +195,7 @@ class RouteFrameEstimator:
         self._unconfirmed_frames = 0
         self._weak_fixes.clear()
         self._weak_fix_now = False
+        self.confirmed_fix_now = False
 
     @property
     def sigma_position_m(self) -> float:
@@ -208,6 +213,7 @@ class RouteFrameEstimator:
 
     def predict(self, motion: Pose2D | None, dt_s: float) -> None:
         """Move the state by ``motion`` (robot frame, since the last frame) and grow the spread."""
+        self.confirmed_fix_now = False  # a new frame
         if self.status in (EstimatorStatus.UNINITIALISED, EstimatorStatus.LOST) or motion is None:
             return
         if not all(math.isfinite(v) for v in (motion.x, motion.y, motion.yaw)):
@@ -286,6 +292,7 @@ class RouteFrameEstimator:
             self.status = EstimatorStatus.TRACKING
         else:
             self._weak_fix_now = True
+        self.confirmed_fix_now = confirms
         self._last_measurement = label
         return True
 
@@ -354,7 +361,9 @@ class RouteFrameEstimator:
         if coarse_along_m is None or not math.isfinite(coarse_along_m):
             self._disagreements = 0
             return
-        if abs(projection.along_m - coarse_along_m) > c.disagreement_m:
+        if abs(projection.along_m - coarse_along_m) > c.disagreement_m and self.confirmed_fix_now:
+            self._disagreements = 0  # the fix outweighs the coarse belief, which is re-centred on it
+        elif abs(projection.along_m - coarse_along_m) > c.disagreement_m:
             self._disagreements += 1
             if self._disagreements >= c.disagreement_frames:
                 self.status, self.lost_reason = EstimatorStatus.LOST, "disagreement"

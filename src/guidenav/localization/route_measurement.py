@@ -21,7 +21,7 @@ from guidenav.config import check_ranges, setting
 from guidenav.geometry import compose, inverse, relative_odometry, rotation_z, wrap_angle
 from guidenav.localization.route_frame import EstimatorStatus, RouteFrameEstimator, rotate_covariance
 from guidenav.localization.taught_path import TaughtPath
-from guidenav.perception.absolute_pose import PnPConfig, solve_pnp
+from guidenav.perception.absolute_pose import PnPConfig, PnPResult, solve_pnp
 from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
 from guidenav.perception.features.cache import KeyframeFeatureCache
 from guidenav.perception.features.mnn import match_to_subset
@@ -56,6 +56,11 @@ class MeasurementConfig:
     wide_view_angle_rad: float = setting(1.2, gt=0)
     # ranking: this much view angle weighs like 1 m along the path
     wide_angle_per_m_rad: float = setting(0.35, gt=0)
+    # While the fine stage has no pose, PnP tests this many places the coarse belief proposes
+    # (its separated peaks, after the stale estimate and the coarse lock), at least
+    # ``place_separation_m`` apart; a confirming fix at one starts the estimate there (``verify``).
+    search_places: int = setting(3, ge=0)
+    place_separation_m: float = setting(5.0, gt=0)
     heading_fallback: bool = True  # when PnP fails, correct the heading alone
     heading_sigma_rad: float = setting(0.04, gt=0)
     # The two-view measurement (ablation): its error is mostly along the line of sight.
@@ -68,6 +73,25 @@ class MeasurementConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self, "measurement")
+
+
+def proposed_places(
+    probabilities: np.ndarray | None, along_m: np.ndarray, count: int, separation_m: float, first: list[int]
+) -> list[int]:
+    """Up to ``count`` keyframes to test: ``first`` (in order), then the belief's highest peaks,
+    each at least ``separation_m`` along the route from every place already chosen."""
+    places: list[int] = []
+    for k in first:
+        if len(places) < count and all(abs(along_m[k] - along_m[p]) >= separation_m for p in places):
+            places.append(int(k))
+    if probabilities is None or len(probabilities) != len(along_m):
+        return places
+    for k in np.argsort(-np.asarray(probabilities), kind="stable"):
+        if len(places) >= count:
+            break
+        if all(abs(along_m[k] - along_m[p]) >= separation_m for p in places):
+            places.append(int(k))
+    return places
 
 
 def points_in_path_frame(points: KeyframePoints, keyframe_pose: Pose2D, mount: CameraMount) -> np.ndarray:
@@ -239,13 +263,8 @@ class RouteMeasurer:
             else MeasurementReport("none", False, ())
         )
 
-    def _pnp(
-        self,
-        features: LocalFeatures,
-        chosen: list[int],
-        estimator: RouteFrameEstimator,
-        may_restart: bool = True,
-    ) -> MeasurementReport:
+    def _solve(self, features: LocalFeatures, chosen: list[int]) -> PnPResult:
+        """One PnP solve of this frame against the 3D points of keyframes ``chosen``."""
         pixels, world = [], []
         for k in chosen:
             entry = self._points[k]
@@ -265,10 +284,19 @@ class RouteMeasurer:
                 pixels.append(features.keypoints[live].astype(np.float64))
                 world.append(kf_world[point])
         if not pixels:
-            return MeasurementReport("pnp", False, tuple(chosen), reason="no 2D-3D matches")
-        result = solve_pnp(
+            return PnPResult(False, None, None, 0, 0, "no 2D-3D matches")
+        return solve_pnp(
             np.concatenate(pixels), np.concatenate(world), self.intrinsics, self.mount, self.config.pnp
         )
+
+    def _pnp(
+        self,
+        features: LocalFeatures,
+        chosen: list[int],
+        estimator: RouteFrameEstimator,
+        may_restart: bool = True,
+    ) -> MeasurementReport:
+        result = self._solve(features, chosen)
         if not result.valid or result.pose is None or result.covariance is None:
             return MeasurementReport(
                 "pnp", False, tuple(chosen), result.inliers, result.matches, result.reason
@@ -280,6 +308,31 @@ class RouteMeasurer:
             "pnp", accepted, tuple(chosen), result.inliers, result.matches,
             "" if accepted else "set aside by the gate", result.pose, result.covariance,
         )
+
+    def verify(self, features: LocalFeatures, places: list[int]) -> tuple[int, PnPResult] | None:
+        """Test the places (keyframes) a search proposes by PnP; the one a confirming fix holds.
+
+        Each place is tried as if the robot stood on that keyframe's taught pose, with the
+        keyframes the narrow search would take there. A place wins with a fix of at least
+        ``confirm_min_inliers`` inliers, the most of any place: the robot's view checked against
+        the 3D points of that place, which a look-alike view (a facade texture the town repeats,
+        a similar street) does not pass. None when no place is confirmed.
+        """
+        if self.config.mode != "pnp" or not self.has_points:
+            return None
+        best: tuple[int, PnPResult] | None = None
+        for node in places:
+            chosen = self.candidates(self.path.pose(node), float(self.path.along_m[node]), need_points=True)
+            if not chosen:
+                continue
+            result = self._solve(features, chosen)
+            if not (result.valid and result.pose is not None and result.covariance is not None):
+                continue
+            if result.inliers >= self.config.confirm_min_inliers and (
+                best is None or result.inliers > best[1].inliers
+            ):
+                best = (node, result)
+        return best
 
     def _matched_points(self, features: LocalFeatures, k: int) -> tuple[np.ndarray, np.ndarray]:
         kf = self.keyframe_features.get(k)

@@ -866,7 +866,8 @@ def build_structure(
     }
 
     if distances is not None:
-        init, terms = _odometry_terms(keyframes, config)
+        odometry_poses, terms = _odometry_terms(keyframes, config)
+        init = _chained_start(odometry_poses, pairs)
         scale_source = "odometry"
     else:
         init, terms = _unscaled_terms(pairs, count)
@@ -1004,6 +1005,35 @@ def _odometry_terms(
             _anchor_terms(np.arange(len(init)), init, config.anchor_sigma_m, deg(config.anchor_sigma_deg))
         )
     return init, terms
+
+
+def _chained_start(odometry_poses: np.ndarray, pairs: list[_Pair]) -> np.ndarray:
+    """The pose graph's starting point: the odometry's steps with each step's yaw change taken
+    from vision where the pair (n, n + 1) was measured.
+
+    Starting from the odometry poses as they are puts the solver far from the optimum: the
+    odometry's yaw drift (about half a degree per metre) has turned the far end of a 300 m route
+    by tens of degrees. Levenberg-Marquardt then rotated the whole chain about the pinned first
+    keyframe through one kinked step: on a test route the first step came out turned by 18 deg
+    (cost 2415), where the same solve started from the unkinked chain reached cost 1701 with
+    that step at 0.4 deg; the repair (``_repair_steps``) then had to take that step back, and
+    the first two keyframes, where a repeat starts, lost their points. Chaining the measured
+    steps starts the solver next to the answer. The step keeps its odometry length and its
+    direction relative to half the yaw change (as ``_arc_terms`` holds it), so the base's
+    sideways motion is the odometry's and only the drift is gone.
+    """
+    visual = {p.i: p.yaw for p in pairs if p.j == p.i + 1}
+    out = odometry_poses.copy()
+    for n in range(len(out) - 1):
+        a, b = odometry_poses[n], odometry_poses[n + 1]
+        step = _step_in_a(a[None], b[None])[0]
+        turn_odometry = float(_wrap(np.array(b[2] - a[2])))
+        turn = visual.get(n, turn_odometry)
+        length = float(np.hypot(*step))
+        heading = math.atan2(step[1], step[0]) - 0.5 * turn_odometry + 0.5 * turn if length > 0 else 0.0
+        c, s = math.cos(out[n, 2] + heading), math.sin(out[n, 2] + heading)
+        out[n + 1] = (out[n, 0] + length * c, out[n, 1] + length * s, wrap_angle(out[n, 2] + turn))
+    return out
 
 
 def _unscaled_terms(pairs: list[_Pair], count: int) -> tuple[np.ndarray, list[_Terms]]:

@@ -385,16 +385,20 @@ class RepeatPipeline:
         memory = self._memory
         fine = navigation.fine
         started = fine.estimator.status is not EstimatorStatus.UNINITIALISED
-        if belief.state is LocalizerState.TRACKING or started:
+        if belief.state is not LocalizerState.LOST:  # tracking, or searching: the fine stage tests places
             features = navigation.extractor.extract(image)
             localization = fine.update(belief, features, motion, dt if dt is not None else 0.0)
             memory.pose_estimated = True
+        elif started:  # the coarse stage lost the place: the fine pose goes with it
+            localization = fine.update(belief, None, motion, dt if dt is not None else 0.0)
         else:
-            lost = belief.state is LocalizerState.LOST or fine.lost_since_fix
-            state = LocalizerState.LOST if lost else LocalizerState.LOCALIZING
-            localization = Localization(state, None, None)
+            localization = Localization(LocalizerState.LOST, None, None)
         if localization.relocalize and belief.state is not LocalizerState.LOST:
             self._relocalize()
+        if localization.anchor is not None:
+            anchor = getattr(self.localizer, "anchor", None)
+            if anchor is not None:
+                anchor(localization.anchor)
         route = localization.route
         memory.route = route if localization.state is not LocalizerState.LOST else None
         memory.measurement = localization.measurement
