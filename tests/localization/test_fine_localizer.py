@@ -151,3 +151,15 @@ def test_with_no_fine_pose_the_places_the_search_proposes_are_tested_by_pnp():
     out = fine.update(searching, FEATURES, None, 0.1)
     assert out.state is LocalizerState.TRACKING
     assert out.route.pose.x == pytest.approx(12.0) and out.anchor == 12  # the coarse belief follows
+
+
+def test_frames_searched_before_a_late_coarse_lock_count_towards_the_start():
+    fine, measurer = make(first_fix_frames=5)
+    measurer.fix = False  # another street: nothing confirms
+    here = Pose2D(0.0, 0.0, 0.0)
+    searching = Belief(node=4, confidence=0.2, state=LocalizerState.LOCALIZING, subgoal=6)
+    for _ in range(3):  # the coarse stage takes three frames to lock on
+        assert fine.update(searching, FEATURES, here, 0.1).state is LocalizerState.LOCALIZING
+    states = [fine.update(belief(4), FEATURES, here, 0.1).state for _ in range(3)]
+    # LOST on the sixth frame of the attempt, not on the sixth after the lock
+    assert states == [LocalizerState.LOCALIZING, LocalizerState.LOCALIZING, LocalizerState.LOST]

@@ -68,6 +68,7 @@ class FineLocalizer:
         self._resume: RouteFrameState | None = None  # where a stale estimate restarts
         self._lost = False  # LOST since the last fix: retrying near the coarse belief
         self._retries = 0
+        self._searched = 0  # frames this attempt searched with no fine pose (they count to its start)
 
     def carried(self) -> None:
         """An e-stop was released: the robot may have been moved by hand."""
@@ -89,12 +90,14 @@ class FineLocalizer:
                 return found
             if belief.state is not LocalizerState.TRACKING:
                 self._resume = None
+                self._searched += 1
                 return Localization(self._waiting(), None, None)
             resume, self._resume = self._resume, None
             if resume is not None:
-                estimator.start_from(resume.pose, resume.projection.segment)
+                estimator.start_from(resume.pose, resume.projection.segment, self._searched)
             else:
-                estimator.start_at(belief.node)
+                estimator.start_at(belief.node, self._searched)
+            self._searched = 0
         else:
             estimator.predict(motion, dt_s)
         along = estimator.path.project(estimator.pose, estimator.state_segment).along_m
@@ -143,7 +146,7 @@ class FineLocalizer:
         estimator.correct_pose(fix.pose, fix.covariance, "pnp", strong=True, confirms=True)
         estimator.check(None)
         route = estimator.state()
-        self._resume, self._lost, self._retries = None, False, 0
+        self._resume, self._lost, self._retries, self._searched = None, False, 0, 0
         report = MeasurementReport(
             "pnp", True, (), fix.inliers, fix.matches, "a place the search proposed", fix.pose, fix.covariance
         )
@@ -172,6 +175,7 @@ class FineLocalizer:
         retry = self._retries < estimator.config.local_retries
         local = reason in ("no_fix", "unconfirmed") and agrees and retry
         estimator.reset()
+        self._searched = 0  # the next attempt waits afresh
         self._resume = route if local and reason == "no_fix" else None
         self._lost = local
         if not local:

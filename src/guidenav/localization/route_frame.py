@@ -84,8 +84,10 @@ class RouteFrameConfig:
     # that happened to match) or the estimate is wrong; neither may steer a traveller.
     off_path_m: float = setting(1.5, gt=0)
     # A start (from the coarse stage, or a stale pose) that no position measurement confirms
-    # within this many frames is LOST: the coarse lock was wrong, or the robot is not on the
-    # route at all. Without it a robot that stands while it waits would wait for ever.
+    # within this many frames of the attempt is LOST: the coarse lock was wrong, or the robot is
+    # not on the route at all. Without it a robot that stands while it waits would wait for
+    # ever. The frames count from the first one the fine stage searched (``start_from``), so a
+    # coarse lock that comes late does not lengthen the wait on another street.
     first_fix_frames: int = setting(15, ge=1)
     # What confirms a start: one fix strong enough to (``correct_pose(confirms=True)``), or weaker
     # fixes on ``confirm_fixes`` of the last ``confirm_window_frames`` frames. On another street
@@ -174,12 +176,17 @@ class RouteFrameEstimator:
     def pose(self) -> Pose2D:
         return Pose2D(float(self.x[0]), float(self.x[1]), float(self.x[2]))
 
-    def start_at(self, keyframe: int) -> None:
+    def start_at(self, keyframe: int, waited_frames: int = 0) -> None:
         """Start at keyframe ``keyframe``'s taught pose with the coarse stage's spread."""
-        self.start_from(self.path.pose(keyframe), min(keyframe, len(self.path) - 2))
+        self.start_from(self.path.pose(keyframe), min(keyframe, len(self.path) - 2), waited_frames)
 
-    def start_from(self, pose: Pose2D, segment: int | None = None) -> None:
-        """Start at ``pose`` (path frame) with the coarse stage's spread, awaiting a position fix."""
+    def start_from(self, pose: Pose2D, segment: int | None = None, waited_frames: int = 0) -> None:
+        """Start at ``pose`` (path frame) with the coarse stage's spread, awaiting a position fix.
+
+        ``waited_frames``: frames this attempt has already spent looking for the place (the
+        fine stage's place search while the coarse stage had not locked on); they count towards
+        ``first_fix_frames``, which bounds the attempt, not the time since the coarse lock.
+        """
         c = self.config
         self.x = np.array([pose.x, pose.y, pose.yaw], dtype=np.float64)
         cov_local = np.diag([c.init_sigma_along_m**2, c.init_sigma_lateral_m**2, c.init_sigma_yaw_rad**2])
@@ -192,7 +199,7 @@ class RouteFrameEstimator:
         self._disagreements = 0
         self._segment = segment
         self.lost_reason = ""
-        self._unconfirmed_frames = 0
+        self._unconfirmed_frames = max(0, int(waited_frames))
         self._weak_fixes.clear()
         self._weak_fix_now = False
         self.confirmed_fix_now = False
