@@ -116,7 +116,7 @@ class FineLocalizer:
             return Localization(LocalizerState.TRACKING, route, report, anchor=anchor)
         return Localization(self._waiting(), route, report)
 
-    def _search(self, belief: Belief, features: LocalFeatures | None) -> Localization | None:
+    def _search(self, belief: Belief, features: LocalFeatures) -> Localization | None:
         """With no fine pose: test the places the search proposes by PnP (``RouteMeasurer.verify``);
         a confirmed one starts the estimate there, TRACKING, with the coarse belief re-centred.
 
@@ -127,7 +127,7 @@ class FineLocalizer:
         stayed there (test route01: 30 s, 8 interventions).
         """
         config = self.measurer.config
-        if features is None or config.search_places == 0:
+        if config.search_places == 0:
             return None
         first = [] if self._resume is None else [self._resume.keyframe]
         if belief.state is LocalizerState.TRACKING:
@@ -139,7 +139,7 @@ class FineLocalizer:
         found = self.measurer.verify(features, places)
         if found is None:
             return None
-        _, fix = found
+        place, fix = found
         assert fix.pose is not None and fix.covariance is not None  # verify() returns valid fixes
         estimator = self.estimator
         estimator.start_from(fix.pose)
@@ -148,7 +148,8 @@ class FineLocalizer:
         route = estimator.state()
         self._resume, self._lost, self._retries, self._searched = None, False, 0, 0
         report = MeasurementReport(
-            "pnp", True, (), fix.inliers, fix.matches, "a place the search proposed", fix.pose, fix.covariance
+            "pnp", True, (place,), fix.inliers, fix.matches, "a place the search proposed", fix.pose,
+            fix.covariance,
         )
         anchor = None if self._agrees(route, belief) else route.keyframe
         return Localization(LocalizerState.TRACKING, route, report, anchor=anchor)
