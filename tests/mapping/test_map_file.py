@@ -426,7 +426,7 @@ def test_verify_route_lists_every_damaged_blob(store_path):
         "keyframe 1: image does not end with a JPEG end marker (truncated)",
     )
     assert problems[:1] + problems[2:] == [
-        "keyframe 0: 3D points are damaged (blob sizes (5, 24, 96) for 6 points)",
+        "keyframe 0: 3D points are damaged (blob sizes (5, 24, 48) for 6 points)",
         "keyframe 2: image does not decode",
         "keyframe 3: descriptor has 6 bytes, expected 16 (8 float16 values)",
         "keyframe 4: image is 10x10, the route's are 320x240",

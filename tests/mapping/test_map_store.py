@@ -240,7 +240,7 @@ def _with_structure(path, encoding="int8", seed=3):
     return poses, points
 
 
-@pytest.mark.parametrize("encoding", ["int8", "float16"])
+@pytest.mark.parametrize("encoding", ["int8", "int4", "float16"])
 def test_points_and_path_poses_round_trip(store_path, encoding):
     poses, points = _with_structure(store_path, encoding)
     with MapStore(store_path) as store:
@@ -257,11 +257,11 @@ def test_points_and_path_poses_round_trip(store_path, encoding):
         np.testing.assert_allclose(kf.points.xyz, pts.xyz, rtol=1e-3, atol=1e-3)  # float16
         np.testing.assert_allclose(kf.points.keypoints, pts.keypoints, atol=1 / 16 + 1e-6)  # 1/8 px
         cos = np.einsum("ij,ij->i", kf.points.descriptors, pts.descriptors)
-        assert cos.min() > (0.995 if encoding == "int8" else 0.9999)
+        assert cos.min() > {"int8": 0.995, "int4": 0.95, "float16": 0.9999}[encoding]
         np.testing.assert_allclose(np.linalg.norm(kf.points.descriptors, axis=1), 1.0, atol=1e-5)
     assert info.scale_source == "odometry" and info.points == 10 + 20 + 40 + 50
     assert info.keyframes_with_points == 4 and info.mean_points == pytest.approx(24.0)
-    per_point = 6 + 4 + 64 * (1 if encoding == "int8" else 2)
+    per_point = 6 + 4 + {"int8": 64, "int4": 32, "float16": 128}[encoding]
     assert info.points_bytes == info.points * per_point
     with MapStore(store_path) as store:  # the points count in the size (and so in MB/km)
         store.set_structure("home", "none", [None] * 5, [None] * 5)
@@ -340,7 +340,7 @@ def test_schema_1_file_reads_without_structure_and_upgrades_on_write(store_path)
         "UPDATE keyframe_structure SET descriptors = zeroblob(LENGTH(descriptors))",
         "UPDATE keyframe_structure SET xyz = CAST('text' AS TEXT)",
         "UPDATE keyframe_structure SET path_x = 'x'",
-        """UPDATE routes SET structure = '{"descriptor_encoding": "int4"}'""",
+        """UPDATE routes SET structure = '{"descriptor_encoding": "int3"}'""",
         "UPDATE routes SET structure = 'not json'",
     ],
 )

@@ -5,7 +5,7 @@ No pickle anywhere: images are JPEG blobs, descriptors float16 little-endian blo
 else plain columns or JSON text (see map_store for the schema). A keyframe's 3D points are stored
 compactly: xyz float16 metres (optical frame of their keyframe), keypoints uint16 in 1/8 pixel,
 local descriptors int8 (each row scaled to +-127 and renormalised on load: the scale cancels in
-the cosine) or float16.
+the cosine), int4 (scaled to +-7, two to a byte, each row padded to whole bytes) or float16.
 
 Decoding raises a one-line MapFileError naming the keyframe (``where``); the ``*_problem``
 checks instead say what is wrong ("" where nothing is), so that ``map check`` can list every
@@ -27,7 +27,33 @@ if TYPE_CHECKING:
     from guidenav.mapping.map_store import KeyframeImageConfig
 
 KEYPOINT_UNITS = 8  # stored keypoints are uint16 in 1/8 pixel: images up to 8191 pixels wide
-DESCRIPTOR_ENCODINGS = ("int8", "float16")
+DESCRIPTOR_ENCODINGS = ("int8", "int4", "float16")
+
+
+def _descriptor_bytes(encoding: str, dim: int) -> int | None:
+    """Bytes one point's descriptor takes in ``encoding``; None for an unknown encoding."""
+    if encoding == "int4":
+        return (dim + 1) // 2
+    width = {"int8": 1, "float16": 2}.get(encoding)
+    return None if width is None else width * dim
+
+
+def _pack_int4(desc: np.ndarray) -> bytes:
+    """Each row scaled to +-7 and stored as nibbles (value + 8), two to a byte, high nibble first."""
+    n, dim = desc.shape
+    peak = np.maximum(np.abs(desc).max(axis=1, keepdims=True), 1e-12) if n else np.ones((0, 1))
+    nibbles = (np.round(desc / peak * 7.0) + 8).astype(np.uint8)
+    if dim % 2:
+        nibbles = np.concatenate([nibbles, np.full((n, 1), 8, np.uint8)], axis=1)
+    return ((nibbles[:, 0::2] << 4) | nibbles[:, 1::2]).tobytes()
+
+
+def _unpack_int4(blob: bytes, count: int, dim: int) -> np.ndarray:
+    packed = np.frombuffer(blob, np.uint8).reshape(count, (dim + 1) // 2)
+    nibbles = np.empty((count, 2 * packed.shape[1]), np.int16)
+    nibbles[:, 0::2] = packed >> 4
+    nibbles[:, 1::2] = packed & 0x0F
+    return (nibbles[:, :dim] - 8).astype(np.float32)
 
 
 def encode_keyframe_image(image: np.ndarray, config: KeyframeImageConfig) -> bytes:
@@ -103,6 +129,8 @@ def encode_points(points: KeyframePoints, encoding: str = "int8") -> tuple[int, 
     if encoding == "int8":
         peak = np.maximum(np.abs(desc).max(axis=1, keepdims=True), 1e-12) if n else np.ones((0, 1))
         coded = np.round(desc / peak * 127.0).astype(np.int8).tobytes()
+    elif encoding == "int4":
+        coded = _pack_int4(desc)
     else:
         coded = desc.astype("<f2").tobytes()
     return n, dim, xyz.astype("<f2").tobytes(), fixed.astype("<u2").tobytes(), coded
@@ -112,16 +140,19 @@ def decode_points(
     count: int, dim: int, xyz: bytes, keypoints: bytes, descriptors: bytes, encoding: str, where: str
 ) -> KeyframePoints:
     """The inverse of ``encode_points``; anything inconsistent is a one-line MapFileError."""
-    width = {"int8": 1, "float16": 2}.get(encoding)
+    width = _descriptor_bytes(encoding, max(dim, 0))
     if width is None:
         raise MapFileError(f"{where}: 3D points use an unknown descriptor encoding {encoding!r}")
     sizes = (len(xyz), len(keypoints), len(descriptors))
-    if count < 0 or dim < 0 or sizes != (6 * count, 4 * count, width * dim * count):
+    if count < 0 or dim < 0 or sizes != (6 * count, 4 * count, width * count):
         raise MapFileError(f"{where}: 3D points are damaged (blob sizes {sizes} for {count} points)")
     points = np.frombuffer(xyz, "<f2").astype(np.float32).reshape(count, 3)
     uv = np.frombuffer(keypoints, "<u2").astype(np.float32).reshape(count, 2) / KEYPOINT_UNITS
-    raw = np.frombuffer(descriptors, np.int8 if encoding == "int8" else "<f2").astype(np.float32)
-    desc = raw.reshape(count, dim)
+    if encoding == "int4":
+        desc = _unpack_int4(descriptors, count, dim)
+    else:
+        raw = np.frombuffer(descriptors, np.int8 if encoding == "int8" else "<f2").astype(np.float32)
+        desc = raw.reshape(count, dim)
     norms = np.linalg.norm(desc, axis=1, keepdims=True)
     if not (np.all(np.isfinite(points)) and np.all(np.isfinite(norms))) or np.any(norms <= 0):
         raise MapFileError(f"{where}: 3D points are damaged (non-finite or empty values)")

@@ -136,15 +136,18 @@ _WRITERS_TABLE = (
 class KeyframeImageConfig:
     """How keyframe images are stored: just large enough for repeat's feature matching.
 
-    Quality 60 (was 80): on the demo route's keyframes 8.3 kB instead of 11.6 kB per image, for
-    2 % fewer XFeat essential-matrix inliers against frames 0.4-1 m away (q95 +1 %, q40 -5 %).
-    Point descriptors as int8: 99 % of the float32 mutual-NN matches, as many inliers (4-bit
-    kept 84 % of them, 2 % fewer inliers; float16 doubles their bytes for nothing)."""
+    Quality 50 (80, then 60): on a dev route's teach frames 7.5 kB per image against 8.4 kB at
+    60, for 2 % fewer XFeat fundamental-matrix inliers against frames 1 m away (median the
+    same). Quality 60 had cost 2 % against 80 (11.6 kB).
+    Point descriptors as int4: repeat finds a keyframe's points among the features it extracts
+    from the stored image, by pixel, so their stored descriptors are matched only where that
+    fails (a different extractor build). There int4 keeps 84 % of the float32 mutual-NN matches
+    with 2 % fewer inliers, int8 99 %, at twice the bytes; float16 doubles them again for nothing."""
 
     max_width: int = setting(320, ge=16)  # the feature stages need 16 px at least
-    jpeg_quality: int = setting(60, ge=1, le=100)
+    jpeg_quality: int = setting(50, ge=1, le=100)
     # of the 3D points' local descriptors
-    descriptor_encoding: str = setting("int8", choices=DESCRIPTOR_ENCODINGS)
+    descriptor_encoding: str = setting("int4", choices=DESCRIPTOR_ENCODINGS)
 
     def __post_init__(self) -> None:
         check_ranges(self, "keyframe_images")
@@ -764,7 +767,7 @@ class MapStore:
         path_poses: list[Odometry | None],
         points: list[KeyframePoints | None],
         info: dict[str, Any] | None = None,
-        encoding: str = "int8",
+        encoding: str = "int4",
     ) -> None:
         """Store a route's structure (one entry per keyframe, in index order) in one transaction,
         replacing any it had."""

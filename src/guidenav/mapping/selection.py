@@ -76,7 +76,10 @@ class AdaptiveConfig:
     # frame-to-frame steps, i.e. per unit of time, so a slow walk past a varied street kept a
     # keyframe every 0.45 m in the simulator (30 MB/km, and relative poses at baselines too short
     # to see translation). 0 turns the rule off; frames without odometry are not affected.
-    min_spacing_m: float = setting(0.75, ge=0)
+    # 2 m (was 0.75 m): the map-size target (8 MB/km with the 3D points) needs it, and PnP against
+    # points seen from up to 1 m away held the dev routes (0 interventions); 2.5 m did not (14
+    # interventions on the same two routes). Turns still add keyframes every min_turn_deg.
+    min_spacing_m: float = setting(2.0, ge=0)
     min_turn_deg: float = setting(10.0, ge=0)
 
     def __post_init__(self) -> None:
