@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import stat
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# XFeat's exported ONNX models: one folder for the test processes, never the user's cache
+_TEST_CACHE = Path(tempfile.gettempdir()) / f"guidenav-test-cache-{os.getuid()}"
+os.environ.setdefault("GUIDENAV_CACHE", str(_TEST_CACHE))
 
 
 def shared_data_dir() -> Path:

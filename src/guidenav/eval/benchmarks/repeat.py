@@ -11,9 +11,12 @@ it runs the subgoal two-view pose (the paper's way). Frames go through ``RepeatP
 wall-clock time inside ``step`` per frame: descriptor, localizer, pose (features and the fine
 stage), control (follower + safety + send) and the total.
 
-The feature extractor alone is timed on the same frames in the same run, interleaved with the
-ticks (``extraction``), so the ratio of the tick to the network it waits on is measured under
-one load: the design target is tick p95 <= 1.5x extraction p95.
+Each XFeat runtime (``--runtimes``, ONNX Runtime and torch by default) has its own pipeline
+on the same map, and the frames go through them interleaved (frame 1 on each, then frame 2 on
+each), so both are measured under one load. After each tick the feature extractor alone
+(``extraction``: network and decoding) and the network alone (``network``) are timed on the
+same frame: the design targets are tick p95 <= 1.5x extraction p95 (route-frame work) and
+<= 1.5x network p95 (speed work).
 
 Every frame takes the full path: ``pipeline.move_while_localizing`` is on, so the pose stage
 runs while the localizer is still LOCALIZING (the live default skips it then, which would make
@@ -34,7 +37,9 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 
@@ -54,6 +59,7 @@ from guidenav.types import Frame
 _DATA = Path(os.environ.get("GUIDENAV_DATA", Path(__file__).resolve().parents[4].parent / "shared" / "data"))
 DEFAULT_SEQUENCE = _DATA / "nordland_640x360_f900-950"
 SCENES = ("sim", "nordland")
+RUNTIMES = ("onnx", "torch")  # XFeat's network runtimes; the first is the default's
 
 
 def load_frames(folder: Path, width: int, height: int, fps: float) -> list[Frame]:
@@ -75,10 +81,10 @@ def run(
     warmup: int,
     descriptor_name: str,
     overrides: dict | None = None,
+    runtimes: tuple[str, ...] = RUNTIMES,
 ) -> dict:
     teach_frames = load_frames(teach_dir, width, height, fps=10.0)
     repeat_frames = load_frames(repeat_dir, width, height, fps=10.0)
-    full, every = StageStats(), StageStats()
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         map_path = Path(tmp) / "bench.gnav"
@@ -91,13 +97,9 @@ def run(
                 "bench",
                 progress=False,
             )
-        settings = settings_from_dict(merge({"pipeline": {"move_while_localizing": True}}, overrides or {}))
-        pipeline = build_pipeline(map_path, "bench", settings, robot=NullRobot(), progress=False)
-        extraction = _time_ticks(pipeline, repeat_frames, passes, warmup, full, every)
-    if full.count == 0:
-        raise GuideNavError("the localizer was LOST on every frame; no frame ran the whole pipeline")
-    stages = full.summary()
-    return _report_dict(stages, every, full, extraction) | {
+        base = merge({"pipeline": {"move_while_localizing": True}}, overrides or {})
+        per_runtime = _time_runtimes(map_path, "bench", base, runtimes, repeat_frames, passes, warmup)
+    return _runtime_report(per_runtime) | {
         "map_keyframes": result.keyframes,
         "descriptor": descriptor_name,
         "settings": overrides or {},
@@ -108,39 +110,95 @@ def run(
     }
 
 
-def _time_ticks(
-    pipeline, frames: list[Frame], passes: int, warmup: int, full: StageStats, every: StageStats
-) -> StageStats:
-    """Every frame through ``step``, and the extractor alone on the same frame right after it."""
-    extractor = (
-        pipeline.navigation.extractor
-        if pipeline.navigation is not None
-        else pipeline.pose_estimator.extractor
-    )
-    alone = StageStats()
+@dataclass
+class _Timed:
+    """One runtime's pipeline and what was measured on it."""
+
+    pipeline: Any
+    full: StageStats = field(default_factory=StageStats)
+    every: StageStats = field(default_factory=StageStats)
+    alone: StageStats = field(default_factory=StageStats)
+
+
+def _time_runtimes(
+    map_path: Path,
+    route: str,
+    base: dict,
+    runtimes: tuple[str, ...],
+    frames: list[Frame],
+    passes: int,
+    warmup: int,
+) -> dict[str, _Timed]:
+    timed = {}
+    for runtime in runtimes:
+        settings = settings_from_dict(merge(base, {"pose": {"extractor_config": {"runtime": runtime}}}))
+        timed[runtime] = _Timed(build_pipeline(map_path, route, settings, robot=NullRobot(), progress=False))
+    _time_ticks(timed, frames, passes, warmup)
+    return timed
+
+
+def _time_ticks(timed: dict[str, _Timed], frames: list[Frame], passes: int, warmup: int) -> None:
+    """Each frame through every runtime's ``step``, each followed by its extractor and network alone."""
     tick = 0
     for _ in range(passes):
-        pipeline.reset()
+        for entry in timed.values():
+            entry.pipeline.reset()
         for frame in frames:
-            cpu_start = time.process_time()
-            step = pipeline.step(frame, now=0.1 * tick)
-            cpu_ms = (time.process_time() - cpu_start) * 1e3
-            image = pipeline.prepare(frame.image)
-            t0 = time.perf_counter()
-            extractor.extract(image)
-            extract_ms = (time.perf_counter() - t0) * 1e3
-            if tick >= warmup:
-                every.add(step.timings_ms)
-                if step.pose is not None and step.pose.reason not in ("lost", "localizing"):
-                    full.add({**step.timings_ms, "cpu_total": cpu_ms})
-                    alone.add({"extraction": extract_ms})
+            for entry in timed.values():
+                _tick(entry, frame, tick, warmup)
             tick += 1
-    pipeline.driver.close()
-    return alone
+    for entry in timed.values():
+        entry.pipeline.driver.close()
+
+
+def _tick(entry: _Timed, frame: Frame, tick: int, warmup: int) -> None:
+    pipeline = entry.pipeline
+    navigation = pipeline.navigation
+    extractor = navigation.extractor if navigation is not None else pipeline.pose_estimator.extractor
+    cpu_start = time.process_time()
+    step = pipeline.step(frame, now=0.1 * tick)
+    cpu_ms = (time.process_time() - cpu_start) * 1e3
+    image = pipeline.prepare(frame.image)
+    t0 = time.perf_counter()
+    extractor.extract(image)
+    extract_ms = (time.perf_counter() - t0) * 1e3
+    network_ms = _network_ms(extractor, image)
+    if tick < warmup:
+        return
+    entry.every.add(step.timings_ms)
+    if step.pose is not None and step.pose.reason not in ("lost", "localizing"):
+        entry.full.add({**step.timings_ms, "cpu_total": cpu_ms})
+        alone = {"extraction": extract_ms}
+        if network_ms is not None:
+            alone["network"] = network_ms
+        entry.alone.add(alone)
+
+
+def _network_ms(extractor, image) -> float | None:
+    """The XFeat network alone on ``image`` (its runtime's pre-processing included); None for others."""
+    network = getattr(extractor, "network", None)
+    if network is None:
+        return None
+    t0 = time.perf_counter()
+    network(image if image.ndim == 3 else image[:, :, None])
+    return (time.perf_counter() - t0) * 1e3
+
+
+def _runtime_report(timed: dict[str, _Timed]) -> dict:
+    """The first runtime's figures at the top level (the default's), every runtime's under ``runtimes``."""
+    per_runtime = {}
+    for runtime, entry in timed.items():
+        if entry.full.count == 0:
+            raise GuideNavError(f"{runtime}: the pose stage never ran on a localized frame; nothing to time")
+        per_runtime[runtime] = _report_dict(entry.full.summary(), entry.every, entry.full, entry.alone)
+    first = next(iter(per_runtime.values()))
+    return first | {"runtime": next(iter(per_runtime)), "runtimes": per_runtime}
 
 
 def _report_dict(stages, every: StageStats, full: StageStats, extraction: StageStats) -> dict:
-    alone = extraction.summary().get("extraction", {"p50_ms": 0.0, "p95_ms": 0.0})
+    measured = extraction.summary()
+    alone = measured.get("extraction", {"p50_ms": 0.0, "p95_ms": 0.0})
+    network = measured.get("network")
     p95 = stages["total"]["p95_ms"]
     return {
         "p50_ms": round(stages["total"]["p50_ms"], 3),
@@ -148,6 +206,9 @@ def _report_dict(stages, every: StageStats, full: StageStats, extraction: StageS
         "extraction_p50_ms": round(alone["p50_ms"], 3),
         "extraction_p95_ms": round(alone["p95_ms"], 3),
         "tick_over_extraction_p95": round(p95 / alone["p95_ms"], 3) if alone["p95_ms"] > 0 else None,
+        "network_p50_ms": round(network["p50_ms"], 3) if network else None,
+        "network_p95_ms": round(network["p95_ms"], 3) if network else None,
+        "tick_over_network_p95": round(p95 / network["p95_ms"], 3) if network else None,
         "stages": _rounded(stages),
         "all_frames": _rounded(every.summary()),
         "frames_timed": full.count,
@@ -158,7 +219,13 @@ def _report_dict(stages, every: StageStats, full: StageStats, extraction: StageS
     }
 
 
-def run_sim(passes: int, warmup: int, overrides: dict | None = None, seed: int = 3) -> dict:
+def run_sim(
+    passes: int,
+    warmup: int,
+    overrides: dict | None = None,
+    seed: int = 3,
+    runtimes: tuple[str, ...] = RUNTIMES,
+) -> dict:
     """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
     from guidenav.sim.conditions import parse_conditions
     from guidenav.sim.scenario import ScenarioConfig, teach_route
@@ -167,7 +234,6 @@ def run_sim(passes: int, warmup: int, overrides: dict | None = None, seed: int =
     from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 
     cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
-    full, every = StageStats(), StageStats()
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         taught, _ = teach_route(cfg, Path(tmp), "bench", seed, progress=False)
@@ -185,15 +251,11 @@ def run_sim(passes: int, warmup: int, overrides: dict | None = None, seed: int =
         )
         with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
             frames = list(source)
-        settings = settings_from_dict(overrides or {})
-        pipeline = build_pipeline(
-            taught.map_path, taught.route_name, settings, robot=NullRobot(), progress=False
+        per_runtime = _time_runtimes(
+            taught.map_path, taught.route_name, overrides or {}, runtimes, frames, passes, warmup
         )
-        extraction = _time_ticks(pipeline, frames, passes, warmup, full, every)
         keyframes = taught.teach_result.keyframes
-    if full.count == 0:
-        raise GuideNavError("the route-frame stage never localized; no frame ran the whole pipeline")
-    return _report_dict(full.summary(), every, full, extraction) | {
+    return _runtime_report(per_runtime) | {
         "map_keyframes": keyframes,
         "settings": overrides or {},
         "scene": f"sim: 60 m route, dev seed {seed}, teach noon, repeat bag overcast+moved",
@@ -225,6 +287,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--warmup", type=int, default=5, help="first frames left out of the statistics")
     parser.add_argument("--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor of the map")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="repeat setting")
+    parser.add_argument(
+        "--runtimes",
+        default=",".join(RUNTIMES),
+        help="XFeat network runtimes, timed interleaved in one run; the first is reported at the top level",
+    )
     parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON here")
     args = parser.parse_args(argv)
     try:
@@ -238,8 +305,11 @@ def _report(args: argparse.Namespace) -> int:
     if args.passes < 1 or args.warmup < 0 or args.width < 16 or args.height < 16:
         raise GuideNavError("--passes >= 1, --warmup >= 0 and an image of at least 16x16 are needed")
     overrides = parse_overrides(args.set)
+    runtimes = tuple(r.strip() for r in args.runtimes.split(",") if r.strip())
+    if not runtimes or any(r not in RUNTIMES for r in runtimes) or len(set(runtimes)) != len(runtimes):
+        raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")
     if args.scene == "sim":
-        report = run_sim(args.passes, args.warmup, overrides)
+        report = run_sim(args.passes, args.warmup, overrides, runtimes=runtimes)
     else:
         for folder in (args.teach, args.repeat):
             if not folder.is_dir():
@@ -255,24 +325,35 @@ def _report(args: argparse.Namespace) -> int:
             args.warmup,
             args.descriptor,
             overrides,
+            runtimes,
         )
     print(
         f"repeat loop at 320x240, {report['scene']}, map of {report['map_keyframes']} keyframes, "
         f"{report['frames_timed']} frames through every stage ({report['frames_skipped']} left out: "
         f"lost or localizing), {report['cpu_count']} CPUs"
     )
-    print(f"{'stage':<12}{'p50 ms':>9}{'p95 ms':>9}")
-    for stage, s in report["stages"].items():
-        print(f"{stage:<12}{s['p50_ms']:>9.2f}{s['p95_ms']:>9.2f}")
-    print(
-        f"{'extraction':<12}{report['extraction_p50_ms']:>9.2f}{report['extraction_p95_ms']:>9.2f}"
-        "   (the feature extractor alone, same frames, same run)"
-    )
-    print(
-        f"end to end: p50 {report['p50_ms']:.2f} ms, p95 {report['p95_ms']:.2f} ms (wall clock), "
-        f"{report['tick_over_extraction_p95']}x the extraction p95; "
-        f"load average {report['load_average_1min'][0]} -> {report['load_average_1min'][1]}"
-    )
+    names = list(report["runtimes"])
+    print(f"{'stage':<12}" + "".join(f"{name + ' p50':>12}{name + ' p95':>12}" for name in names))
+    rows = list(report["stages"]) + ["extraction", "network"]
+    for stage in rows:
+        cells = []
+        for name in names:
+            r = report["runtimes"][name]
+            if stage in r["stages"]:
+                p50, p95 = r["stages"][stage]["p50_ms"], r["stages"][stage]["p95_ms"]
+            else:
+                p50, p95 = r.get(f"{stage}_p50_ms"), r.get(f"{stage}_p95_ms")
+            cells.append(f"{p50:>12.2f}{p95:>12.2f}" if p50 is not None else f"{'-':>12}{'-':>12}")
+        print(f"{stage:<12}" + "".join(cells))
+    print("(ms, wall clock; extraction and network: alone on the same frames, same run)")
+    for name in names:
+        r = report["runtimes"][name]
+        network = f", {r['tick_over_network_p95']}x the network p95" if r["tick_over_network_p95"] else ""
+        print(
+            f"{name}: end to end p50 {r['p50_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms, "
+            f"{r['tick_over_extraction_p95']}x the extraction p95{network}"
+        )
+    print(f"load average {report['load_average_1min'][0]} -> {report['load_average_1min'][1]}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0
