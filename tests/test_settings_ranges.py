@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from guidenav.commands.teach import build_teach_config
-from guidenav.config import bounds_of, check_ranges, parse_overrides, setting
+from guidenav.config import bounds_of, check_ranges, dataclass_from_dict, parse_overrides, setting
 from guidenav.control.controller import ControlContext, Controller
 from guidenav.errors import GuideNavError
 from guidenav.localization.bayes_filter import FILTERS
@@ -38,6 +38,7 @@ from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.perception.descriptors import load_backends as load_descriptors
 from guidenav.perception.features import EXTRACTORS, MATCHERS
 from guidenav.perception.features import load_backends as load_features
+from guidenav.perception.relative_pose import PoseConfig
 from guidenav.registry import Registry
 from guidenav.runtime.announcer import ANNOUNCERS
 from guidenav.runtime.pipeline import RepeatSettings, settings_from_dict
@@ -328,6 +329,15 @@ def test_the_settings_that_slipped_through_are_one_line_errors(where, pair, key)
         tree.build(parse_overrides([pair]))
     message = str(info.value)
     assert key in message and "\n" not in message, message
+
+
+def test_one_key_of_a_backends_settings_keeps_its_other_defaults():
+    """``--set pose.extractor_config.runtime=torch`` must not drop ``max_keypoints``: a map
+    taught with 1024 points per keyframe would otherwise be refused at repeat."""
+    config = dataclass_from_dict(PoseConfig, {"extractor_config": {"runtime": "torch"}}, "pose")
+    assert config.extractor_config == {**PoseConfig().extractor_config, "runtime": "torch"}
+    config = dataclass_from_dict(PoseConfig, {"extractor_config": {"max_keypoints": 256}}, "pose")
+    assert config.extractor_config["max_keypoints"] == 256
 
 
 def test_every_learned_descriptor_refuses_a_zero_width():

@@ -210,7 +210,15 @@ def dataclass_from_dict(cls: type[C], data: dict[str, Any], where: str = "config
         raise GuideNavError(
             f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
         )
-    kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    defaults = {f.name: f.default_factory for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for k, v in data.items():
+        factory = defaults[k]
+        if isinstance(v, dict) and factory is not dataclasses.MISSING:
+            default = factory()
+            if isinstance(default, dict):  # a backend's settings: what is given overrides its defaults
+                v = {**default, **v}
+        kwargs[k] = _coerce(v, hints[k], f"{where}.{k}")
     config = cls(**kwargs)
     check_ranges(config, where)
     return config

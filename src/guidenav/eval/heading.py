@@ -44,6 +44,8 @@ class HeadingMethod:
 
 METHODS = (
     HeadingMethod("xfeat+mnn+shift2d", "xfeat", "mnn", "shift2d", default=True),
+    # the same network on torch instead of the default ONNX Runtime, same decoding
+    HeadingMethod("xfeat_torch+mnn+shift2d", "xfeat_torch", "mnn", "shift2d"),
     HeadingMethod("xfeat+mnn+histogram (BearNav vote)", "xfeat", "mnn", "histogram"),
     HeadingMethod("xfeat+mnn+median", "xfeat", "mnn", "median"),
     HeadingMethod("xfeat+lighterglue+shift2d", "xfeat_lg", "lighterglue", "shift2d"),
@@ -63,6 +65,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
     places = load_grief(dataset_dir(data_root, GRIEF))
     default = HeadingConfig()
     xfeat = create_extractor("xfeat", {"max_keypoints": xfeat_keypoints})
+    xfeat_torch = create_extractor("xfeat", {"max_keypoints": xfeat_keypoints, "runtime": "torch"})
     orb = create_extractor("orb", {"max_keypoints": xfeat_keypoints})
     matchers = {
         "mnn": create_matcher("mnn", dict(default.matcher_config)),
@@ -82,7 +85,12 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
                 image = read_rgb(path)
                 x = xfeat.extract(image)
                 feats.append(
-                    {"xfeat": x, "xfeat_lg": _top(x, lighterglue_keypoints), "orb": orb.extract(image)}
+                    {
+                        "xfeat": x,
+                        "xfeat_torch": xfeat_torch.extract(image),
+                        "xfeat_lg": _top(x, lighterglue_keypoints),
+                        "orb": orb.extract(image),
+                    }
                 )
             n = len(place.image_paths)
             for i in range(n):

@@ -62,7 +62,8 @@ class PoseMethod:
 
 METHODS = tuple(
     PoseMethod(f, m, s)
-    for f, m in (("xfeat", "mnn"), ("xfeat", "lighterglue"), ("orb", "mnn"))
+    # xfeat_torch: XFeat's network on torch instead of the default ONNX Runtime, same decoding
+    for f, m in (("xfeat", "mnn"), ("xfeat_torch", "mnn"), ("xfeat", "lighterglue"), ("orb", "mnn"))
     for s in SOLVERS
 )
 
@@ -87,6 +88,7 @@ class FeatureBank:
     def __init__(self, keypoints: int) -> None:
         self.extractors = {
             "xfeat": create_extractor("xfeat", {"max_keypoints": keypoints}),
+            "xfeat_torch": create_extractor("xfeat", {"max_keypoints": keypoints, "runtime": "torch"}),
             "orb": create_extractor("orb", {"max_keypoints": keypoints}),
         }
         config = PoseConfig()
