@@ -123,11 +123,12 @@ def _sample_separable(maps, points, input_size, weights_of, offset: int) -> np.n
     wy = np.where((rows >= 0) & (rows < height), wy, 0.0)
     columns = np.clip(columns, 0, width - 1)
     rows = np.clip(rows, 0, height - 1)
-    flat = maps.reshape(channels, height * width).T  # (H*W, C)
-    index = rows[:, :, None] * width + columns[:, None, :]  # (N, taps, taps)
-    values = flat[index]  # (N, taps, taps, C)
-    weight = (wy[:, :, None] * wx[:, None, :]).astype(np.float32)
-    return np.einsum("nij,nijc->nc", weight, values)
+    # pixels as contiguous rows of C, so each tap gathers one row (a strided gather was 2x slower)
+    flat = np.ascontiguousarray(maps.reshape(channels, height * width).T)  # (H*W, C)
+    index = (rows[:, :, None] * width + columns[:, None, :]).reshape(len(points), taps * taps)
+    values = flat[index]  # (N, taps^2, C)
+    weight = (wy[:, :, None] * wx[:, None, :]).astype(np.float32).reshape(len(points), 1, taps * taps)
+    return np.matmul(weight, values)[:, 0]
 
 
 def _unit_rows(array: np.ndarray, axis: int) -> np.ndarray:
