@@ -35,6 +35,7 @@ bench: install
 	$(PY) bench/teach.py
 	$(PY) bench/localize.py
 	$(PY) bench/repeat.py
+	$(PY) bench/network.py
 
 lint: install
 	$(VENV)/bin/ruff check src tests bench

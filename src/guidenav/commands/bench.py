@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 
 BENCHMARKS = {
     "teach": "teach map building: frames/s per descriptor and MB per keyframe",

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.sim.conditions import KNOBS, parse_conditions

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.config import describe_defaults
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS, load_backends
 

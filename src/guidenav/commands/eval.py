@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 
 
 def register(sub) -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.commands.teach import model_files
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError, MapFileError

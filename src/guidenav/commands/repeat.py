@@ -8,7 +8,7 @@ import signal
 import sys
 from contextlib import ExitStack
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.config import describe_defaults, load_yaml, merge, parse_overrides
 from guidenav.control.controller import ControllerConfig
 from guidenav.control.path_follower import PathFollowerConfig

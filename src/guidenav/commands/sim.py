@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.provenance import source_commit

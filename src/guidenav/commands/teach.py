@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.config import dataclass_from_dict, describe_defaults, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore

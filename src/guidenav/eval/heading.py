@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.eval.pose_datasets import GRIEF, load_grief, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher

@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.eval.pose_datasets import KITTI, SCANNET, load_kitti, load_scannet_pairs, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
 from guidenav.geometry import angle_between_deg, rotation_angle_deg

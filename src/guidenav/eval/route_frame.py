@@ -40,7 +40,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
 from guidenav.eval.pose_datasets import KITTI, KittiSequence, load_kitti, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json

@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
 from guidenav.eval.vpr_datasets import DATASETS, VprDataset, default_data_root, load_dataset
 from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions

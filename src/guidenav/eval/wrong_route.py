@@ -29,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from guidenav.commands import add_parser
+from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
 from guidenav.eval.pose_report import default_data_dir, markdown_table, write_json
 from guidenav.eval.vpr_datasets import load_corridor, load_images, load_nordland_64x32, load_nordland_640x360
