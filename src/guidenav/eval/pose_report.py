@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from guidenav.errors import GuideNavError
+from guidenav.provenance import source_commit
 
 
 def default_data_dir() -> Path:
@@ -51,8 +52,9 @@ def write_json(path: str | Path | None, payload: dict[str, Any]) -> None:
     if not path:
         return
     out = Path(path)
+    stamped = {**payload, **source_commit()}  # which code made these figures
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(payload, indent=2) + "\n")
+        out.write_text(json.dumps(stamped, indent=2) + "\n")
     except OSError as exc:
         raise GuideNavError(f"cannot write {out}: {exc.strerror}") from exc

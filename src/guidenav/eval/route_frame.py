@@ -57,7 +57,6 @@ from guidenav.mapping.structure import RouteStructure, StructureConfig, build_st
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
-from guidenav.provenance import source_commit
 from guidenav.types import CameraIntrinsics, Keyframe, Odometry, Pose2D
 
 KITTI_CAMERA_HEIGHT_M = 1.65
@@ -519,7 +518,6 @@ def _main(args: argparse.Namespace) -> int:
                 "camera_height_m": KITTI_CAMERA_HEIGHT_M,
                 "coarse_stage": "oracle: the keyframe nearest the truth",
             },
-            "source": source_commit(),
             "rows": rows,
             "sequences": sequences,
             "seconds": elapsed,

@@ -13,7 +13,6 @@ None of these recordings has odometry. The filter is given the known frame spaci
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from tqdm import tqdm
 
 from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
+from guidenav.eval.pose_report import write_json
 from guidenav.eval.vpr_datasets import DATASETS, VprDataset, default_data_root, load_dataset
 from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions
 from guidenav.localization.localizer import DEFAULT_FILTER
@@ -162,12 +162,7 @@ def run(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - started
     print(markdown_table(rows))
     print(f"\n{len(rows)} rows in {elapsed:.0f} s")
-    if args.json:
-        out = Path(args.json)
-        try:
-            out.write_text(json.dumps({"rows": rows, "seconds": round(elapsed, 1)}, indent=2) + "\n")
-        except OSError as exc:
-            raise GuideNavError(f"cannot write {out}: {exc.strerror}") from exc
+    write_json(args.json, {"rows": rows, "seconds": round(elapsed, 1)})
     return 0
 
 

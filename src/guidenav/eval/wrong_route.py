@@ -38,7 +38,6 @@ from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.progress import progress_bar
-from guidenav.provenance import source_commit
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
 from guidenav.sources import FrameListSource, open_source
 from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
@@ -254,7 +253,6 @@ def _main(args: argparse.Namespace) -> int:
     write_json(args.json, {
         "what": "repeat on the wrong route: frames until LOST and false arrivals",
         "rate_hz": RATE_HZ,
-        "source": source_commit(),
         "rows": rows,
         "cases": [asdict(r) for r in results],
         "seconds": time.perf_counter() - start,
