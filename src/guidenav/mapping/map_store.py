@@ -136,16 +136,17 @@ _WRITERS_TABLE = (
 class KeyframeImageConfig:
     """How keyframe images are stored: just large enough for repeat's feature matching.
 
-    Quality 50 (80, then 60): on a dev route's teach frames 7.5 kB per image against 8.4 kB at
-    60, for 2 % fewer XFeat fundamental-matrix inliers against frames 1 m away (median the
-    same). Quality 60 had cost 2 % against 80 (11.6 kB).
+    Quality 60 (80 before: 30 % smaller for 2 % fewer XFeat inliers in the simulator). Quality 50
+    saved another 10 % and cost only 2 % more inliers there, but on real images (KITTI,
+    ``guidenav eval route-frame``) it made PnP localization's p95 6x worse (0.67 m against 0.12 m
+    along the path), so it was not kept.
     Point descriptors as int4: repeat finds a keyframe's points among the features it extracts
     from the stored image, by pixel, so their stored descriptors are matched only where that
     fails (a different extractor build). There int4 keeps 84 % of the float32 mutual-NN matches
     with 2 % fewer inliers, int8 99 %, at twice the bytes; float16 doubles them again for nothing."""
 
     max_width: int = setting(320, ge=16)  # the feature stages need 16 px at least
-    jpeg_quality: int = setting(50, ge=1, le=100)
+    jpeg_quality: int = setting(60, ge=1, le=100)
     # of the 3D points' local descriptors
     descriptor_encoding: str = setting("int4", choices=DESCRIPTOR_ENCODINGS)
 
