@@ -6,9 +6,7 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -17,9 +15,9 @@ from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.provenance import source_commit
 from guidenav.sim.closed_loop import ClosedLoopConfig
-from guidenav.sim.conditions import KNOBS, parse_conditions
+from guidenav.sim.conditions import KNOBS
 from guidenav.sim.metrics import ablation_table, cause_table, markdown_table, per_km_text, totals
-from guidenav.sim.scenario import ScenarioConfig
+from guidenav.sim.scenario import ScenarioConfig, scenario_from_args
 
 
 def register(sub) -> None:
@@ -95,33 +93,6 @@ def register(sub) -> None:
     world.add_argument("--views", type=int, default=12, help="views sampled along the route")
     world.add_argument("--out", default="sim_world.png", help="PNG to write")
     world.set_defaults(func=run_world)
-
-
-def scenario_from_args(args) -> ScenarioConfig:
-    if args.route_length < 20:
-        raise GuideNavError("--route-length must be at least 20 m")
-    if args.turns < 0:
-        raise GuideNavError("--turns must be >= 0")
-    cfg = ScenarioConfig(
-        route_length_m=args.route_length,
-        min_turns=args.turns,
-        teach_conditions=parse_conditions(args.teach_conditions),
-        repeat_conditions=parse_conditions(args.conditions),
-    )
-    if getattr(args, "xte_limit", None) is not None:
-        if args.xte_limit <= 0:
-            raise GuideNavError("--xte-limit must be positive")
-        cfg = dataclasses.replace(
-            cfg, closed_loop=dataclasses.replace(cfg.closed_loop, xte_limit_m=args.xte_limit)
-        )
-    if getattr(args, "start_lateral", None) is not None:
-        if not (math.isfinite(args.start_lateral) and math.isfinite(args.start_yaw)):
-            raise GuideNavError("--start-lateral and --start-yaw must be numbers")
-        if abs(args.start_lateral) > 0.7 or abs(args.start_yaw) > 45:
-            raise GuideNavError("--start-lateral must lie within 0.7 m and --start-yaw within 45 deg")
-        cfg = dataclasses.replace(cfg, closed_loop=dataclasses.replace(
-            cfg.closed_loop, start_lateral_m=args.start_lateral, start_yaw_deg=args.start_yaw))
-    return cfg
 
 
 def run_eval(args) -> int:

@@ -9,10 +9,12 @@ its pipeline with ``build_pipeline`` from the map file, as ``guidenav repeat`` d
 from __future__ import annotations
 
 import dataclasses
+import math
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from guidenav.errors import GuideNavError
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import TeachResult, teach
@@ -20,7 +22,7 @@ from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
 from guidenav.sim.closed_loop import ClosedLoopConfig, RepeatLog, SimRobotLink, run_closed_loop
-from guidenav.sim.conditions import Conditions, change_objects
+from guidenav.sim.conditions import Conditions, change_objects, parse_conditions
 from guidenav.sim.render import CameraConfig
 from guidenav.sim.robot import RobotConfig
 from guidenav.sim.trainer import TeachRun, TrainerConfig, record_teach
@@ -156,3 +158,32 @@ def repeat_route(
         progress=progress,
     )
     return log, topomap, town
+
+
+def scenario_from_args(args) -> ScenarioConfig:
+    """The scenario of ``sim eval``'s options (route length, turns, conditions, optional xte limit
+    and start offset), so every command that rebuilds one of its routes builds the same one."""
+    if args.route_length < 20:
+        raise GuideNavError("--route-length must be at least 20 m")
+    if args.turns < 0:
+        raise GuideNavError("--turns must be >= 0")
+    cfg = ScenarioConfig(
+        route_length_m=args.route_length,
+        min_turns=args.turns,
+        teach_conditions=parse_conditions(args.teach_conditions),
+        repeat_conditions=parse_conditions(args.conditions),
+    )
+    if getattr(args, "xte_limit", None) is not None:
+        if args.xte_limit <= 0:
+            raise GuideNavError("--xte-limit must be positive")
+        cfg = dataclasses.replace(
+            cfg, closed_loop=dataclasses.replace(cfg.closed_loop, xte_limit_m=args.xte_limit)
+        )
+    if getattr(args, "start_lateral", None) is not None:
+        if not (math.isfinite(args.start_lateral) and math.isfinite(args.start_yaw)):
+            raise GuideNavError("--start-lateral and --start-yaw must be numbers")
+        if abs(args.start_lateral) > 0.7 or abs(args.start_yaw) > 45:
+            raise GuideNavError("--start-lateral must lie within 0.7 m and --start-yaw within 45 deg")
+        cfg = dataclasses.replace(cfg, closed_loop=dataclasses.replace(
+            cfg.closed_loop, start_lateral_m=args.start_lateral, start_yaw_deg=args.start_yaw))
+    return cfg

@@ -104,10 +104,12 @@ def run(folder: Path, width: int, height: int, frames_limit: int, repeats: int, 
                 start = time.perf_counter()
                 network(image)
                 times[name].append((time.perf_counter() - start) * 1e3)
+    reference = [networks["torch"](image) for image in frames]
     rows = {}
     for name, network in networks.items():
         shares, cosines = zip(
-            *(agreement(networks["torch"](image), network(image), 1024) for image in frames), strict=True
+            *(agreement(ref, network(image), 1024) for ref, image in zip(reference, frames, strict=True)),
+            strict=True,
         )
         rows[name] = {
             "p50_ms": round(float(np.percentile(times[name], 50)), 2),

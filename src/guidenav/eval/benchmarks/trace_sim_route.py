@@ -26,9 +26,8 @@ from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.provenance import source_commit
 from guidenav.runtime.pipeline import settings_from_dict
-from guidenav.sim.conditions import parse_conditions
 from guidenav.sim.evaluation import route_seed
-from guidenav.sim.scenario import ScenarioConfig, repeat_route, teach_route
+from guidenav.sim.scenario import repeat_route, scenario_from_args, teach_route
 
 KEPT = (
     "t", "s", "state", "node", "gt_node", "confidence", "fix", "fix_inliers", "fix_matches",
@@ -37,12 +36,7 @@ KEPT = (
 
 
 def trace(args: argparse.Namespace) -> dict:
-    cfg = ScenarioConfig(
-        route_length_m=args.route_length,
-        min_turns=args.turns,
-        teach_conditions=parse_conditions(args.teach_conditions),
-        repeat_conditions=parse_conditions(args.conditions),
-    )
+    cfg = scenario_from_args(args)
     seed = route_seed(args.seed, args.split, args.route - 1)
     name = f"route{args.route:02d}"
     with tempfile.TemporaryDirectory() as tmp:
