@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("cyclonedds")
 
 from guidenav.errors import GuideNavError  # noqa: E402
-from guidenav.runtime.dds.unitree import import_unitree_sdk  # noqa: E402
+from guidenav.transport.unitree import import_unitree_sdk  # noqa: E402
 
 try:
     import_unitree_sdk()
@@ -28,12 +28,12 @@ except GuideNavError as exc:  # pragma: no cover - depends on the installation
     pytest.skip(f"Unitree SDK not available: {exc}", allow_module_level=True)
 
 from guidenav.runtime.robots import create_robot  # noqa: E402
-from guidenav.runtime.robots.go2 import Go2Odometry, Go2OdometryConfig  # noqa: E402
+from guidenav.transport.go2 import Go2Odometry, Go2OdometryConfig  # noqa: E402
 from guidenav.types import Command  # noqa: E402
 
 FAKE_SPORT_SERVICE = """
 import json, sys, time
-from guidenav.runtime.dds.unitree import import_unitree_sdk
+from guidenav.transport.unitree import import_unitree_sdk
 import_unitree_sdk()
 from unitree_sdk2py.core.channel import ChannelFactoryInitialize, ChannelPublisher
 from unitree_sdk2py.go2.sport.sport_api import (SPORT_API_ID_MOVE, SPORT_API_ID_STOPMOVE, SPORT_API_VERSION,
@@ -159,7 +159,7 @@ def test_go2_after_a_ros2_participant_on_its_domain_is_refused_with_the_fix():
         """
         import sys
         from guidenav.errors import GuideNavError
-        from guidenav.runtime.dds.participant import Participant
+        from guidenav.transport.participant import Participant
         from guidenav.runtime.robots import create_robot
         participant = Participant(int(sys.argv[1]))
         try:

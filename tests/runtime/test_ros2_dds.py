@@ -25,17 +25,17 @@ pytest.importorskip("cyclonedds")
 
 from guidenav.errors import GuideNavError, SourceError  # noqa: E402
 from guidenav.runtime.announcer import TextAnnouncer  # noqa: E402
-from guidenav.runtime.dds import msgs  # noqa: E402
-from guidenav.runtime.dds.participant import ros2_topic_name, wait_until  # noqa: E402
-from guidenav.runtime.dds.traveller_topic import DdsAnnouncer, DdsTravellerCommands, TravellerTopicConfig  # noqa: E402
 from guidenav.runtime.robots import create_robot  # noqa: E402
 from guidenav.runtime.traveller import TravellerCommand, TravellerControl  # noqa: E402
+from guidenav.runtime.traveller_topic import DdsAnnouncer, DdsTravellerCommands, TravellerTopicConfig  # noqa: E402
 from guidenav.sources.ros2 import (  # noqa: E402
     camera_info_topic,
     decode_image,
     intrinsics_from_camera_info,
     open_ros2_source,
 )
+from guidenav.transport import msgs  # noqa: E402
+from guidenav.transport.participant import ros2_topic_name, wait_until  # noqa: E402
 from guidenav.types import CameraIntrinsics, Command  # noqa: E402
 
 LOOPBACK_URI = (

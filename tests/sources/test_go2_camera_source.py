@@ -24,8 +24,8 @@ cv2 = pytest.importorskip("cv2")
 pytest.importorskip("cyclonedds")
 
 from guidenav.errors import GuideNavError, SourceError  # noqa: E402
-from guidenav.runtime.dds.participant import wait_until  # noqa: E402
-from guidenav.runtime.dds.unitree import import_unitree_sdk  # noqa: E402
+from guidenav.transport.participant import wait_until  # noqa: E402
+from guidenav.transport.unitree import import_unitree_sdk  # noqa: E402
 
 try:
     import_unitree_sdk()
@@ -38,7 +38,7 @@ from guidenav.sources.go2 import decode_jpeg  # noqa: E402
 FAKE_GO2 = """
 import json, sys, time
 from pathlib import Path
-from guidenav.runtime.dds.unitree import import_unitree_sdk
+from guidenav.transport.unitree import import_unitree_sdk
 import_unitree_sdk()
 from unitree_sdk2py.core.channel import ChannelFactoryInitialize, ChannelPublisher
 from unitree_sdk2py.go2.video.video_api import (VIDEO_API_ID_GETIMAGESAMPLE, VIDEO_API_VERSION,

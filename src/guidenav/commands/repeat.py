@@ -102,7 +102,7 @@ def _traveller_io(args) -> tuple[Announcer, list[CommandSource]]:
     sources: list[CommandSource] = [KeyboardCommands()]
     if args.dds_traveller:
         try:
-            from guidenav.runtime.dds.traveller_topic import DdsAnnouncer, DdsTravellerCommands
+            from guidenav.runtime.traveller_topic import DdsAnnouncer, DdsTravellerCommands
         except ImportError as exc:
             raise GuideNavError(f"--dds-traveller needs cyclonedds (install guidenav[ros2]): {exc}") from exc
         sources.append(DdsTravellerCommands())

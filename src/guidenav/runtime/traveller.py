@@ -2,7 +2,7 @@
 
 Commands come from any number of sources with a ``poll() -> list[TravellerCommand]``
 method that never blocks: the terminal keyboard here, a DDS topic in
-``guidenav.runtime.dds``. ``TravellerControl`` merges them into one state the loop reads
+``guidenav.runtime.traveller_topic``. ``TravellerControl`` merges them into one state the loop reads
 each tick. Textual commands (a DDS string, a config) go through ``parse_command``.
 """
 

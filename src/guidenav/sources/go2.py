@@ -16,8 +16,8 @@ while streaming; ``max_bad_in_row`` undecodable JPEGs in a row. A single bad JPE
 and counted in ``bad_frames`` (a camera glitch must not end a walk).
 
 DDS ordering: the Unitree SDK must create its DDS domain itself and joins one domain per
-process, so the channels are opened through ``init_unitree_channels`` of the go2 robot
-module, shared with the robot and its odometry: open ``go2:`` before any ``ros2:`` source or
+process, so the channels are opened through ``guidenav.transport.go2``, shared with the robot
+and its odometry: open ``go2:`` before any ``ros2:`` source or
 DDS topic, and give it the same interface as the go2 robot's ``network_interface``.
 """
 
@@ -97,7 +97,12 @@ class Go2CameraSource(SourceBase):
     def __init__(self, interface: str, config: Go2CameraConfig, fps: float = DEFAULT_FPS) -> None:
         _check_settings(interface, config, fps)
         # Imported here: the DDS package checks the binding on import, and decode_jpeg needs no DDS.
-        from guidenav.runtime.robots.go2 import Go2Odometry, Go2OdometryConfig, init_unitree_channels
+        from guidenav.transport.go2 import (
+            Go2Odometry,
+            Go2OdometryConfig,
+            init_unitree_channels,
+            lasting_client,
+        )
 
         self.config = config
         self.where = f"go2:{interface}"
@@ -111,9 +116,8 @@ class Go2CameraSource(SourceBase):
             raise SourceError(f"{self.where}: {exc}") from exc
         from unitree_sdk2py.go2.video.video_client import VideoClient
 
-        client: Any = VideoClient()
+        client: Any = lasting_client("videohub", VideoClient)
         client.SetTimeout(min(config.rpc_timeout_s, config.connect_timeout_s))
-        client.Init()
         self._probe(client)
         client.SetTimeout(config.rpc_timeout_s)
         self._odometry: Any = None
@@ -199,7 +203,7 @@ class Go2CameraSource(SourceBase):
             index += 1
 
     def close(self) -> None:
-        """Stop the odometry listener; the SDK's channels, shared with the robot, live with the process."""
+        """Detach from the odometry; the SDK's clients, shared with the robot, live with the process."""
         self._client = None
         if self._odometry is not None:
             self._odometry.close()

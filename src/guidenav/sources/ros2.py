@@ -123,9 +123,9 @@ class Ros2ImageSource(SourceBase):
     ) -> None:
         # Imported here: the DDS package checks the binding on import (a one-line error when it is
         # missing or 11.x), and the decoders above need no DDS at all.
-        from guidenav.runtime.dds.msgs import CameraInfo, CompressedImage, Image
-        from guidenav.runtime.dds.msgs import Odometry as OdometryMsg
-        from guidenav.runtime.dds.participant import Participant, sensor_data_qos
+        from guidenav.transport.msgs import CameraInfo, CompressedImage, Image
+        from guidenav.transport.msgs import Odometry as OdometryMsg
+        from guidenav.transport.participant import Participant, sensor_data_qos
 
         if config.message not in MESSAGE_KINDS:
             raise SourceError(

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
-from guidenav.runtime.dds.msgs import Header, Time, Twist, TwistStamped, Vector3
-from guidenav.runtime.dds.participant import Participant, default_qos, ros2_topic_name
 from guidenav.runtime.robots.base import ROBOTS
+from guidenav.transport.msgs import Header, Time, Twist, TwistStamped, Vector3
+from guidenav.transport.participant import Participant, default_qos, ros2_topic_name
 from guidenav.types import Command
 
 log = logging.getLogger(__name__)

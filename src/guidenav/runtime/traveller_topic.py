@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import Announcer, message_for
-from guidenav.runtime.dds.msgs import String
-from guidenav.runtime.dds.participant import Participant, default_qos
 from guidenav.runtime.traveller import TravellerCommand, parse_command
+from guidenav.transport.msgs import String
+from guidenav.transport.participant import Participant, default_qos
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,73 @@
+"""The package's layering, read from the source with ``ast``: lower rooms never import higher ones.
+
+Why: a frame source that imports the runtime drags the control loop into teach; an evaluation
+that imports the CLI measures argument parsing instead of the pipeline; a runtime that imports
+the simulator or an evaluation ships test scaffolding onto the robot. Imports inside functions
+count too, because they are arrows all the same.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "guidenav"
+
+FORBIDDEN = [
+    ("sources", "runtime"),
+    ("sources", "commands"),
+    ("eval", "commands"),
+    ("runtime", "sim"),
+    ("runtime", "eval"),
+    ("runtime", "commands"),
+    ("transport", "runtime"),
+    ("transport", "sources"),
+]
+
+
+def room_of(module: str) -> str | None:
+    """``guidenav.runtime.pipeline`` -> ``runtime``; None outside the package."""
+    parts = module.split(".")
+    return parts[1] if parts[0] == "guidenav" and len(parts) > 1 else None
+
+
+def imported_rooms(path: Path) -> set[str]:
+    rooms = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        else:
+            continue
+        rooms.update(room for room in map(room_of, names) if room is not None)
+    return rooms
+
+
+def arrows() -> dict[tuple[str, str], list[str]]:
+    found: dict[tuple[str, str], list[str]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE).parts
+        if len(parts) == 1:
+            continue  # top-level modules (cli, config, types...) are shared by every room
+        for target in imported_rooms(path) - {parts[0]}:
+            found.setdefault((parts[0], target), []).append("/".join(parts))
+    return found
+
+
+def test_the_reader_sees_relative_and_function_level_imports(tmp_path):
+    module = tmp_path / "m.py"
+    module.write_text("def f():\n    from guidenav.runtime.loop import run\nimport guidenav.sim.world\n")
+    assert imported_rooms(module) == {"runtime", "sim"}
+
+
+@pytest.mark.parametrize(("source", "target"), FORBIDDEN, ids=[f"{a}->{b}" for a, b in FORBIDDEN])
+def test_no_forbidden_arrow(source, target):
+    assert (source, target) not in arrows(), arrows()[(source, target)]
+
+
+def test_the_rooms_named_exist():
+    rooms = {path.name for path in PACKAGE.iterdir() if (path / "__init__.py").exists()}
+    assert {room for pair in FORBIDDEN for room in pair} <= rooms
