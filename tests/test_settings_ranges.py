@@ -9,7 +9,6 @@ too loose shows up as an internal error here rather than on the robot.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import os
@@ -35,21 +34,13 @@ from guidenav.mapping.quality import assess
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS, Candidate
 from guidenav.mapping.teach import RecordConfig, TeachConfig
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
-from guidenav.perception.descriptors import load_backends as load_descriptors
 from guidenav.perception.features import EXTRACTORS, MATCHERS
-from guidenav.perception.features import load_backends as load_features
 from guidenav.perception.relative_pose import PoseConfig
 from guidenav.registry import Registry
 from guidenav.runtime.announcer import ANNOUNCERS
 from guidenav.runtime.pipeline import RepeatSettings, settings_from_dict
-from guidenav.runtime.robots import ROBOT_NAMES, ROBOTS, load_robot
+from guidenav.runtime.robots import ROBOTS
 from guidenav.types import Pose2D, PoseEstimate, ScaleSource
-
-load_descriptors()
-load_features()
-for _robot in ROBOT_NAMES:
-    with contextlib.suppress(GuideNavError):  # an optional extra (cyclonedds, unitree_sdk2py) is absent
-        load_robot(_robot)
 
 RNG = np.random.default_rng(0)
 IMAGE = RNG.integers(0, 256, (48, 64, 3), dtype=np.uint8)
@@ -174,8 +165,8 @@ def _exercise_selector(name: str) -> Callable[[list], None]:
 
 def _registry_trees(registry: Registry, exercise: Callable[[str], Callable[[list], None]] | None) -> list:
     trees = []
-    for name in registry.names():
-        entry = registry.entry(name)
+    for entry in registry.entries():
+        name = entry.name
         trees.append(
             Tree(
                 f"{registry.role} {name}",

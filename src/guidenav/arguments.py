@@ -1,16 +1,68 @@
 """Argument-parser helpers shared by the CLI (``guidenav.commands``) and the evaluations that
-register their own subcommands, so that evaluation code never imports the CLI."""
+register their own subcommands, so that evaluation code never imports the CLI.
+
+Settings help is generated from the settings dataclasses (``settings_epilog``), never written by
+hand: a hand-written list drifts from the code the day a section is added or renamed.
+"""
+
+from __future__ import annotations
 
 import argparse
+import dataclasses
+import typing
+
+from guidenav.config import describe_defaults
+
+MAPPING_NOTE = "the chosen backend's settings (see `guidenav backends`)"
+
+
+class SettingsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults on every option, and the settings epilog kept line by line."""
 
 
 def add_parser(
-    sub, name: str, help: str, description: str | None = None
+    sub, name: str, help: str, description: str | None = None, epilog: str | None = None
 ) -> argparse.ArgumentParser:
-    """A subcommand parser whose --help shows every default."""
+    """A subcommand parser whose --help shows every default (and ``epilog`` line by line)."""
     return sub.add_parser(
         name,
         help=help,
         description=description or help,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog=epilog,
+        formatter_class=SettingsHelpFormatter if epilog else argparse.ArgumentDefaultsHelpFormatter,
     )
+
+
+def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = None) -> list[str]:
+    """``  section.*: key=default, ...`` for ``cls`` and, one line each, every nested settings class.
+
+    ``notes`` describes, by dotted path, the mapping-valued settings (a backend's own settings),
+    whose keys depend on the backend chosen.
+    """
+    notes = notes or {}
+    hints = typing.get_type_hints(cls)
+    plain, nested, mappings = [], [], []
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            nested.append((f.name, kind))
+        elif typing.get_origin(kind) is dict:
+            mappings.append(f.name)
+        elif f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING:
+            plain.append(f.name)
+    lines = []
+    if plain:
+        defaults = describe_defaults(cls, only=plain)
+        lines.append(f"  {prefix}*: {defaults}" if prefix else f"  (top level): {defaults}")
+    for name in mappings:
+        path = f"{prefix}{name}"
+        lines.append(f"  {path}.*: {notes.get(path, MAPPING_NOTE)}")
+    for name, kind in nested:
+        lines.extend(settings_lines(kind, f"{prefix}{name}.", notes))
+    return lines
+
+
+def settings_epilog(cls: type, notes: dict[str, str] | None = None, extra: list[str] | None = None) -> str:
+    """The ``--help`` epilog of a command whose settings are the dataclass ``cls``."""
+    head = "settings (--set SECTION.KEY=VALUE or --config YAML), with their defaults:"
+    return "\n".join([head, *settings_lines(cls, "", notes), *(extra or [])])

@@ -14,7 +14,7 @@ from guidenav import __version__
 from guidenav.errors import GuideNavError
 
 # Order is the order shown in --help.
-COMMANDS = ["teach", "map", "descriptors", "repeat", "sim", "eval", "bench", "demo"]
+COMMANDS = ["teach", "map", "backends", "repeat", "sim", "eval", "bench", "demo"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -259,10 +259,13 @@ def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def describe_defaults(cls: type) -> str:
-    """One line ``name=default`` list, for ``--help`` epilogs and ``guidenav descriptors``."""
+def describe_defaults(cls: type, only: list[str] | None = None) -> str:
+    """One line ``name=default`` list (of the fields ``only``, when given), for ``--help`` epilogs
+    and ``guidenav backends``."""
     parts = []
     for f in dataclasses.fields(cls):
+        if only is not None and f.name not in only:
+            continue
         if f.default is not dataclasses.MISSING:
             parts.append(f"{f.name}={f.default}")
         elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]

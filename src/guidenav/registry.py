@@ -1,16 +1,30 @@
-"""A tiny name -> (factory, default config) registry shared by every backend family.
+"""One registry pattern for every pluggable part: a backend is a class with a dataclass of defaults.
 
-Backends (descriptors, feature extractors, matchers, selectors, robots) register one entry
-each with a frozen dataclass of defaults, as hloc's extractors do. The CLI lists entries with
-their defaults, and a config hash of (name, resolved config) goes into the map file so that a
-map is never localised against descriptors computed differently.
+A backend class registers itself with its defaults and a one-line summary::
+
+    @DESCRIPTORS.register(ThumbnailConfig, "patch-normalised grayscale thumbnail")
+    class ThumbnailDescriptor:
+        def __init__(self, config: ThumbnailConfig) -> None: ...
+
+Its name is written once. In a backend package (``Registry(role, package=...)``) it is the file's
+name, as in hloc's extractors: ``perception/descriptors/thumbnail.py`` is the backend
+``thumbnail``, imported only when that name is asked for (so teaching with the thumbnail
+default never pays torch's import), and adding a backend is adding one file. Families that
+live together in one module (the filter modes, the keyframe selectors) pass ``name=``.
+``register`` sets the class's ``name`` attribute, which the map file records.
+
+A config hash of (name, resolved config) goes into the map file, so that a map is never
+localised against descriptors computed differently.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib
+import importlib.util
 import json
+import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
@@ -29,28 +43,66 @@ class Entry(Generic[T]):
 
 
 class Registry(Generic[T]):
-    """Named backends of one role, each with a dataclass of defaults."""
+    """Named backends of one role, each with a dataclass of defaults; see the module docstring."""
 
-    def __init__(self, role: str) -> None:
+    def __init__(self, role: str, package: str | None = None) -> None:
         self.role = role
+        self.package = package
         self._entries: dict[str, Entry[T]] = {}
+        # modules of the package that cannot be imported here (a missing optional extra) -> why
+        self.unavailable: dict[str, str] = {}
 
-    def register(self, name: str, config_cls: type, summary: str) -> Callable[[Callable[[Any], T]], Callable]:
-        def wrap(factory: Callable[[Any], T]) -> Callable[[Any], T]:
-            if name in self._entries:
-                raise ValueError(f"{self.role} backend {name!r} registered twice")
-            self._entries[name] = Entry(name, factory, config_cls, summary)
-            return factory
+    def register(self, config_cls: type, summary: str, name: str | None = None) -> Callable[[type], type]:
+        def wrap(backend: type) -> type:
+            key = name or backend.__module__.rsplit(".", 1)[-1]
+            known = self._entries.get(key)
+            if known is not None and known.factory is not backend:
+                raise ValueError(f"{self.role} backend {key!r} registered twice")
+            self._entries[key] = Entry(key, backend, config_cls, summary)
+            backend.name = key  # type: ignore[attr-defined]
+            return backend
 
         return wrap
 
+    def _import(self, module_name: str) -> None:
+        """Import ``package.module_name``; a module that cannot load here is recorded, not raised."""
+        if self.package is None:
+            return
+        module = f"{self.package}.{module_name}"
+        try:
+            if importlib.util.find_spec(module) is None:
+                return
+            importlib.import_module(module)
+        except (ImportError, GuideNavError) as exc:
+            self.unavailable[module_name] = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+    def load_all(self) -> None:
+        """Import every module of the package, so that every backend is registered and listable."""
+        if self.package is None:
+            return
+        package = importlib.import_module(self.package)
+        for info in pkgutil.iter_modules(package.__path__):
+            if not info.name.startswith("_") and info.name not in self._entries:
+                self._import(info.name)
+
     def names(self) -> list[str]:
-        return sorted(self._entries)
+        """Every backend of the role, registered or present but unavailable here."""
+        self.load_all()
+        return sorted(set(self._entries) | set(self.unavailable))
+
+    def entries(self) -> list[Entry[T]]:
+        """The backends that can run here, by name (``unavailable`` says why the others cannot)."""
+        self.load_all()
+        return [self._entries[name] for name in sorted(self._entries)]
 
     def entry(self, name: str) -> Entry[T]:
         if name not in self._entries:
-            raise GuideNavError(f"unknown {self.role} {name!r}; choose one of: {', '.join(self.names())}")
-        return self._entries[name]
+            self._import(name)
+        if name in self._entries:
+            return self._entries[name]
+        if name in self.unavailable:
+            raise GuideNavError(f"{self.role} {name!r} is not available: {self.unavailable[name]}")
+        raise GuideNavError(f"unknown {self.role} {name!r}; choose one of: {', '.join(self.names())}")
 
     def make_config(self, name: str, overrides: dict[str, Any] | None = None) -> Any:
         from guidenav.config import dataclass_from_dict

@@ -1,4 +1,4 @@
-"""``guidenav map ...`` and ``guidenav descriptors``: the trainer's review and edit tools."""
+"""``guidenav map ...``: the trainer's review and edit tools."""
 
 from __future__ import annotations
 
@@ -84,12 +84,6 @@ def test_edit_errors_are_user_errors(bag_map, capsys):
     assert "no keyframe 99" in capsys.readouterr().err
     assert main(["map", "info", str(bag_map), "work"]) == 2
     assert "no route 'work' (routes: walk)" in capsys.readouterr().err
-
-
-def test_descriptors_lists_backends_with_defaults(capsys):
-    assert main(["descriptors"]) == 0
-    out = capsys.readouterr().out
-    assert "thumbnail  (default): patch-normalised" in out and "width=32, height=16, patch=8" in out
 
 
 def test_teach_help_shows_selector_thresholds():

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from guidenav.errors import GuideNavError, ModelWeightsError
-from guidenav.perception.descriptors import DESCRIPTORS, create_descriptor, load_backends
+from guidenav.perception.descriptors import DESCRIPTORS, create_descriptor
 from guidenav.perception.descriptors.cosplace import CosPlaceConfig, CosPlaceDescriptor, CosPlaceNet
 from guidenav.perception.descriptors.dinov3 import DinoV3Config, DinoV3Descriptor
 
@@ -38,7 +38,6 @@ def xfeat():
 
 
 def test_backends_are_registered():
-    load_backends()
     assert {"xfeat", "dinov3", "cosplace"} <= set(DESCRIPTORS.names())
 
 

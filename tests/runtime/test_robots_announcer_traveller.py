@@ -18,7 +18,7 @@ from guidenav.runtime.announcer import (
     create_announcer,
     message_for,
 )
-from guidenav.runtime.robots import ROBOT_NAMES, Robot, create_robot
+from guidenav.runtime.robots import ROBOTS, Robot, create_robot
 from guidenav.runtime.traveller import KeyboardCommands, TravellerCommand, TravellerControl
 from guidenav.types import Command
 
@@ -39,7 +39,7 @@ def test_unknown_robot_and_bad_settings_are_one_line_errors():
         create_robot("roomba")
     with pytest.raises(GuideNavError, match="unknown setting"):
         create_robot("null", {"speed": 1})
-    assert ROBOT_NAMES == ("null", "ros2", "go2")
+    assert ROBOTS.names() == ["go2", "null", "ros2"]
 
 
 def test_every_event_has_a_sentence():

@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 import signal
 import sys
 from contextlib import ExitStack
 
-from guidenav.arguments import add_parser
-from guidenav.config import describe_defaults, load_yaml, merge, parse_overrides
-from guidenav.control.controller import ControllerConfig
-from guidenav.control.path_follower import PathFollowerConfig
-from guidenav.control.safety import SafetyConfig
+from guidenav.arguments import add_parser, settings_epilog
+from guidenav.config import load_yaml, merge, parse_overrides
 from guidenav.errors import GuideNavError
-from guidenav.localization.localizer import LocalizerConfig
-from guidenav.localization.route_frame import RouteFrameConfig
-from guidenav.localization.route_measurement import MeasurementConfig
-from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.runtime.announcer import ANNOUNCERS, Announcer, create_announcer
 from guidenav.runtime.loop import LoopConfig, RepeatLoop
-from guidenav.runtime.pipeline import PipelineConfig, build_pipeline, settings_from_dict
-from guidenav.runtime.robots import ROBOT_NAMES
+from guidenav.runtime.pipeline import RepeatSettings, build_pipeline, settings_from_dict
+from guidenav.runtime.robots import ROBOTS
 from guidenav.runtime.traveller import KEY_HELP, CommandSource, KeyboardCommands, TravellerControl
 
 # Recordings are replayed at their own pace: a folder as fast as the disk allows would
@@ -30,38 +22,25 @@ RECORDED_SCHEMES = ("folder", "video", "bag")
 
 
 def _epilog() -> str:
-    return "\n".join(
-        [
-            "settings (--set SECTION.KEY=VALUE or --config YAML), with their defaults:",
-            f"  controller.*: {describe_defaults(ControllerConfig)}",
-            f"  safety.*: {describe_defaults(SafetyConfig)}",
-            f"  pipeline.*: {describe_defaults(PipelineConfig)}",
-            f"  localizer.*: {describe_defaults(LocalizerConfig)}",
-            f"  route_frame.*: {describe_defaults(RouteFrameConfig)}",
-            f"  measurement.*: {describe_defaults(MeasurementConfig)}",
-            f"  follower.*: {describe_defaults(PathFollowerConfig)}",
-            f"  mount.*: {describe_defaults(CameraMount)}",
-            "  pose.*: the relative pose stage's settings (guidenav.perception.relative_pose)",
-            "  robot.*: the chosen robot's settings (null: log_path=FILE.jsonl)",
-            KEY_HELP + " (when stdin is a terminal)",
-        ]
-    )
-
-
-class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Defaults on every option, and the settings epilog kept line by line."""
+    notes = {
+        "robot": "the chosen robot's settings (see `guidenav backends robot`)",
+        "pose.extractor_config": "the local feature extractor's settings (see `guidenav backends`)",
+        "pose.matcher_config": "the local feature matcher's settings (see `guidenav backends`)",
+        "localizer.filter_settings": "the filter mode's settings (see `guidenav backends filter`)",
+    }
+    return settings_epilog(RepeatSettings, notes, [KEY_HELP + " (when stdin is a terminal)"])
 
 
 def register(sub) -> None:
-    parser = add_parser(sub, "repeat", "repeat a taught route: drive the robot along it from live frames")
-    parser.formatter_class = _Formatter
-    parser.epilog = _epilog()
+    parser = add_parser(
+        sub, "repeat", "repeat a taught route: drive the robot along it from live frames", epilog=_epilog()
+    )
     parser.add_argument("--map", required=True, help="map file made by `guidenav teach`")
     parser.add_argument("--route", required=True, help="route name in the map file")
     parser.add_argument(
         "--source", required=True, help="frame source: cam:0, ros2:/image_raw, folder:DIR, ..."
     )
-    parser.add_argument("--robot", default="null", choices=ROBOT_NAMES, help="robot interface")
+    parser.add_argument("--robot", default="null", choices=ROBOTS.names(), help="robot interface")
     parser.add_argument("--rate", type=float, default=10.0, help="control rate in Hz")
     parser.add_argument("--fps", type=float, default=None, help="frame rate of a folder/video recording")
     parser.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic of a bag source")

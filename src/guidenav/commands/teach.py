@@ -2,47 +2,34 @@
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
-from guidenav.arguments import add_parser
+from guidenav.arguments import add_parser, settings_epilog
 from guidenav.config import dataclass_from_dict, describe_defaults, parse_overrides
 from guidenav.errors import GuideNavError
-from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
-from guidenav.mapping.quality import QualityConfig
+from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.structure import StructureConfig
-from guidenav.mapping.teach import RecordConfig, TeachConfig, teach
+from guidenav.mapping.teach import TeachConfig, teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.sources import SCHEMES, open_source
 from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC, bag_directory
 
 
 def _epilog() -> str:
-    lines = ["settings (--set SECTION.KEY=VALUE), with their defaults:"]
-    for name in SELECTORS.names():
-        lines.append(f"  selector.* ({name}): {describe_defaults(SELECTORS.entry(name).config_cls)}")
-    lines.append(f"  quality.*: {describe_defaults(QualityConfig)}")
-    lines.append(f"  keyframe_images.*: {describe_defaults(KeyframeImageConfig)}")
-    lines.append(f"  record.*: {describe_defaults(RecordConfig)}")
-    lines.append(f"  structure.*: {describe_defaults(StructureConfig)}")
-    plain = [
-        f"{f.name}={f.default}"
-        for f in dataclasses.fields(TeachConfig)
-        if f.default is not dataclasses.MISSING
+    selectors = [
+        f"  selector.* ({entry.name}): {describe_defaults(entry.config_cls)}" for entry in SELECTORS.entries()
     ]
-    lines.append(f"  (top level): {', '.join(plain)}")
-    lines.append("  descriptor.*: see `guidenav descriptors`")
-    lines.append(f"sources: {', '.join(s + ':' for s in SCHEMES)} e.g. folder:DIR, bag:DIR#/camera/image_raw")
-    return "\n".join(lines)
+    sources = f"sources: {', '.join(s + ':' for s in SCHEMES)} e.g. folder:DIR, bag:DIR#/camera/image_raw"
+    return settings_epilog(
+        TeachConfig, extra=[*selectors, "  descriptor.*: see `guidenav backends descriptor`", sources]
+    )
 
 
 def register(sub) -> None:
-    parser = add_parser(sub, "teach", "teach a route: turn a recording or a live camera into a map file")
-    parser.formatter_class = _Formatter
-    parser.epilog = _epilog()
+    parser = add_parser(
+        sub, "teach", "teach a route: turn a recording or a live camera into a map file", epilog=_epilog()
+    )
     parser.add_argument(
         "source", help="frame source spec, e.g. folder:DIR, video:FILE, cam:0, bag:DIR#/topic"
     )
@@ -91,10 +78,6 @@ def register(sub) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
-
-
-class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Defaults on every option, and the settings epilog kept line by line."""
 
 
 def build_teach_config(overrides: dict) -> tuple[dict, dict, TeachConfig]:

@@ -28,7 +28,7 @@ from guidenav.eval.pose_report import write_json
 from guidenav.eval.vpr_datasets import DATASETS, VprDataset, default_data_root, load_dataset
 from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions
 from guidenav.localization.localizer import DEFAULT_FILTER
-from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor, load_backends
+from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.progress import progress_bar
 
 # The offline descriptors (no user weights needed); xfeat twice, so GeM and VLAD are compared in one run.
@@ -146,7 +146,6 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    load_backends()
     if args.threads < 0:
         raise GuideNavError(f"--threads must be >= 0, got {args.threads}")
     if args.threads:

@@ -124,13 +124,15 @@ class PlaceNavFilterConfig:
             raise GuideNavError(f"placenav filter: need lower < upper, got [{self.lower}, {self.upper})")
 
 
+@FILTERS.register(
+    PlaceNavFilterConfig, "PlaceNav's filter: box kernel, λ from the first query", name="placenav"
+)
 class PlaceNavFilter:
     """PlaceNav's filter: λ from the first query, box kernel, likelihood exp(−λ·d), argmax output.
 
     It ignores odometry on purpose: it is the reference our own mode is measured against.
     """
 
-    name = "placenav"
     uses_odometry = False
 
     def __init__(self, config: PlaceNavFilterConfig) -> None:
@@ -149,11 +151,6 @@ class PlaceNavFilter:
         return normalised(prior * np.exp(-self.lam * (distances - distances.min())))
 
 
-@FILTERS.register("placenav", PlaceNavFilterConfig, "PlaceNav's filter: box kernel, λ from the first query")
-def _make_placenav(config: PlaceNavFilterConfig) -> PlaceNavFilter:
-    return PlaceNavFilter(config)
-
-
 # ----------------------------------------------------------------------------------------------
 # single: no temporal filter, each frame on its own (the "filter off" ablation)
 
@@ -164,10 +161,10 @@ class SingleFrameConfig:
     delta: float = setting(10.0, gt=1)
 
 
+@FILTERS.register(SingleFrameConfig, "no temporal filter: each frame's best match on its own", name="single")
 class SingleFrameFilter:
     """Each frame's likelihood alone: the prior is flat, so the best match wins, as plain image retrieval."""
 
-    name = "single"
     uses_odometry = False
 
     def __init__(self, config: SingleFrameConfig) -> None:
@@ -182,11 +179,6 @@ class SingleFrameFilter:
 
     def weigh(self, prior: np.ndarray, distances: np.ndarray) -> np.ndarray:
         return normalised(prior * self.start(distances))
-
-
-@FILTERS.register("single", SingleFrameConfig, "no temporal filter: each frame's best match on its own")
-def _make_single(config: SingleFrameConfig) -> SingleFrameFilter:
-    return SingleFrameFilter(config)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -230,6 +222,11 @@ class OdometryFilterConfig:
             raise GuideNavError("odometry filter: need no_odometry_lower < no_odometry_upper")
 
 
+@FILTERS.register(
+    OdometryFilterConfig,
+    "odometry-driven motion; likelihood on distances relative to each node's running mean",
+    name="odometry",
+)
 class OdometryFilter:
     """Our mode: mass moves by the odometry distance along the route's ``distances_m``.
 
@@ -242,7 +239,6 @@ class OdometryFilter:
     prediction is PlaceNav's box kernel.
     """
 
-    name = "odometry"
     uses_odometry = True
 
     def __init__(self, config: OdometryFilterConfig) -> None:
@@ -353,12 +349,6 @@ class OdometryFilter:
 
     def weigh(self, prior: np.ndarray, distances: np.ndarray) -> np.ndarray:
         return normalised(prior * self._likelihood(self._relative(distances)))
-
-
-@FILTERS.register("odometry", OdometryFilterConfig,
-                  "odometry-driven motion; likelihood on distances relative to each node's running mean")
-def _make_odometry(config: OdometryFilterConfig) -> OdometryFilter:
-    return OdometryFilter(config)
 
 
 def node_positions(n: int, distances_m: np.ndarray | None, fallback_spacing_m: float = 1.0) -> np.ndarray:

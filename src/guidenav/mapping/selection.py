@@ -118,8 +118,10 @@ class RunningMedian:
         return self._sorted[mid] if n % 2 else 0.5 * (self._sorted[mid - 1] + self._sorted[mid])
 
 
+@SELECTORS.register(
+    AdaptiveConfig, "temporal spacing + appearance novelty vs recent keyframes (paper)", name="adaptive"
+)
 class AdaptiveSelector:
-    name = "adaptive"
 
     def __init__(self, config: AdaptiveConfig) -> None:
         self.config = config
@@ -187,8 +189,8 @@ class DistanceConfig:
     every_n_frames: int = setting(10, ge=1)  # used when a frame has no odometry
 
 
+@SELECTORS.register(DistanceConfig, "odometry distance / yaw change, or every N frames", name="distance")
 class DistanceSelector:
-    name = "distance"
 
     def __init__(self, config: DistanceConfig) -> None:
         self.config = config
@@ -212,15 +214,3 @@ class DistanceSelector:
         if candidate.index - last.index >= self.config.every_n_frames:
             return self._keep(candidate, "every_n")
         return None
-
-
-@SELECTORS.register(
-    "adaptive", AdaptiveConfig, "temporal spacing + appearance novelty vs recent keyframes (paper)"
-)
-def _make_adaptive(config: AdaptiveConfig) -> AdaptiveSelector:
-    return AdaptiveSelector(config)
-
-
-@SELECTORS.register("distance", DistanceConfig, "odometry distance / yaw change, or every N frames")
-def _make_distance(config: DistanceConfig) -> DistanceSelector:
-    return DistanceSelector(config)

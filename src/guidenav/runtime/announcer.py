@@ -54,6 +54,7 @@ class TextConfig:
     prefix: str = "guidenav:"
 
 
+@ANNOUNCERS.register(TextConfig, "one line per event on stderr", name="text")
 class TextAnnouncer:
     """One line per event on stderr (or any stream): the default, and the log of what was said."""
 
@@ -79,6 +80,7 @@ class SpeechConfig:
     voice: str = "en"
 
 
+@ANNOUNCERS.register(SpeechConfig, "espeak-ng speech (plus the text line)", name="speech")
 class SpeechAnnouncer:
     """Speaks through espeak-ng without blocking the control loop.
 
@@ -131,19 +133,16 @@ class NoConfig:
     pass
 
 
+@ANNOUNCERS.register(NoConfig, "silent", name="none")
 class SilentAnnouncer:
+    def __init__(self, config: NoConfig | None = None) -> None:
+        """No settings: the config is taken for the registry's sake."""
+
     def announce(self, event: str) -> None:
         """Says nothing (benchmarks)."""
 
     def close(self) -> None:
         """Nothing to release."""
-
-
-ANNOUNCERS.register("text", TextConfig, "one line per event on stderr")(lambda c: TextAnnouncer(c))
-ANNOUNCERS.register("speech", SpeechConfig, "espeak-ng speech (plus the text line)")(
-    lambda c: SpeechAnnouncer(c)
-)
-ANNOUNCERS.register("none", NoConfig, "silent")(lambda c: SilentAnnouncer())
 
 
 def create_announcer(name: str = "auto") -> Announcer:

@@ -32,7 +32,7 @@ from guidenav.errors import GuideNavError, ModelWeightsError
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import teach
-from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS, create_descriptor, load_backends
+from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS, create_descriptor
 from guidenav.provenance import source_commit
 from guidenav.sources import FrameListSource, open_source
 from guidenav.types import Frame
@@ -178,7 +178,6 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"bench/teach.py: data folder not found: {args.data}")
     try:
         frames = load_frames(args.data, args.width)
-        load_backends()
         names = [] if args.journal_only else DESCRIPTORS.names()
         rows = [row for name in names if (row := measure(name, frames, max(1, args.repeats)))]
         journal = measure_journals(frames, max(1, args.repeats))

@@ -40,4 +40,4 @@ def normalise_rows(x: np.ndarray) -> np.ndarray:
     return (x / np.maximum(norms, 1e-12)).astype(np.float32)
 
 
-DESCRIPTORS: Registry[GlobalDescriptor] = Registry("descriptor")
+DESCRIPTORS: Registry[GlobalDescriptor] = Registry("descriptor", package="guidenav.perception.descriptors")

@@ -134,10 +134,10 @@ class CosPlaceNet(nn.Module):
         return self.aggregation(self.backbone(x))
 
 
+@DESCRIPTORS.register(CosPlaceConfig, "CosPlace 512-d (the paper's VPR model; needs --weights)")
 class CosPlaceDescriptor:
     """``network`` replaces the checkpoint-loaded model; tests pass a small random stand-in there."""
 
-    name = "cosplace"
 
     def __init__(self, config: CosPlaceConfig, network: nn.Module | None = None) -> None:
         self.config = config
@@ -165,8 +165,3 @@ def load_cosplace(config: CosPlaceConfig) -> CosPlaceNet:
     net = CosPlaceNet(config.backbone, config.fc_output_dim)
     load_checkpoint_into(net, weights, "cosplace")
     return net
-
-
-@DESCRIPTORS.register("cosplace", CosPlaceConfig, "CosPlace 512-d (the paper's VPR model; needs --weights)")
-def _make(config: CosPlaceConfig) -> CosPlaceDescriptor:
-    return CosPlaceDescriptor(config)

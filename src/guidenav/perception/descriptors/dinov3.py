@@ -34,10 +34,10 @@ class DinoV3Config:
     batch_size: int = setting(8, ge=1)
 
 
+@DESCRIPTORS.register(DinoV3Config, "DINOv3 CLS token (needs --hub-dir and --weights)")
 class DinoV3Descriptor:
     """``network`` replaces the hub-loaded model; tests pass a small random stand-in there."""
 
-    name = "dinov3"
 
     def __init__(self, config: DinoV3Config, network: nn.Module | None = None) -> None:
         if config.width % _PATCH or config.height % _PATCH:
@@ -90,8 +90,3 @@ def load_dinov3(config: DinoV3Config) -> nn.Module:
         raise ModelWeightsError(f"dinov3: {config.model!r} in {hub_dir} did not return a torch module")
     load_checkpoint_into(net, weights, "dinov3")
     return net
-
-
-@DESCRIPTORS.register("dinov3", DinoV3Config, "DINOv3 CLS token (needs --hub-dir and --weights)")
-def _make(config: DinoV3Config) -> DinoV3Descriptor:
-    return DinoV3Descriptor(config)

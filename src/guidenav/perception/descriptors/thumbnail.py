@@ -34,8 +34,8 @@ class ThumbnailConfig:
             )
 
 
+@DESCRIPTORS.register(ThumbnailConfig, "patch-normalised grayscale thumbnail (SeqSLAM style)")
 class ThumbnailDescriptor:
-    name = "thumbnail"
 
     def __init__(self, config: ThumbnailConfig) -> None:
         self.config = config
@@ -60,8 +60,3 @@ class ThumbnailDescriptor:
         if len(images) == 0:
             return np.zeros((0, self.dim), np.float32)
         return normalise_rows(np.stack([self._one(im) for im in images]))
-
-
-@DESCRIPTORS.register("thumbnail", ThumbnailConfig, "patch-normalised grayscale thumbnail (SeqSLAM style)")
-def _make(config: ThumbnailConfig) -> ThumbnailDescriptor:
-    return ThumbnailDescriptor(config)

@@ -1,12 +1,12 @@
 """Local features and matching: XFeat (bundled weights) with mutual NN, LighterGlue, and ORB.
 
-Backends register on import. Their modules import torch only when a torch backend is
-created, so ORB works in an installation without torch.
+Each backend is one module of this package, named as the backend, whose class registers itself
+in ``EXTRACTORS`` or ``MATCHERS`` (see ``guidenav.registry``); only the asked-for module is
+imported, and torch only when a torch backend is created, so ORB works without torch.
 """
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 from guidenav.perception.features.base import (
@@ -19,26 +19,17 @@ from guidenav.perception.features.base import (
 )
 from guidenav.perception.features.cache import KeyframeFeatureCache
 
-_BACKEND_MODULES = ["xfeat", "orb", "mnn", "lighterglue"]
-
 DEFAULT_EXTRACTOR = "xfeat"
 DEFAULT_MATCHER = "mnn"
-
-
-def load_backends() -> None:
-    for module in _BACKEND_MODULES:
-        importlib.import_module(f"guidenav.perception.features.{module}")
 
 
 def create_extractor(
     name: str = DEFAULT_EXTRACTOR, overrides: dict[str, Any] | None = None
 ) -> FeatureExtractor:
-    load_backends()
     return EXTRACTORS.create(name, overrides)
 
 
 def create_matcher(name: str = DEFAULT_MATCHER, overrides: dict[str, Any] | None = None) -> FeatureMatcher:
-    load_backends()
     return MATCHERS.create(name, overrides)
 
 
@@ -54,5 +45,4 @@ __all__ = [
     "Matches",
     "create_extractor",
     "create_matcher",
-    "load_backends",
 ]

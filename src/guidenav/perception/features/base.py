@@ -80,8 +80,8 @@ class FeatureMatcher(Protocol):
     def match(self, features0: LocalFeatures, features1: LocalFeatures) -> Matches: ...
 
 
-EXTRACTORS: Registry[FeatureExtractor] = Registry("feature extractor")
-MATCHERS: Registry[FeatureMatcher] = Registry("feature matcher")
+EXTRACTORS: Registry[FeatureExtractor] = Registry("feature extractor", package="guidenav.perception.features")
+MATCHERS: Registry[FeatureMatcher] = Registry("feature matcher", package="guidenav.perception.features")
 
 
 def check_image(image: np.ndarray) -> np.ndarray:

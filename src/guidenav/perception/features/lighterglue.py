@@ -33,8 +33,8 @@ def _renamed(state: dict, layers: int) -> dict:
     return out
 
 
+@MATCHERS.register(LighterGlueConfig, "LighterGlue for XFeat (bundled weights); slower, robust")
 class LighterGlueMatcher:
-    name = "lighterglue"
 
     def __init__(self, config: LighterGlueConfig) -> None:
         import torch
@@ -88,10 +88,3 @@ class LighterGlueMatcher:
         if pairs.size == 0:
             return Matches.empty()
         return Matches(pairs[:, 0], pairs[:, 1], np.clip(scores, 0.0, 1.0))
-
-
-@MATCHERS.register(
-    "lighterglue", LighterGlueConfig, "LighterGlue for XFeat (bundled weights); slower, robust"
-)
-def _make(config: LighterGlueConfig) -> LighterGlueMatcher:
-    return LighterGlueMatcher(config)

@@ -55,8 +55,8 @@ def _binary_best(d0: np.ndarray, d1: np.ndarray, second: bool) -> tuple[np.ndarr
     return best, sim1, sim2
 
 
+@MATCHERS.register(MnnConfig, "mutual nearest neighbours with a similarity floor (float or binary)")
 class MnnMatcher:
-    name = "mnn"
 
     def __init__(self, config: MnnConfig) -> None:
         self.config = config
@@ -114,8 +114,3 @@ def match_to_subset(
     back = _similarity(live[best_live], keyframe)  # (S, K): is the subset row that live feature's best?
     keep = (np.argmax(back, axis=1) == subset) & (best_sim >= min_similarity)
     return best_live[keep].astype(np.int64), np.flatnonzero(keep).astype(np.int64)
-
-
-@MATCHERS.register("mnn", MnnConfig, "mutual nearest neighbours with a similarity floor (float or binary)")
-def _make(config: MnnConfig) -> MnnMatcher:
-    return MnnMatcher(config)

@@ -31,8 +31,8 @@ class OrbConfig:
             )
 
 
+@EXTRACTORS.register(OrbConfig, "ORB (OpenCV), binary descriptors, no torch needed")
 class OrbExtractor:
-    name = "orb"
 
     def __init__(self, config: OrbConfig) -> None:
         self.config = config
@@ -52,8 +52,3 @@ class OrbExtractor:
         xy = np.array([k.pt for k in keypoints], np.float32)
         scores = np.array([k.response for k in keypoints], np.float32)
         return LocalFeatures(xy, descriptors.astype(np.uint8), scores, size)
-
-
-@EXTRACTORS.register("orb", OrbConfig, "ORB (OpenCV), binary descriptors, no torch needed")
-def _make(config: OrbConfig) -> OrbExtractor:
-    return OrbExtractor(config)

@@ -50,10 +50,10 @@ def load_state_dict(file_name: str) -> dict:
         return torch.load(path, map_location="cpu", weights_only=True)
 
 
+@EXTRACTORS.register(XFeatConfig, "XFeat sparse keypoints, 64-d float descriptors (bundled weights)")
 class XFeatExtractor:
     """XFeat's network on the configured runtime, then the numpy decoding both runtimes share."""
 
-    name = "xfeat"
 
     def __init__(self, config: XFeatConfig) -> None:
         from guidenav.perception.features.xfeat_network import RUNTIMES
@@ -70,8 +70,3 @@ class XFeatExtractor:
         decoded = decode(maps, self.config.max_keypoints, self.config.detection_threshold)
         scale = np.array([size[0] / maps.input_size[0], size[1] / maps.input_size[1]], np.float32)
         return LocalFeatures(decoded.keypoints * scale, decoded.descriptors, decoded.scores, size)
-
-
-@EXTRACTORS.register("xfeat", XFeatConfig, "XFeat sparse keypoints, 64-d float descriptors (bundled weights)")
-def _make(config: XFeatConfig) -> XFeatExtractor:
-    return XFeatExtractor(config)

@@ -38,4 +38,4 @@ class Robot(Protocol):
         ...
 
 
-ROBOTS: Registry[Robot] = Registry("robot")
+ROBOTS: Registry[Robot] = Registry("robot", package="guidenav.runtime.robots")

@@ -43,8 +43,8 @@ class Go2RobotConfig:
     rpc_timeout_s: float = setting(1.0, gt=0)  # bound on every later SDK call (SportClient.SetTimeout)
 
 
+@ROBOTS.register(Go2RobotConfig, "Unitree Go2 via unitree_sdk2py SportClient Move/StopMove")
 class Go2Robot:
-    name = "go2"
     command_timeout_s = GO2_MOVE_HOLD_S
     timeout_note = (
         "the Go2 sport service stops walking about 1 s after the last Move (observed behaviour; "
@@ -99,8 +99,3 @@ class Go2Robot:
     def close(self) -> None:
         """Nothing to release: the SDK's client lives as long as the process (see transport.go2)."""
         self._closed = True
-
-
-@ROBOTS.register("go2", Go2RobotConfig, "Unitree Go2 via unitree_sdk2py SportClient Move/StopMove")
-def _make(config: Go2RobotConfig) -> Go2Robot:
-    return Go2Robot(config)

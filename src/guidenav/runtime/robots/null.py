@@ -28,8 +28,8 @@ class NullRobotConfig:
     keep_last: int = setting(1000, ge=1)  # commands kept in memory for inspection (a bounded deque)
 
 
+@ROBOTS.register(NullRobotConfig, "logs commands, moves nothing (dry runs, benchmarks, tests)")
 class NullRobot:
-    name = "null"
     command_timeout_s = None
     timeout_note = "nothing moves; no robot-side timeout is needed"
 
@@ -69,8 +69,3 @@ class NullRobot:
         if self._file is not None:
             self._file.close()
             self._file = None
-
-
-@ROBOTS.register("null", NullRobotConfig, "logs commands, moves nothing (dry runs, benchmarks, tests)")
-def _make(config: NullRobotConfig) -> NullRobot:
-    return NullRobot(config)

@@ -47,8 +47,10 @@ class Ros2RobotConfig:
     robot_timeout_s: float = setting(0.5, gt=0)
 
 
+@ROBOTS.register(
+    Ros2RobotConfig, "geometry_msgs/Twist on cmd_vel over DDS (any ROS 2 base on rmw_cyclonedds)"
+)
 class Ros2Robot:
-    name = "ros2"
 
     def __init__(self, config: Ros2RobotConfig | None = None) -> None:
         self.config = config or Ros2RobotConfig()
@@ -112,10 +114,3 @@ class Ros2Robot:
             )
         self._publication = None
         self._participant = None
-
-
-@ROBOTS.register(
-    "ros2", Ros2RobotConfig, "geometry_msgs/Twist on cmd_vel over DDS (any ROS 2 base on rmw_cyclonedds)"
-)
-def _make(config: Ros2RobotConfig) -> Ros2Robot:
-    return Ros2Robot(config)

@@ -66,8 +66,8 @@ def _vlad_codebook(clusters: int, seed: int) -> torch.Tensor:
     return torch.from_numpy(centres)
 
 
+@DESCRIPTORS.register(XFeatPoolConfig, "XFeat dense features (bundled weights), GeM or VLAD pooled")
 class XFeatPoolDescriptor:
-    name = "xfeat"
 
     def __init__(self, config: XFeatPoolConfig, network: torch.nn.Module | None = None) -> None:
         # The ranges are declared with the settings (guidenav.config.setting); these are not ranges.
@@ -125,8 +125,3 @@ class XFeatPoolDescriptor:
                 pooled = self._gem(feats) if self.config.pooling == "gem" else self._vlad(feats)
                 rows.append(pooled.numpy())
         return normalise_rows(np.concatenate(rows))
-
-
-@DESCRIPTORS.register("xfeat", XFeatPoolConfig, "XFeat dense features (bundled weights), GeM or VLAD pooled")
-def _make(config: XFeatPoolConfig) -> XFeatPoolDescriptor:
-    return XFeatPoolDescriptor(config)
