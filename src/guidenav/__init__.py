@@ -10,3 +10,37 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 __version__ = "0.1.0"
+
+# The names a user of the library needs, each with the module that defines it. They load on
+# first use (PEP 562), so that ``import guidenav`` stays light and still runs before numpy.
+_PUBLIC = {
+    "open_source": "guidenav.sources",
+    "MapStore": "guidenav.mapping.map_store",
+    "TeachConfig": "guidenav.mapping.teach",
+    "teach": "guidenav.mapping.teach",
+    "SELECTORS": "guidenav.mapping.selection",
+    "create_descriptor": "guidenav.perception.descriptors",
+    "RepeatSettings": "guidenav.runtime.pipeline",
+    "build_pipeline": "guidenav.runtime.pipeline",
+    "settings_from_dict": "guidenav.runtime.pipeline",
+    "create_robot": "guidenav.runtime.robots",
+    "Frame": "guidenav.types",
+    "Command": "guidenav.types",
+    "LocalizerState": "guidenav.types",
+    "GuideNavError": "guidenav.errors",
+}
+__all__ = ["__version__", *_PUBLIC]
+
+
+def __getattr__(name: str):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'guidenav' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

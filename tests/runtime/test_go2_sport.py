@@ -17,32 +17,19 @@ import time
 
 import pytest
 
-pytest.importorskip("cyclonedds")
+from go2_fake import FAKE_GO2_START, require_unitree_sdk
+
+require_unitree_sdk()
 
 from guidenav.errors import GuideNavError  # noqa: E402
-from guidenav.transport.unitree import import_unitree_sdk  # noqa: E402
-
-try:
-    import_unitree_sdk()
-except GuideNavError as exc:  # pragma: no cover - depends on the installation
-    pytest.skip(f"Unitree SDK not available: {exc}", allow_module_level=True)
-
 from guidenav.runtime.robots import create_robot  # noqa: E402
 from guidenav.transport.go2 import Go2Odometry, Go2OdometryConfig  # noqa: E402
 from guidenav.types import Command  # noqa: E402
 
-FAKE_SPORT_SERVICE = """
-import json, sys, time
-from guidenav.transport.unitree import import_unitree_sdk
-import_unitree_sdk()
-from unitree_sdk2py.core.channel import ChannelFactoryInitialize, ChannelPublisher
+FAKE_SPORT_SERVICE = FAKE_GO2_START + """
 from unitree_sdk2py.go2.sport.sport_api import (SPORT_API_ID_MOVE, SPORT_API_ID_STOPMOVE, SPORT_API_VERSION,
                                                 SPORT_SERVICE_NAME)
-from unitree_sdk2py.idl.default import unitree_go_msg_dds__SportModeState_
-from unitree_sdk2py.idl.unitree_go.msg.dds_ import SportModeState_
-from unitree_sdk2py.rpc.server import Server
 
-ChannelFactoryInitialize(int(sys.argv[1]), "lo")
 calls = []
 
 class FakeSportService(Server):
@@ -66,14 +53,10 @@ class FakeSportService(Server):
 service = FakeSportService()
 service.Init()
 service.Start(False)
-state_publisher = ChannelPublisher("rt/sportmodestate", SportModeState_)
-state_publisher.Init()
-state = unitree_go_msg_dds__SportModeState_()
-state.position = [1.5, -0.5, 0.3]
-state.imu_state.rpy = [0.0, 0.0, 0.75]
+publish_state = sport_state([1.5, -0.5, 0.3], 0.75)
 deadline, last_count, last_change = time.monotonic() + float(sys.argv[2]), 0, time.monotonic()
 while time.monotonic() < deadline:
-    state_publisher.Write(state)
+    publish_state()
     if len(calls) != last_count:
         last_count, last_change = len(calls), time.monotonic()
     moved = any(c[0] == "Move" for c in calls)

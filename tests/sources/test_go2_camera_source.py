@@ -21,35 +21,21 @@ import numpy as np
 import pytest
 
 cv2 = pytest.importorskip("cv2")
-pytest.importorskip("cyclonedds")
+from go2_fake import FAKE_GO2_START, require_unitree_sdk  # noqa: E402
+
+require_unitree_sdk()
 
 from guidenav.errors import GuideNavError, SourceError  # noqa: E402
-from guidenav.transport.participant import wait_until  # noqa: E402
-from guidenav.transport.unitree import import_unitree_sdk  # noqa: E402
-
-try:
-    import_unitree_sdk()
-except GuideNavError as exc:  # pragma: no cover - depends on the installation
-    pytest.skip(f"Unitree SDK not available: {exc}", allow_module_level=True)
-
 from guidenav.sources import open_source  # noqa: E402
 from guidenav.sources.go2 import decode_jpeg  # noqa: E402
+from guidenav.transport.participant import wait_until  # noqa: E402
 
-FAKE_GO2 = """
-import json, sys, time
-from pathlib import Path
-from guidenav.transport.unitree import import_unitree_sdk
-import_unitree_sdk()
-from unitree_sdk2py.core.channel import ChannelFactoryInitialize, ChannelPublisher
+FAKE_GO2 = FAKE_GO2_START + """
 from unitree_sdk2py.go2.video.video_api import (VIDEO_API_ID_GETIMAGESAMPLE, VIDEO_API_VERSION,
                                                 VIDEO_SERVICE_NAME)
-from unitree_sdk2py.idl.default import unitree_go_msg_dds__SportModeState_
-from unitree_sdk2py.idl.unitree_go.msg.dds_ import SportModeState_
-from unitree_sdk2py.rpc.server import Server
 
 domain, folder = int(sys.argv[1]), Path(sys.argv[2])
 cycle_requests, lifetime_s = int(sys.argv[3]), float(sys.argv[4])
-ChannelFactoryInitialize(domain, "lo")
 payloads = [(p.name, p.read_bytes()) for p in sorted(folder.iterdir()) if p.suffix in (".jpg", ".bad")]
 served = []
 
@@ -74,16 +60,12 @@ class FakeVideoService(Server):
 service = FakeVideoService()
 service.Init()
 service.Start(False)
-state_publisher = ChannelPublisher("rt/sportmodestate", SportModeState_)
-state_publisher.Init()
-state = unitree_go_msg_dds__SportModeState_()
-state.position = [2.25, -0.75, 0.3]
-state.imu_state.rpy = [0.0, 0.0, -1.25]
+publish_state = sport_state([2.25, -0.75, 0.3], -1.25)
 (folder / "ready").touch()
 stop_file = folder / "stop"
 deadline = time.monotonic() + lifetime_s
 while not stop_file.exists() and time.monotonic() < deadline:
-    state_publisher.Write(state)
+    publish_state()
     time.sleep(0.02)
 print("SERVED " + json.dumps(served), flush=True)
 """

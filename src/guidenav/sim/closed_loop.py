@@ -21,6 +21,7 @@ A turn succeeds when the robot goes through it with no intervention near it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from collections.abc import Callable
@@ -215,6 +216,39 @@ def route_frame_errors(route, kf_poses: np.ndarray, st) -> tuple[float, float, f
     return est.x - true.x, est.y - true.y, math.degrees(wrap_angle(est.yaw - true.yaw))
 
 
+@dataclass(frozen=True)
+class TickRow:
+    """One control tick of a closed-loop run: the columns of ``RepeatLog.ticks``, written once."""
+
+    t: float
+    x: float
+    y: float
+    yaw: float
+    s: float  # along the taught path (m)
+    xte: float  # cross-track error (m)
+    node: int
+    gt_node: int
+    state: str
+    confidence: float
+    v: float
+    w: float
+    ms: float  # the pipeline's time for this tick
+    pose_valid: bool
+    subgoal: int
+    bearing_err_deg: float
+    yaw_err_deg: float
+    along_err_m: float
+    lateral_err_m: float
+    heading_err_deg: float
+    fix: str  # which measurement corrected the route frame
+    fix_inliers: int
+    fix_matches: int
+    fix_note: str
+    fix_along_err_m: float  # the raw fix against the truth (NaN: no fix)
+    fix_lateral_err_m: float
+    fix_sigma_along_m: float
+
+
 def _fix_errors(result, kf_poses: np.ndarray, st) -> dict[str, float]:
     """The raw position fix of this frame against the truth, in the nearest keyframe's frame (NaN: none)."""
     m, route = result.measurement, result.route
@@ -280,38 +314,7 @@ def run_closed_loop(
     dt = 1.0 / cfg.control_hz
     limit_s = cfg.time_factor * float(teach_run.times_s[-1]) + 30.0
     intr = camera.intrinsics()
-    rows: dict[str, list] = {
-        k: []
-        for k in (
-            "t",
-            "x",
-            "y",
-            "yaw",
-            "s",
-            "xte",
-            "node",
-            "gt_node",
-            "state",
-            "confidence",
-            "v",
-            "w",
-            "ms",
-            "pose_valid",
-            "subgoal",
-            "bearing_err_deg",
-            "yaw_err_deg",
-            "along_err_m",
-            "lateral_err_m",
-            "heading_err_deg",
-            "fix",
-            "fix_inliers",
-            "fix_matches",
-            "fix_note",
-            "fix_along_err_m",
-            "fix_lateral_err_m",
-            "fix_sigma_along_m",
-        )
-    }
+    rows: dict[str, list] = {f.name: [] for f in dataclasses.fields(TickRow)}
     kf_poses = keyframe_poses(topomap, teach_run)
     beliefs, belief_ticks = [], []
     s_prev = 0.0
@@ -342,31 +345,33 @@ def run_closed_loop(
             along_err, lateral_err, heading_err = route_frame_errors(result.route, kf_poses, st)
             _append(
                 rows,
-                t=t,
-                x=st.x,
-                y=st.y,
-                yaw=st.yaw,
-                s=proj.s_m,
-                xte=abs(proj.lateral_m),
-                node=belief.node if belief else -1,
-                gt_node=gt_node,
-                state=state.value,
-                confidence=belief.confidence if belief else 0.0,
-                v=result.command.v,
-                w=result.command.w,
-                ms=result.timings_ms.get("total", 0.0),
-                pose_valid=bool(result.pose and result.pose.valid),
-                subgoal=belief.subgoal if belief else -1,
-                bearing_err_deg=bearing_err,
-                yaw_err_deg=yaw_err,
-                along_err_m=along_err,
-                lateral_err_m=lateral_err,
-                heading_err_deg=heading_err,
-                fix=result.route.measurement if result.route is not None else "none",
-                fix_inliers=result.measurement.inliers if result.measurement is not None else 0,
-                fix_matches=result.measurement.matches if result.measurement is not None else 0,
-                fix_note=result.measurement.reason if result.measurement is not None else "",
-                **_fix_errors(result, kf_poses, st),
+                TickRow(
+                    t=t,
+                    x=st.x,
+                    y=st.y,
+                    yaw=st.yaw,
+                    s=proj.s_m,
+                    xte=abs(proj.lateral_m),
+                    node=belief.node if belief else -1,
+                    gt_node=gt_node,
+                    state=state.value,
+                    confidence=belief.confidence if belief else 0.0,
+                    v=result.command.v,
+                    w=result.command.w,
+                    ms=result.timings_ms.get("total", 0.0),
+                    pose_valid=bool(result.pose and result.pose.valid),
+                    subgoal=belief.subgoal if belief else -1,
+                    bearing_err_deg=bearing_err,
+                    yaw_err_deg=yaw_err,
+                    along_err_m=along_err,
+                    lateral_err_m=lateral_err,
+                    heading_err_deg=heading_err,
+                    fix=result.route.measurement if result.route is not None else "none",
+                    fix_inliers=result.measurement.inliers if result.measurement is not None else 0,
+                    fix_matches=result.measurement.matches if result.measurement is not None else 0,
+                    fix_note=result.measurement.reason if result.measurement is not None else "",
+                    **_fix_errors(result, kf_poses, st),
+                ),
             )
             if belief is not None and belief.probabilities is not None and k % cfg.belief_every == 0:
                 beliefs.append(np.asarray(belief.probabilities, np.float32))
@@ -437,6 +442,6 @@ def _contact(
     return None, ""
 
 
-def _append(rows: dict[str, list], **values) -> None:
-    for key, value in values.items():
-        rows[key].append(value)
+def _append(rows: dict[str, list], row: TickRow) -> None:
+    for f in dataclasses.fields(row):
+        rows[f.name].append(getattr(row, f.name))

@@ -1,0 +1,52 @@
+"""The README's "use it as a library" block, run as written on a small folder of frames."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def library_block() -> str:
+    text = README.read_text()
+    section = text.split("## Use it as a library", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def write_walk(folder: Path, n: int = 40) -> None:
+    """A sideways pan over one random panorama: every frame differs, and each is seen again."""
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    coarse = cv2.resize(rng.integers(0, 256, (6, 60, 3), dtype=np.uint8), (3 * n + 64, 48))
+    pano = np.clip(coarse.astype(np.int16) + rng.integers(-25, 26, coarse.shape), 0, 255).astype(np.uint8)
+    for i in range(n):
+        cv2.imwrite(str(folder / f"frame{i:04d}.png"), pano[:, 3 * i : 3 * i + 64])
+
+
+def test_the_readme_library_block_runs(tmp_path, monkeypatch, capsys):
+    write_walk(tmp_path / "walk")
+    monkeypatch.chdir(tmp_path)
+    code = library_block()
+    assert len(code.strip().splitlines()) <= 12
+    exec(compile(code, str(README), "exec"), {})
+    printed = capsys.readouterr().out.strip().splitlines()[-1]
+    keyframes = int(printed.split()[0])
+    assert keyframes >= 2 and "keyframes;" in printed
+    assert (tmp_path / "town.gnav").is_file()
+
+
+def test_the_public_names_resolve_and_unknown_ones_say_so():
+    import guidenav
+
+    for name in guidenav.__all__:
+        assert getattr(guidenav, name) is not None
+    try:
+        guidenav.no_such_name  # noqa: B018
+    except AttributeError as exc:
+        assert "no_such_name" in str(exc)
+    else:
+        raise AssertionError("an unknown name resolved")
