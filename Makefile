@@ -25,10 +25,16 @@ $(STAMP): pyproject.toml scripts/install_system.sh scripts/install_cyclonedds.sh
 demo: install
 	$(VENV)/bin/guidenav demo
 
-# The simulator's tests run in their own process: MuJoCo's offscreen GL context crashed (SIGSEGV)
-# when it was created late in one long process that had run the whole suite before it.
+# Three processes. The simulator's tests: MuJoCo's offscreen GL context crashed (SIGSEGV) when it
+# was created late in one long process that had run the whole suite before it. The DDS tests
+# (ROS 2 and the Go2 over real Cyclone DDS on loopback): the long process crashed (SIGSEGV, with
+# no Python frame reported) shortly after them, once in CI and once in five local runs, while
+# the DDS tests alone passed every time; their DDS threads now live in a process of their own.
+DDS_TESTS = tests/runtime/test_ros2_dds.py tests/runtime/test_go2_sport.py tests/sources/test_go2_camera_source.py
+
 test: install
-	$(PY) -m pytest -q --ignore=tests/sim
+	$(PY) -m pytest -q --ignore=tests/sim $(addprefix --ignore=,$(DDS_TESTS))
+	$(PY) -m pytest -q $(DDS_TESTS)
 	$(PY) -m pytest -q tests/sim
 
 bench: install

@@ -4,11 +4,11 @@ The SDK joins one DDS domain per process (its ``ChannelFactory`` is a singleton)
 ``init_unitree_channels`` opens it once and refuses a second, different request.
 
 Why SDK clients and subscribers are made once and never deleted (``lasting_client``,
-``SportStateFeed``): deleting one of the SDK's readers or writers drops a cyclonedds entity
-whose Python listener may be running on a DDS thread at that moment, for instance when the
-robot's service leaves and the writer's publication-matched callback fires. That crashed a test
-run (a segmentation fault, not an exception). So every client is one per service for the
-process, and our objects' ``close()`` only detaches from it.
+``SportStateFeed``): the SDK's ``Close`` drops a cyclonedds reader while a DDS thread may be
+inside its Python listener, and every new client is a new reader and writer whose listeners
+fire as the robot's services come and go. Cyclone's binding warns that deleting entities
+around listener callbacks can deadlock. One client per service for the process, and a
+``close()`` of ours that only detaches, keep the entities' lives as long as the process's.
 
 Odometry: ``Go2Odometry`` reads the sport-mode state (``rt/sportmodestate``,
 ``unitree_go/SportModeState_``): ``position[0:2]`` in the robot's odom frame (metres) and the
