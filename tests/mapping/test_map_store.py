@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sqlite3
 
+import cv2
 import numpy as np
 import pytest
 
@@ -240,7 +241,7 @@ def _with_structure(path, encoding="int8", seed=3):
     return poses, points
 
 
-@pytest.mark.parametrize("encoding", ["int8", "int4", "float16"])
+@pytest.mark.parametrize("encoding", ["none", "int8", "int4", "float16"])
 def test_points_and_path_poses_round_trip(store_path, encoding):
     poses, points = _with_structure(store_path, encoding)
     with MapStore(store_path) as store:
@@ -256,16 +257,33 @@ def test_points_and_path_poses_round_trip(store_path, encoding):
         assert kf.points.xyz.dtype == np.float32 and len(kf.points) == len(pts)
         np.testing.assert_allclose(kf.points.xyz, pts.xyz, rtol=1e-3, atol=1e-3)  # float16
         np.testing.assert_allclose(kf.points.keypoints, pts.keypoints, atol=1 / 16 + 1e-6)  # 1/8 px
+        if encoding == "none":  # repeat finds the points again by their keypoints
+            assert kf.points.descriptors.shape == (len(pts), 0)
+            continue
         cos = np.einsum("ij,ij->i", kf.points.descriptors, pts.descriptors)
         assert cos.min() > {"int8": 0.995, "int4": 0.95, "float16": 0.9999}[encoding]
         np.testing.assert_allclose(np.linalg.norm(kf.points.descriptors, axis=1), 1.0, atol=1e-5)
     assert info.scale_source == "odometry" and info.points == 10 + 20 + 40 + 50
     assert info.keyframes_with_points == 4 and info.mean_points == pytest.approx(24.0)
-    per_point = 6 + 4 + {"int8": 64, "int4": 32, "float16": 128}[encoding]
+    per_point = 6 + 4 + {"none": 0, "int8": 64, "int4": 32, "float16": 128}[encoding]
     assert info.points_bytes == info.points * per_point
     with MapStore(store_path) as store:  # the points count in the size (and so in MB/km)
         store.set_structure("home", "none", [None] * 5, [None] * 5)
         assert store.route_info("home").stored_bytes == info.stored_bytes - info.points_bytes
+
+
+def test_keyframe_jpegs_are_optimised_without_changing_a_pixel():
+    rng = np.random.default_rng(1)
+    coarse = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
+    image = cv2.GaussianBlur(cv2.resize(coarse, (320, 240)), (5, 5), 0)
+    config = KeyframeImageConfig()
+    stored = encode_keyframe_image(image, config)
+    plain = cv2.imencode(
+        ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality]
+    )[1].tobytes()
+    assert len(stored) < len(plain)
+    decode = lambda blob: cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_COLOR)  # noqa: E731
+    assert np.array_equal(decode(stored), decode(plain))
 
 
 def test_structure_must_fit_the_route(store_path):

@@ -159,8 +159,12 @@ class RouteMeasurer:
         it finds them at the same pixels. Matching a live frame to all of the keyframe's features
         and keeping the matches that land on a point is far more precise than matching to the points
         alone: a live feature whose true partner has no 3D point cannot pair up with the
-        best-looking point instead. None where fewer than half of the points are found again (a
-        different extractor build): then the points' own descriptors are matched.
+        best-looking point instead. A point is found again within half a pixel; maps that store
+        no point descriptors (the default) also accept 1.5 px: ONNX Runtime and torch put every
+        keypoint within 1 px of each other (docs/results/bench_network_runtimes.json). None where
+        fewer than half of the points are found again (a different extractor build): then the
+        points' own descriptors are matched, where the map has them; otherwise the keyframe offers
+        no points.
         """
         if k in self._associations:
             return self._associations[k]
@@ -169,12 +173,15 @@ class RouteMeasurer:
         if entry is not None:
             full = self.keyframe_features.get(k).keypoints.astype(np.float64)
             stored = entry[0].keypoints.astype(np.float64)
+            radii = (0.5,) if entry[0].descriptors.shape[1] else (0.5, 1.5)
             if len(full):
                 d2 = ((stored[:, None, :] - full[None, :, :]) ** 2).sum(axis=2)
                 nearest = np.argmin(d2, axis=1)
-                close = d2[np.arange(len(stored)), nearest] < 0.25
-                if close.sum() >= 0.5 * len(stored):
-                    found = (nearest[close], np.flatnonzero(close))
+                for radius in radii:
+                    close = d2[np.arange(len(stored)), nearest] < radius**2
+                    if close.sum() >= 0.5 * len(stored):
+                        found = (nearest[close], np.flatnonzero(close))
+                        break
         self._associations[k] = found
         return found
 
@@ -271,6 +278,8 @@ class RouteMeasurer:
             assert entry is not None  # candidates() asked for keyframes with points
             kf_features, kf_world = entry
             association = self._association(k)
+            if association is None and kf_features.descriptors.shape[1] == 0:
+                continue  # no descriptors to match and the points were not found again
             if association is None:
                 matches = self.matcher.match(features, kf_features)
                 live, point = matches.index0, matches.index1

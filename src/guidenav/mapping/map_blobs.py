@@ -4,8 +4,11 @@ storage, decoded on load, and checked by ``map check``.
 No pickle anywhere: images are JPEG blobs, descriptors float16 little-endian blobs, everything
 else plain columns or JSON text (see map_store for the schema). A keyframe's 3D points are stored
 compactly: xyz float16 metres (optical frame of their keyframe), keypoints uint16 in 1/8 pixel,
-local descriptors int8 (each row scaled to +-127 and renormalised on load: the scale cancels in
-the cosine), int4 (scaled to +-7, two to a byte, each row padded to whole bytes) or float16.
+local descriptors none (the default: repeat finds each point again among the features it
+extracts from the stored image, by its keypoint; see ``RouteMeasurer._association``), int8 (each
+row scaled to +-127 and renormalised on load: the scale cancels in the cosine), int4 (scaled to
++-7, two to a byte, each row padded to whole bytes) or float16. Keyframe JPEGs are written with
+optimised Huffman tables: about 9 % smaller on the demo route, with the same decoded pixels.
 
 Decoding raises a one-line MapFileError naming the keyframe (``where``); the ``*_problem``
 checks instead say what is wrong ("" where nothing is), so that ``map check`` can list every
@@ -27,11 +30,13 @@ if TYPE_CHECKING:
     from guidenav.mapping.map_store import KeyframeImageConfig
 
 KEYPOINT_UNITS = 8  # stored keypoints are uint16 in 1/8 pixel: images up to 8191 pixels wide
-DESCRIPTOR_ENCODINGS = ("int8", "int4", "float16")
+DESCRIPTOR_ENCODINGS = ("none", "int8", "int4", "float16")
 
 
 def _descriptor_bytes(encoding: str, dim: int) -> int | None:
     """Bytes one point's descriptor takes in ``encoding``; None for an unknown encoding."""
+    if encoding == "none":
+        return 0
     if encoding == "int4":
         return (dim + 1) // 2
     width = {"int8": 1, "float16": 2}.get(encoding)
@@ -64,9 +69,8 @@ def encode_keyframe_image(image: np.ndarray, config: KeyframeImageConfig) -> byt
             (config.max_width, max(1, round(height * config.max_width / width))),
             interpolation=cv2.INTER_AREA,
         )
-    ok, buf = cv2.imencode(
-        ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality]
-    )
+    options = [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality, cv2.IMWRITE_JPEG_OPTIMIZE, 1]
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), options)
     if not ok:
         raise MapFileError("cannot JPEG-encode a keyframe image")
     return buf.tobytes()
@@ -126,7 +130,9 @@ def encode_points(points: KeyframePoints, encoding: str = "int8") -> tuple[int, 
     fixed = np.round(uv * KEYPOINT_UNITS)
     if np.any(fixed < 0) or np.any(fixed > np.iinfo(np.uint16).max):
         raise MapFileError(f"keypoints must lie in 0..{np.iinfo(np.uint16).max / KEYPOINT_UNITS:.0f} pixels")
-    if encoding == "int8":
+    if encoding == "none":
+        dim, coded = 0, b""
+    elif encoding == "int8":
         peak = np.maximum(np.abs(desc).max(axis=1, keepdims=True), 1e-12) if n else np.ones((0, 1))
         coded = np.round(desc / peak * 127.0).astype(np.int8).tobytes()
     elif encoding == "int4":
@@ -148,12 +154,14 @@ def decode_points(
         raise MapFileError(f"{where}: 3D points are damaged (blob sizes {sizes} for {count} points)")
     points = np.frombuffer(xyz, "<f2").astype(np.float32).reshape(count, 3)
     uv = np.frombuffer(keypoints, "<u2").astype(np.float32).reshape(count, 2) / KEYPOINT_UNITS
-    if encoding == "int4":
+    if encoding == "none":
+        desc = np.zeros((count, 0), np.float32)
+    elif encoding == "int4":
         desc = _unpack_int4(descriptors, count, dim)
     else:
         raw = np.frombuffer(descriptors, np.int8 if encoding == "int8" else "<f2").astype(np.float32)
         desc = raw.reshape(count, dim)
-    norms = np.linalg.norm(desc, axis=1, keepdims=True)
+    norms = np.linalg.norm(desc, axis=1, keepdims=True) if dim else np.ones((count, 1), np.float32)
     if not (np.all(np.isfinite(points)) and np.all(np.isfinite(norms))) or np.any(norms <= 0):
         raise MapFileError(f"{where}: 3D points are damaged (non-finite or empty values)")
     return KeyframePoints(points, uv, desc / norms)

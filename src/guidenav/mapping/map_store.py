@@ -148,7 +148,7 @@ class KeyframeImageConfig:
     max_width: int = setting(320, ge=16)  # the feature stages need 16 px at least
     jpeg_quality: int = setting(60, ge=1, le=100)
     # of the 3D points' local descriptors
-    descriptor_encoding: str = setting("int4", choices=DESCRIPTOR_ENCODINGS)
+    descriptor_encoding: str = setting("none", choices=DESCRIPTOR_ENCODINGS)
 
     def __post_init__(self) -> None:
         check_ranges(self, "keyframe_images")
