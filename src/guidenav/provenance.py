@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 from pathlib import Path
+from typing import Any
+
+from guidenav.errors import GuideNavError
 
 
 def source_commit() -> dict:
@@ -26,3 +30,16 @@ def source_commit() -> dict:
     except (OSError, subprocess.SubprocessError):
         return {"commit": "unknown", "dirty": None}
     return {"commit": commit or "unknown", "dirty": dirty if commit else None}
+
+
+def write_json(path: str | Path | None, payload: dict[str, Any]) -> None:
+    """Write ``payload`` stamped with ``source_commit()``; no path, nothing written; one-line errors."""
+    if not path:
+        return
+    out = Path(path)
+    stamped = {**payload, **source_commit()}  # which code made these figures
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(stamped, indent=2) + "\n")
+    except OSError as exc:
+        raise GuideNavError(f"cannot write {out}: {exc.strerror}") from exc

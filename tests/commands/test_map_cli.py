@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import cv2
 import numpy as np
@@ -58,6 +59,13 @@ def test_ls_info_annotate_show_drop_export(bag_map, tmp_path, capsys):
     assert info["descriptor"].startswith("thumbnail")
     # no camera info in this bag: no 3D points, and map info says why
     assert info["scale"] == "none (no camera intrinsics)" and info["points"].startswith("0 per keyframe")
+    assert info["parts"].startswith("keyframe images ") and info["parts"].endswith("(MB/km)")
+    assert main(["map", "info", str(bag_map), "walk", "--json", str(tmp_path / "info.json")]) == 0
+    written = json.loads((tmp_path / "info.json").read_text())
+    assert written["route"]["keyframes"] == keyframes and "commit" in written
+    by_part = written["mb_per_km_by_part"]
+    assert sum(by_part.values()) == pytest.approx(written["mb_per_km"]) and by_part["point descriptors"] == 0
+    capsys.readouterr()
 
     assert main(["map", "annotate", str(bag_map), "walk", "1", "--landmark", "door", "--note", "glass"]) == 0
     assert main(["map", "annotate", str(bag_map), "walk", "1", "--landmark", "turn"]) == 0

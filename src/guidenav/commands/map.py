@@ -7,6 +7,7 @@ bad ones, mark landmarks, and export everything to plain JPEG + CSV.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -22,6 +23,7 @@ from guidenav.mapping.map_store import LANDMARKS, MapStore
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.perception.descriptors.base import fingerprint
+from guidenav.provenance import write_json
 
 
 def register(sub) -> None:
@@ -36,6 +38,7 @@ def register(sub) -> None:
     p = add_parser(msub, "info", "keyframes, length, size and descriptor of one route")
     p.add_argument("file")
     p.add_argument("route")
+    p.add_argument("--json", help="also write all of it, with MB/km by part, to this JSON file")
     p.set_defaults(func=run_info)
 
     p = add_parser(msub, "show", "contact sheet of a route's keyframes (index, quality, landmarks)")
@@ -151,6 +154,7 @@ def run_info(args) -> int:
             f"{info.megabytes:.3f} MB ({info.megabytes / max(info.keyframes, 1) * 1000:.1f} kB per keyframe)",
         ),
         ("MB/km", per_km),
+        ("parts", _parts_line(info)),
         ("scale", _scale_line(info)),
         ("points", _points_line(info)),
         ("descriptor", f"{info.descriptor_name} {json.dumps(info.descriptor_config, sort_keys=True)}"),
@@ -167,7 +171,26 @@ def run_info(args) -> int:
     ]
     for key, value in rows:
         print(f"{key:12s} {value}")
+    if args.json:
+        km = info.length_m / 1000.0 if info.mb_per_km is not None else None
+        write_json(
+            args.json,
+            {
+                "what": f"guidenav map info {args.file} {args.route}",
+                "route": dataclasses.asdict(info),
+                "mb_per_km": info.mb_per_km,
+                "mb_per_km_by_part": {k: v / 1e6 / km for k, v in info.bytes_by_part.items()} if km else None,
+            },
+        )
     return 0
+
+
+def _parts_line(info) -> str:
+    """Where the bytes go, in MB/km where the length is known and in MB otherwise."""
+    km = info.length_m / 1000.0 if info.mb_per_km is not None else None
+    unit = "MB/km" if km else "MB"
+    parts = ", ".join(f"{part} {v / 1e6 / (km or 1.0):.2f}" for part, v in info.bytes_by_part.items())
+    return f"{parts} ({unit})"
 
 
 def _scale_line(info) -> str:

@@ -21,10 +21,11 @@ import numpy as np
 
 from guidenav.arguments import add_parser
 from guidenav.eval.pose_datasets import GRIEF, load_grief, read_rgb
-from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
+from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
 from guidenav.perception.heading import HeadingConfig, HeadingEstimator
 from guidenav.progress import progress_bar
+from guidenav.provenance import write_json
 
 TOLERANCE_PX = 35.0
 

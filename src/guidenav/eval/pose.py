@@ -24,13 +24,14 @@ import numpy as np
 
 from guidenav.arguments import add_parser
 from guidenav.eval.pose_datasets import KITTI, SCANNET, load_kitti, load_scannet_pairs, read_rgb
-from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
+from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table
 from guidenav.geometry import angle_between_deg, rotation_angle_deg
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
+from guidenav.provenance import write_json
 from guidenav.types import ScaleSource
 
 SCANNET_SIZE = (640, 480)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Sequence
@@ -10,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 from guidenav.errors import GuideNavError
-from guidenav.provenance import source_commit
 
 
 def default_data_dir() -> Path:
@@ -48,13 +46,3 @@ def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[tuple[str, 
     return "\n".join(lines)
 
 
-def write_json(path: str | Path | None, payload: dict[str, Any]) -> None:
-    if not path:
-        return
-    out = Path(path)
-    stamped = {**payload, **source_commit()}  # which code made these figures
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(stamped, indent=2) + "\n")
-    except OSError as exc:
-        raise GuideNavError(f"cannot write {out}: {exc.strerror}") from exc

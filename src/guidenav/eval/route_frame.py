@@ -21,15 +21,17 @@ Protocol (issue 10, "Real images"), per KITTI sequence:
   with the repeat odometry from the coarse start, no measurement and no LOST check).
 
 Images: KITTI's 1241x376 frames are resized to 640 px wide (intrinsics scaled to match), the
-keyframes then pass a JPEG round trip at the map store's quality, as a map file would give
-them back. The map stores keyframes at most 320 px wide by default, but a 320x97 KITTI frame
-leaves the road and the façades a few pixels tall; 640x194 has about the pixel count of the
-simulator's 320x240 frames. ``--width`` changes it.
+keyframes then pass the map file's JPEG encoding (its quality, at this width), and the 3D points
+its point encoding (by default no descriptors: repeat finds the points again by their keypoints),
+so that the estimator sees what a map file gives back. The map stores keyframes at most 320 px
+wide by default, but a 320x97 KITTI frame leaves the road and the façades a few pixels tall;
+640x194 has about the pixel count of the simulator's 320x240 frames. ``--width`` changes it.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -43,7 +45,7 @@ import numpy as np
 from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
 from guidenav.eval.pose_datasets import KITTI, KittiSequence, load_kitti, read_rgb
-from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table, write_json
+from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table
 from guidenav.geometry import relative_odometry, wrap_angle
 from guidenav.localization.route_frame import (
     EstimatorStatus,
@@ -52,12 +54,14 @@ from guidenav.localization.route_frame import (
 )
 from guidenav.localization.route_measurement import MeasurementConfig, RouteMeasurer
 from guidenav.localization.taught_path import TaughtPath
+from guidenav.mapping.map_blobs import decode_points, encode_keyframe_image, encode_points
 from guidenav.mapping.map_store import KeyframeImageConfig
 from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
-from guidenav.types import CameraIntrinsics, Keyframe, Odometry, Pose2D
+from guidenav.provenance import write_json
+from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry, Pose2D
 
 KITTI_CAMERA_HEIGHT_M = 1.65
 KITTI_FRAME_DT_S = 0.1  # 10 Hz
@@ -122,14 +126,19 @@ def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
-def _as_stored(image: np.ndarray, quality: int) -> np.ndarray:
-    """The image as a map file gives it back (JPEG at the map store's quality)."""
-    ok, buf = cv2.imencode(
-        ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
-    )
-    if not ok:
-        raise GuideNavError("cannot JPEG-encode a keyframe image")
-    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+def _as_stored(image: np.ndarray, config: KeyframeImageConfig) -> np.ndarray:
+    """The image as a map file gives it back (its JPEG encoding, at the image's own width)."""
+    at_width = dataclasses.replace(config, max_width=max(config.max_width, image.shape[1]))
+    blob = np.frombuffer(encode_keyframe_image(image, at_width), np.uint8)
+    return cv2.cvtColor(cv2.imdecode(blob, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def _points_as_stored(points: list[KeyframePoints | None], encoding: str) -> list[KeyframePoints | None]:
+    """The 3D points as a map file gives them back (``encoding`` of their descriptors)."""
+    return [
+        None if p is None else decode_points(*encode_points(p, encoding), encoding, "3D points")
+        for p in points
+    ]
 
 
 def structure_config() -> StructureConfig:
@@ -232,7 +241,7 @@ def _run_mode(
         measurer = RouteMeasurer(
             MeasurementConfig(mode=mode),
             path,
-            taught.structure.points,
+            _points_as_stored(taught.structure.points, KeyframeImageConfig().descriptor_encoding),
             intrinsics,
             mount,
             pose_stage.matcher,
@@ -342,7 +351,7 @@ def evaluate_sequence(
     query_frames = list(range(1, count, 2))
     rng = np.random.default_rng([seed, sum(map(ord, seq.name))])
     teach_noise, repeat_noise = OdometryNoise.draw(rng), OdometryNoise.draw(rng)
-    quality = KeyframeImageConfig().jpeg_quality
+    stored = KeyframeImageConfig()
     images = {}
     for f in progress_bar(
         range(count),
@@ -353,7 +362,7 @@ def evaluate_sequence(
         leave=False,
     ):
         image = _resize(read_rgb(seq.image_paths[f]), (width, height))
-        images[f] = _as_stored(image, quality) if f in teach_frames else image
+        images[f] = _as_stored(image, stored) if f in teach_frames else image
     keyframe_images = [images[f] for f in teach_frames]
     pose_stage = RelativePoseEstimator(
         pose_stage_config or PoseConfig(), intrinsics, mount, keyframes=keyframe_images

@@ -24,12 +24,12 @@ from tqdm import tqdm
 
 from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
-from guidenav.eval.pose_report import write_json
 from guidenav.eval.vpr_datasets import DATASETS, VprDataset, default_data_root, load_dataset
 from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions
 from guidenav.localization.localizer import DEFAULT_FILTER
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.progress import progress_bar
+from guidenav.provenance import write_json
 
 # The offline descriptors (no user weights needed); xfeat twice, so GeM and VLAD are compared in one run.
 OFFLINE_DESCRIPTORS = ("thumbnail", "xfeat", "xfeat:pooling=vlad")

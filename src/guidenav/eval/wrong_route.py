@@ -31,13 +31,14 @@ import numpy as np
 
 from guidenav.arguments import add_parser
 from guidenav.errors import GuideNavError
-from guidenav.eval.pose_report import default_data_dir, markdown_table, write_json
+from guidenav.eval.pose_report import default_data_dir, markdown_table
 from guidenav.eval.vpr_datasets import load_corridor, load_images, load_nordland_64x32, load_nordland_640x360
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.progress import progress_bar
+from guidenav.provenance import write_json
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
 from guidenav.sources import FrameListSource, open_source
 from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC

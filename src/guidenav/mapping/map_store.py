@@ -174,6 +174,8 @@ class RouteInfo:
     points: int = 0  # 3D points over all keyframes
     points_bytes: int = 0  # of which the 3D points take this many bytes
     structure: dict[str, Any] = field(default_factory=dict)
+    # stored bytes by what they hold: keyframe images, global descriptors, point xyz / keypoints / descriptors
+    bytes_by_part: dict[str, int] = field(default_factory=dict)
     # complete | being taught | interrupted | "interrupted, or being taught on HOST"
     teach_state: str = "complete"
     numbering_gap: str = ""  # what is wrong with the keyframe numbering ("" when it is 0..N-1)
@@ -507,32 +509,37 @@ class MapStore:
             "selector_name FROM routes WHERE id=?",
             (route_id,),
         )[0]
-        count, first_d, last_d, size, odom_count = self._query(
+        count, first_d, last_d, jpeg_bytes, descriptor_bytes, odom_count = self._query(
             "SELECT COUNT(*), MIN(distance_m), MAX(distance_m), "
-            "COALESCE(SUM(LENGTH(jpeg) + LENGTH(descriptor)), 0), "
+            "COALESCE(SUM(LENGTH(jpeg)), 0), COALESCE(SUM(LENGTH(descriptor)), 0), "
             "COUNT(x) FROM keyframes WHERE route_id=?",
             (route_id,),
         )[0]
+        parts = {"keyframe images": int(jpeg_bytes), "global descriptors": int(descriptor_bytes)}
         scale_source, structure = "none", {}
-        with_points = points = points_bytes = 0
+        with_points = points = 0
         if self.has_structure_tables:
             scale_source, structure_text = self._query(
                 "SELECT scale_source, structure FROM routes WHERE id=?", (route_id,)
             )[0]
             structure = self._structure_json(structure_text, name)
-            with_points, points, points_bytes = self._query(
+            with_points, points, xyz_bytes, keypoint_bytes, point_descriptor_bytes = self._query(
                 "SELECT COALESCE(SUM(s.point_count > 0), 0), COALESCE(SUM(s.point_count), 0), "
-                "COALESCE(SUM(LENGTH(s.xyz) + LENGTH(s.keypoints) + LENGTH(s.descriptors)), 0) "
+                "COALESCE(SUM(LENGTH(s.xyz)), 0), COALESCE(SUM(LENGTH(s.keypoints)), 0), "
+                "COALESCE(SUM(LENGTH(s.descriptors)), 0) "
                 "FROM keyframe_structure s JOIN keyframes k ON k.id = s.keyframe_id WHERE k.route_id=?",
                 (route_id,),
             )[0]
+            parts["point xyz"] = int(xyz_bytes)
+            parts["point keypoints"] = int(keypoint_bytes)
+            parts["point descriptors"] = int(point_descriptor_bytes)
         else:
             structure = {"reason": "schema-1 map file: taught before 3D points existed"}
         return RouteInfo(
             name=name,
             keyframes=count,
             length_m=float((last_d or 0.0) - (first_d or 0.0)),
-            stored_bytes=int(size) + int(points_bytes),
+            stored_bytes=sum(parts.values()),
             has_odometry=count > 0 and odom_count == count,
             complete=bool(complete),
             created_at=created_at,
@@ -545,7 +552,8 @@ class MapStore:
             scale_source=scale_source,
             keyframes_with_points=int(with_points),
             points=int(points),
-            points_bytes=int(points_bytes),
+            points_bytes=sum(v for k, v in parts.items() if k.startswith("point ")),
+            bytes_by_part=parts,
             structure=structure,
             teach_state=self.teach_state(name),
             numbering_gap=self._numbering_gap(route_id),
