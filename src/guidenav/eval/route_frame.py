@@ -54,7 +54,12 @@ from guidenav.localization.route_frame import (
 )
 from guidenav.localization.route_measurement import MeasurementConfig, RouteMeasurer
 from guidenav.localization.taught_path import TaughtPath
-from guidenav.mapping.map_blobs import decode_points, encode_keyframe_image, encode_points
+from guidenav.mapping.map_blobs import (
+    DESCRIPTOR_ENCODINGS,
+    decode_points,
+    encode_keyframe_image,
+    encode_points,
+)
 from guidenav.mapping.map_store import KeyframeImageConfig
 from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
@@ -232,6 +237,7 @@ def _run_mode(
     intrinsics: CameraIntrinsics,
     mount: CameraMount,
     pose_stage: RelativePoseEstimator,
+    points: list[KeyframePoints | None],
 ) -> list[dict[str, Any]]:
     path = taught.path
     estimator = RouteFrameEstimator(path, RouteFrameConfig())
@@ -241,7 +247,7 @@ def _run_mode(
         measurer = RouteMeasurer(
             MeasurementConfig(mode=mode),
             path,
-            _points_as_stored(taught.structure.points, KeyframeImageConfig().descriptor_encoding),
+            points,
             intrinsics,
             mount,
             pose_stage.matcher,
@@ -336,8 +342,13 @@ def evaluate_sequence(
     seed: int = SEED,
     progress: bool = True,
     pose_stage_config: PoseConfig | None = None,
+    points_encoding: str | None = None,
 ) -> dict[str, Any]:
-    """One sequence (its first ``frames`` frames, all by default): structure and per-mode records."""
+    """One sequence (its first ``frames`` frames, all by default): structure and per-mode records.
+
+    ``points_encoding``: how the 3D points are stored (the map file's default when None), or
+    ``memory`` for the points exactly as the structure stage made them.
+    """
     start = time.perf_counter()
     count = len(seq.image_paths) if frames is None else min(frames, len(seq.image_paths))
     if count < 4:
@@ -384,6 +395,10 @@ def evaluate_sequence(
         )
     ]
     repeat_odometry = noisy_odometry(truth_all[query_frames], repeat_noise)
+    encoding = points_encoding or KeyframeImageConfig().descriptor_encoding
+    points = taught.structure.points
+    if encoding != "memory":
+        points = _points_as_stored(points, encoding)
     results = {}
     timings = {"structure_s": round(structure_s, 2)}
     for mode in modes:
@@ -398,6 +413,7 @@ def evaluate_sequence(
             intrinsics,
             mount,
             pose_stage,
+            points,
         )
         timings[f"{mode}_s"] = round(time.perf_counter() - t0, 2)
         results[mode] = {"summary": summarise(records), "records": records}
@@ -496,7 +512,10 @@ def _main(args: argparse.Namespace) -> int:
     root = dataset_dir(Path(args.data), KITTI)
     if args.width < 160:
         raise GuideNavError(f"--width must be at least 160 px, got {args.width}")
-    sequences = [evaluate_sequence(seq, width=args.width) for seq in load_kitti(root)]
+    sequences = [
+        evaluate_sequence(seq, width=args.width, points_encoding=args.points_encoding)
+        for seq in load_kitti(root)
+    ]
     elapsed = time.perf_counter() - start
     rows = result_rows(sequences, MODES)
     size = sequences[0]["image_size"]
@@ -520,6 +539,7 @@ def _main(args: argparse.Namespace) -> int:
                 "teach": "even frames",
                 "repeat": "odd frames",
                 "image_width": args.width,
+                "points_encoding": args.points_encoding,
                 "seed": SEED,
                 "distance_error": DISTANCE_ERROR,
                 "yaw_drift_deg_per_m": YAW_DRIFT_DEG_PER_M,
@@ -550,5 +570,11 @@ def register(evsub) -> None:
         type=int,
         default=DEFAULT_WIDTH,
         help="resize every frame to this width (intrinsics scaled to match)",
+    )
+    parser.add_argument(
+        "--points-encoding",
+        choices=["memory", *DESCRIPTOR_ENCODINGS],
+        default=KeyframeImageConfig().descriptor_encoding,
+        help="how the 3D points' descriptors are stored (memory: as built, no map-file round trip)",
     )
     parser.set_defaults(func=_main)
