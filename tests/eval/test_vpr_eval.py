@@ -10,7 +10,7 @@ import pytest
 
 from guidenav.cli import main
 from guidenav.errors import GuideNavError
-from guidenav.eval.vpr import DescriptorSpec, recall_hits
+from guidenav.eval.vpr import DescriptorSpec, RepeatOdometry, recall_hits
 from guidenav.eval.vpr_datasets import load_corridor, load_nordland_64x32
 
 
@@ -64,11 +64,25 @@ def test_eval_vpr_writes_rows_for_every_filter_mode(data_root, tmp_path, capsys)
             "tolerance",
         }
         assert 0.0 <= r["recall_at_1"] <= r["recall_at_5"] <= 1.0
-    assert [r["filter"] for r in rows if r["default"]] == ["odometry"]
+    defaults = [r for r in rows if r["default"]]
+    assert [(r["filter"], r["mismatch"], r["oracle_spacing"]) for r in defaults] == [("odometry", 0.1, False)]
+    odometry_rows = [r for r in rows if r["filter"] == "odometry"]
+    assert [r["mismatch"] for r in odometry_rows] == [0.0, 0.0, 0.05, 0.1, 0.2]
+    assert [r["oracle_spacing"] for r in odometry_rows] == [True, False, False, False, False]
     single = next(r for r in rows if r["filter"] == "single")
     assert single["recall_at_1"] == 1.0  # mild noise on distinct places: single frames already succeed
+    assert single["mismatch"] is None and single["odometry"].startswith("ignored")
     printed = capsys.readouterr().out
-    assert "| nordland_640x360 | thumbnail | odometry | frame spacing |" in printed
+    assert "| nordland_640x360 | thumbnail | odometry | oracle spacing |" in printed
+    assert "| nordland_640x360 | thumbnail | odometry | spacing x(1 +- 10%), 5% noise per step |" in printed
+
+
+def test_the_repeat_odometry_is_scaled_and_noisy_and_repeatable():
+    steps = RepeatOdometry(0.1, -1, 0.05).steps(2.0, 4000)
+    assert steps.mean() == pytest.approx(1.8, rel=0.01) and steps.std() == pytest.approx(0.09, rel=0.1)
+    assert np.array_equal(steps, RepeatOdometry(0.1, -1, 0.05).steps(2.0, 4000))
+    oracle = RepeatOdometry(0.0, 1, 0.0)
+    assert oracle.oracle and np.array_equal(oracle.steps(2.0, 3), [2.0, 2.0, 2.0])
 
 
 def test_missing_data_is_one_line_and_exit_code_2(tmp_path, capsys):

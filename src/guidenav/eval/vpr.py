@@ -6,8 +6,13 @@ For each dataset, each descriptor describes the map and the query traversal once
   not the LOST/relocalisation state machine, so the figure is the filter's own accuracy);
   Recall@1 scores the posterior's argmax and Recall@5 the posterior's five most probable nodes.
 
-None of these recordings has odometry. The filter is given the known frame spacing instead
-(map frames per query frame, in map-node units) and the table says so in its odometry column.
+None of these recordings has odometry, and the known frame spacing (map frames per query frame)
+is the ground-truth alignment: handing it to the filter is oracle odometry. A real repeat walks
+at its own speed and its odometry is off by a few per cent, so the filter is given the spacing
+times (1 + e), e = +-mismatch (both signs are run and the worse one is reported), with noise on
+every step (``STEP_NOISE`` of the step, drawn from a fixed seed). The sensitivity table runs
+mismatch 0, 5, 10 and 20 %; the default row is the robot's descriptor and filter at 10 %. One
+row per descriptor also gives the oracle spacing, and says so.
 """
 
 from __future__ import annotations
@@ -33,7 +38,33 @@ from guidenav.provenance import write_json
 
 # The offline descriptors (no user weights needed); xfeat twice, so GeM and VLAD are compared in one run.
 OFFLINE_DESCRIPTORS = ("thumbnail", "xfeat", "xfeat:pooling=vlad")
-SPACING_NOTE = "frame spacing"  # what the filter got as odometry: the known frame spacing, no real odometry
+MISMATCHES = (0.0, 0.05, 0.10, 0.20)  # the repeat's odometry scale error, either sign
+DEFAULT_MISMATCH = 0.10
+STEP_NOISE = 0.05  # per-step odometry noise, standard deviation as a fraction of the step
+SEED = 0
+
+
+@dataclass(frozen=True)
+class RepeatOdometry:
+    """What the filter is told between two queries: the true spacing, scaled and noisy."""
+
+    mismatch: float  # |e|: the spacing is scaled by 1 + sign * mismatch
+    sign: int
+    step_noise: float
+
+    @property
+    def oracle(self) -> bool:
+        return self.mismatch == 0.0 and self.step_noise == 0.0
+
+    def steps(self, spacing: float, count: int) -> np.ndarray:
+        rng = np.random.default_rng([SEED, self.sign + 1, round(1000 * self.mismatch)])
+        noise = rng.normal(0.0, self.step_noise, count) if self.step_noise else np.zeros(count)
+        return np.maximum(spacing * (1.0 + self.sign * self.mismatch) * (1.0 + noise), 0.0)
+
+    def note(self) -> str:
+        if self.oracle:
+            return "oracle spacing"
+        return f"spacing x(1 +- {self.mismatch:.0%}), {self.step_noise:.0%} noise per step"
 
 
 @dataclass(frozen=True)
@@ -73,26 +104,34 @@ def describe_with_progress(descriptor, images: list[np.ndarray], bar: tqdm, chun
     return np.concatenate(rows) if rows else descriptor.describe([])
 
 
-def filtered_recall(mode: str, map_desc: np.ndarray, query_desc: np.ndarray,
-                    ds: VprDataset) -> tuple[float, float]:
-    """Queries in route order through one filter mode, odometry = the known frame spacing."""
+def filtered_recall(mode: str, map_desc: np.ndarray, query_desc: np.ndarray, ds: VprDataset,
+                    odometry: RepeatOdometry) -> tuple[float, float]:
+    """Queries in route order through one filter mode, told ``odometry``'s step between queries."""
     bayes = FILTERS.create(mode)
     positions = node_positions(map_desc.shape[0], None)  # 1 "metre" per map frame
-    step_nodes = map_desc.shape[0] / query_desc.shape[0]
+    steps = odometry.steps(map_desc.shape[0] / query_desc.shape[0], len(query_desc))
     belief = None
     hits = []
-    for q, correct in zip(query_desc, ds.correct, strict=True):
+    for q, correct, step in zip(query_desc, ds.correct, steps, strict=True):
         d = descriptor_distances(map_desc, q)
         if belief is None:
             belief = bayes.start(d)
         else:
-            belief = bayes.weigh(bayes.predict(belief, step_nodes, positions), d)
+            belief = bayes.weigh(bayes.predict(belief, float(step), positions), d)
         hits.append(recall_hits(belief, correct, 5))
     return float(np.mean([h[0] for h in hits])), float(np.mean([h[1] for h in hits]))
 
 
-def _odometry_note(mode: str) -> str:
-    return SPACING_NOTE if FILTERS.create(mode).uses_odometry else f"{SPACING_NOTE} (ignored)"
+def odometry_runs(mode: str) -> list[tuple[str, list[RepeatOdometry]]]:
+    """(what the filter was told, the runs whose worse result is the row) for one filter mode."""
+    if not FILTERS.create(mode).uses_odometry:
+        return [("ignored (this mode uses no odometry)", [RepeatOdometry(0.0, 1, 0.0)])]
+    runs = [("oracle spacing", [RepeatOdometry(0.0, 1, 0.0)])]
+    for mismatch in MISMATCHES:
+        signs = (1,) if mismatch == 0 else (1, -1)
+        both = [RepeatOdometry(mismatch, sign, STEP_NOISE) for sign in signs]
+        runs.append((both[0].note(), both))
+    return runs
 
 
 def evaluate(root: Path, dataset_names: list[str], specs: list[DescriptorSpec], modes: list[str],
@@ -110,18 +149,28 @@ def evaluate(root: Path, dataset_names: list[str], specs: list[DescriptorSpec], 
                 map_desc = describe_with_progress(descriptor, map_images, bar)
                 query_desc = describe_with_progress(descriptor, query_images, bar)
             is_default_descriptor = spec.name == DEFAULT_DESCRIPTOR and not spec.overrides
-            results = [(mode, *filtered_recall(mode, map_desc, query_desc, ds)) for mode in modes]
-            for mode, r1, r5 in results:
-                rows.append({
-                    "dataset": ds.name,
-                    "descriptor": spec.label,
-                    "filter": mode,
-                    "default": bool(is_default_descriptor and mode == DEFAULT_FILTER),
-                    "recall_at_1": round(r1, 4),
-                    "recall_at_5": round(r5, 4),
-                    "tolerance": ds.tolerance,
-                    "odometry": _odometry_note(mode),
-                })
+            for mode in modes:
+                uses = FILTERS.create(mode).uses_odometry
+                for note, runs in odometry_runs(mode):
+                    # the worse sign of the mismatch, by R@1
+                    r1, r5 = min(filtered_recall(mode, map_desc, query_desc, ds, run) for run in runs)
+                    first = runs[0]
+                    rows.append({
+                        "dataset": ds.name,
+                        "descriptor": spec.label,
+                        "filter": mode,
+                        "default": bool(
+                            is_default_descriptor and mode == DEFAULT_FILTER
+                            and not first.oracle and first.mismatch == DEFAULT_MISMATCH
+                        ),
+                        "recall_at_1": round(r1, 4),
+                        "recall_at_5": round(r5, 4),
+                        "tolerance": ds.tolerance,
+                        "odometry": note,
+                        "oracle_spacing": bool(uses and first.oracle),
+                        "mismatch": first.mismatch if uses else None,
+                        "step_noise": first.step_noise if uses else None,
+                    })
     return rows
 
 
@@ -138,9 +187,12 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
         )
     lines.append("")
     lines.append(
-        "odometry given = 'frame spacing': these recordings have no odometry; the filter was told the known "
-        "frame spacing (map frames per query frame); placenav ignores odometry by design. Filtered R@5 = a "
-        "correct node among the posterior's 5 most probable nodes. Filters run alone (no LOST state machine)."
+        "odometry given: these recordings have no odometry. 'oracle spacing' is the known frame spacing "
+        "(map frames per query frame), the ground-truth alignment; the other rows scale it by 1 + e, "
+        "e = +-mismatch (the worse sign is shown), with noise on every step, as a repeat at its own speed "
+        "would. Filtered R@5 = a correct node among the posterior's 5 most probable nodes. Filters run alone "
+        "(no LOST state machine). The default row: the robot's descriptor and filter at "
+        f"{DEFAULT_MISMATCH:.0%} mismatch."
     )
     return "\n".join(lines)
 
