@@ -74,3 +74,35 @@ def test_heading_eval_on_a_three_session_copy(shared_data, tmp_path, capsys):
     assert all(r["pairs"] == 6 and 0.0 <= r["error_rate"] <= 1.0 for r in measured)
     assert sum(r["default"] for r in rows) == 1
     assert "| method |" in capsys.readouterr().out
+
+
+def test_the_heading_default_row_is_what_the_robot_runs():
+    """Built from RepeatSettings on both sides: the eval's default estimator and the route frame's."""
+    from guidenav.localization.route_measurement import RouteMeasurer
+    from guidenav.localization.taught_path import TaughtPath
+    from guidenav.perception.relative_pose import RelativePoseEstimator
+    from guidenav.runtime.pipeline import RepeatSettings
+    from guidenav.types import CameraIntrinsics
+
+    settings = RepeatSettings()
+    evaluated = heading_eval.runtime_heading(settings)
+    default = next(m for m in heading_eval.METHODS if m.default)
+    assert default.features == "runtime" and default.vote == settings.measurement.heading.vote
+    intrinsics = CameraIntrinsics.from_fov(320, 240)
+    pose_stage = RelativePoseEstimator(
+        settings.pose, intrinsics, settings.mount, keyframes=[np.zeros((240, 320, 3), np.uint8)] * 2
+    )
+    path = TaughtPath(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
+    measurer = RouteMeasurer(
+        settings.measurement,
+        path,
+        [None, None],
+        intrinsics,
+        settings.mount,
+        pose_stage.matcher,
+        pose_stage.cache,
+    )
+    robot = measurer.heading
+    assert evaluated.config == robot.config
+    assert evaluated.extractor.config == robot.extractor.config
+    assert type(evaluated.matcher) is type(robot.matcher) and evaluated.matcher.config == robot.matcher.config

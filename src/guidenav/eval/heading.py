@@ -1,7 +1,10 @@
 """``guidenav eval heading``: image-shift heading on GRIEF stromovka, every ordered session pair.
 
-Every method runs on the same pairs in the same run: our default (XFeat + mutual NN + 2-D shift
-consensus), the BearNav/GRIEF histogram vote and a plain median over the same XFeat matches,
+Every method runs on the same pairs in the same run. The default row is what the robot runs: the
+route frame's heading measurement (``measurement_heading``) over the pose stage's own features
+and matches, all built from ``RepeatSettings`` (XFeat at the pose stage's keypoint count, mutual
+NN at its similarity floor, the 2-D shift consensus). Beside it: XFeat at 4096 keypoints with an
+open matcher, the BearNav/GRIEF histogram vote and a plain median over the same XFeat matches,
 XFeat + LighterGlue, and ORB with the histogram vote. The error rate counts pairs whose shift
 is off by more than 35 px (the GRIEF journal paper's tolerance); invalid estimates count as errors.
 Matchers that are symmetric by construction (mutual NN) match each unordered pair once and
@@ -22,10 +25,13 @@ import numpy as np
 from guidenav.arguments import add_parser
 from guidenav.eval.pose_datasets import GRIEF, load_grief, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table
+from guidenav.localization.route_measurement import measurement_heading
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
 from guidenav.perception.heading import HeadingConfig, HeadingEstimator
+from guidenav.perception.relative_pose import pose_features
 from guidenav.progress import progress_bar
 from guidenav.provenance import write_json
+from guidenav.runtime.pipeline import RepeatSettings
 
 TOLERANCE_PX = 35.0
 
@@ -44,7 +50,8 @@ class HeadingMethod:
 
 
 METHODS = (
-    HeadingMethod("xfeat+mnn+shift2d", "xfeat", "mnn", "shift2d", default=True),
+    HeadingMethod("runtime (pose-stage features + matches, shift2d)", "runtime", "runtime", "shift2d", True),
+    HeadingMethod("xfeat+mnn+shift2d", "xfeat", "mnn", "shift2d"),
     # the same network on torch instead of the default ONNX Runtime, same decoding
     HeadingMethod("xfeat_torch+mnn+shift2d", "xfeat_torch", "mnn", "shift2d"),
     HeadingMethod("xfeat+mnn+histogram (BearNav vote)", "xfeat", "mnn", "histogram"),
@@ -62,18 +69,29 @@ def _top(features: LocalFeatures, k: int) -> LocalFeatures:
     )
 
 
+def runtime_heading(settings: RepeatSettings | None = None) -> HeadingEstimator:
+    """The robot's heading measurement, built as the pipeline builds it (the default row)."""
+    settings = settings or RepeatSettings()
+    extractor, matcher = pose_features(settings.pose)
+    return measurement_heading(settings.measurement, extractor, matcher)
+
+
 def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int = 1024) -> list[dict]:
     places = load_grief(dataset_dir(data_root, GRIEF))
     default = HeadingConfig()
+    runtime = runtime_heading()
     xfeat = create_extractor("xfeat", {"max_keypoints": xfeat_keypoints})
     xfeat_torch = create_extractor("xfeat", {"max_keypoints": xfeat_keypoints, "runtime": "torch"})
     orb = create_extractor("orb", {"max_keypoints": xfeat_keypoints})
     matchers = {
         "mnn": create_matcher("mnn", dict(default.matcher_config)),
         "lighterglue": create_matcher("lighterglue"),
+        "runtime": runtime.matcher,
     }
     estimators = {
-        m.name: HeadingEstimator(dataclasses.replace(default, vote=m.vote), xfeat, matchers["mnn"])
+        m.name: runtime
+        if m.features == "runtime"
+        else HeadingEstimator(dataclasses.replace(default, vote=m.vote), xfeat, matchers["mnn"])
         for m in METHODS
     }
     errors: dict[str, list[float]] = {m.name: [] for m in METHODS}
@@ -88,6 +106,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
                 feats.append(
                     {
                         "xfeat": x,
+                        "runtime": runtime.extractor.extract(image),
                         "xfeat_torch": xfeat_torch.extract(image),
                         "xfeat_lg": _top(x, lighterglue_keypoints),
                         "orb": orb.extract(image),
@@ -158,8 +177,12 @@ def _main(args: argparse.Namespace) -> int:
         f"GRIEF stromovka heading, every ordered session pair, error = |shift error| > {TOLERANCE_PX:.0f} px"
     )
     print(markdown_table(table, COLUMNS))
+    runtime = RepeatSettings()
     print(
-        f"\nfull resolution 1024x384; XFeat {args.xfeat_keypoints} keypoints "
+        "\nfull resolution 1024x384; the default row is the robot's heading measurement "
+        f"({runtime.pose.extractor} {dict(runtime.pose.extractor_config)}, {runtime.pose.matcher} "
+        f"{dict(runtime.pose.matcher_config)}, {runtime.measurement.heading.vote}); "
+        f"XFeat {args.xfeat_keypoints} keypoints "
         f"(LighterGlue on the best {args.lighterglue_keypoints}, one match per unordered pair); "
         f"published rows are quoted, not measured; {elapsed:.0f} s"
     )

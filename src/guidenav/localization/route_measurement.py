@@ -22,7 +22,7 @@ from guidenav.geometry import compose, inverse, relative_odometry, rotation_z, w
 from guidenav.localization.route_frame import EstimatorStatus, RouteFrameEstimator, rotate_covariance
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.perception.absolute_pose import PnPConfig, PnPResult, solve_pnp
-from guidenav.perception.features.base import FeatureMatcher, LocalFeatures
+from guidenav.perception.features.base import FeatureExtractor, FeatureMatcher, LocalFeatures
 from guidenav.perception.features.cache import KeyframeFeatureCache
 from guidenav.perception.features.mnn import match_to_subset
 from guidenav.perception.heading import HeadingConfig, HeadingEstimator, yaw_from_shift
@@ -114,6 +114,14 @@ class MeasurementReport:
     covariance: np.ndarray | None = None
 
 
+def measurement_heading(
+    config: MeasurementConfig, extractor: FeatureExtractor, matcher: FeatureMatcher
+) -> HeadingEstimator:
+    """The route frame's heading measurement: the shift vote over the pose stage's own features and
+    matches (no second extraction per frame). ``eval heading`` builds its default row with it."""
+    return HeadingEstimator(config.heading, extractor=extractor, matcher=matcher)
+
+
 class RouteMeasurer:
     """Matches a frame's features to the keyframes around the estimate and corrects the estimator."""
 
@@ -135,9 +143,7 @@ class RouteMeasurer:
         self.matcher = matcher
         self.keyframe_features = keyframe_features
         self.two_view = two_view
-        self.heading = HeadingEstimator(
-            config.heading, extractor=keyframe_features.extractor, matcher=matcher
-        )
+        self.heading = measurement_heading(config, keyframe_features.extractor, matcher)
         self._points: list[tuple[LocalFeatures, np.ndarray] | None] = []
         for k, kp in enumerate(points):
             if kp is None or len(kp) < config.min_points:

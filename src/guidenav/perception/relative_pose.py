@@ -88,6 +88,15 @@ def check_intrinsics(k: CameraIntrinsics) -> None:
         raise GuideNavError(f"camera intrinsics must be finite with positive focal lengths and size, got {k}")
 
 
+def pose_features(config: PoseConfig) -> tuple[FeatureExtractor, FeatureMatcher]:
+    """The local features the pose stage extracts and matches, which the route frame's PnP and
+    heading measurements share; evaluations build the robot's configuration through this too."""
+    return (
+        create_extractor(config.extractor, dict(config.extractor_config)),
+        _create_matcher(config.matcher, dict(config.matcher_config)),
+    )
+
+
 class RelativePoseEstimator:
     """Pose of a map keyframe's camera in the current robot frame, from the current image."""
 
@@ -108,9 +117,9 @@ class RelativePoseEstimator:
             self.extractor = keyframes.extractor
             self.cache: KeyframeFeatureCache | None = keyframes
         else:
-            self.extractor = extractor or create_extractor(config.extractor, dict(config.extractor_config))
+            self.extractor = extractor or pose_features(config)[0]
             self.cache = None if keyframes is None else KeyframeFeatureCache(keyframes, self.extractor)
-        self.matcher = matcher or _create_matcher(config.matcher, dict(config.matcher_config))
+        self.matcher = matcher or pose_features(config)[1]
 
     def _check_size(self, shape: tuple[int, ...], what: str) -> None:
         k = self.intrinsics
