@@ -106,3 +106,15 @@ def test_the_heading_default_row_is_what_the_robot_runs():
     assert evaluated.config == robot.config
     assert evaluated.extractor.config == robot.extractor.config
     assert type(evaluated.matcher) is type(robot.matcher) and evaluated.matcher.config == robot.matcher.config
+
+
+def test_the_pose_default_row_is_the_robots_pose_stage():
+    from guidenav.runtime.pipeline import RepeatSettings
+
+    settings = RepeatSettings().pose
+    defaults = [m for m in pose_eval.METHODS if m.default]
+    assert len(defaults) == 1 and defaults[0].solver == settings.solver
+    bank = pose_eval.FeatureBank(2048)
+    extractor, matcher = bank.extractors[defaults[0].features], bank.matchers[defaults[0].matcher]
+    assert extractor.config.max_keypoints == settings.extractor_config["max_keypoints"]
+    assert matcher.config.min_similarity == settings.matcher_config["min_similarity"]

@@ -8,7 +8,11 @@ KITTI: frame k vs k+n for n = 1..10 (every 10th k), through the whole relative-p
 (validity verdict, rotation-only fallback, ground-plane scale with KITTI's 1.65 m camera height),
 reporting median rotation and translation-direction errors, and the metric translation error
 on the pairs where the ground plane gave a scale.
-Methods: {XFeat+MNN, XFeat+LighterGlue, ORB+MNN} x {poselib, OpenCV findEssentialMat}.
+Methods: the robot's pose stage as ``RepeatSettings`` configures it (the default row: its own
+features, matcher and solver, through ``RelativePoseEstimator``, the code the pipeline calls),
+and {XFeat+MNN, XFeat+LighterGlue, ORB+MNN} x {poselib, OpenCV findEssentialMat}. The robot's
+solver is ``planar`` (a ground robot's yaw and step direction), which does not apply to
+ScanNet's hand-held pairs: that row says "n/a (not planar)" instead of a figure.
 """
 
 from __future__ import annotations
@@ -27,14 +31,16 @@ from guidenav.eval.pose_datasets import KITTI, SCANNET, load_kitti, load_scannet
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table
 from guidenav.geometry import angle_between_deg, rotation_angle_deg
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
-from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
+from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator, pose_features
 from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
 from guidenav.provenance import write_json
+from guidenav.runtime.pipeline import RepeatSettings
 from guidenav.types import ScaleSource
 
 SCANNET_SIZE = (640, 480)
+NOT_PLANAR = "n/a (not planar)"
 AUC_THRESHOLDS_DEG = (5.0, 10.0, 20.0)
 KITTI_CAMERA_HEIGHT_M = 1.65
 KITTI_STEPS = range(1, 11)
@@ -49,23 +55,25 @@ class PoseMethod:
 
     @property
     def name(self) -> str:
+        if self.features == RUNTIME:
+            pose = RepeatSettings().pose
+            return f"runtime (pose stage: {pose.extractor}+{pose.matcher}+{self.solver})"
         return f"{self.features}+{self.matcher}+{self.solver}"
 
     @property
     def default(self) -> bool:
-        defaults = PoseConfig()
-        return (self.features, self.matcher, self.solver) == (
-            defaults.extractor,
-            defaults.matcher,
-            defaults.solver,
-        )
+        return self.features == RUNTIME
 
 
-METHODS = tuple(
-    PoseMethod(f, m, s)
-    # xfeat_torch: XFeat's network on torch instead of the default ONNX Runtime, same decoding
-    for f, m in (("xfeat", "mnn"), ("xfeat_torch", "mnn"), ("xfeat", "lighterglue"), ("orb", "mnn"))
-    for s in SOLVERS
+RUNTIME = "runtime"  # the pose stage's own extractor and matcher, from RepeatSettings
+METHODS = (
+    PoseMethod(RUNTIME, RUNTIME, RepeatSettings().pose.solver),
+    *(
+        PoseMethod(f, m, s)
+        # xfeat_torch: XFeat's network on torch instead of the default ONNX Runtime, same decoding
+        for f, m in (("xfeat", "mnn"), ("xfeat_torch", "mnn"), ("xfeat", "lighterglue"), ("orb", "mnn"))
+        for s in SOLVERS
+    ),
 )
 
 
@@ -87,7 +95,9 @@ class FeatureBank:
     """Features of each image once per extractor, and matches once per (extractor, matcher) pair."""
 
     def __init__(self, keypoints: int) -> None:
+        runtime_extractor, runtime_matcher = pose_features(RepeatSettings().pose)
         self.extractors = {
+            RUNTIME: runtime_extractor,
             "xfeat": create_extractor("xfeat", {"max_keypoints": keypoints}),
             "xfeat_torch": create_extractor("xfeat", {"max_keypoints": keypoints, "runtime": "torch"}),
             "orb": create_extractor("orb", {"max_keypoints": keypoints}),
@@ -96,6 +106,7 @@ class FeatureBank:
         self.matchers = {
             "mnn": create_matcher("mnn", dict(config.matcher_config)),
             "lighterglue": create_matcher("lighterglue"),
+            RUNTIME: runtime_matcher,
         }
         self._features: dict[tuple[str, str], LocalFeatures] = {}
 
@@ -131,6 +142,8 @@ def run_scannet(root: Path, bank: FeatureBank) -> list[dict]:
         points = _pair_points(bank, str(pair.path_a), images[0], str(pair.path_b), images[1])
         R_gt, t_gt = pair.T_ab[:3, :3], pair.T_ab[:3, 3]
         for m in METHODS:
+            if m.solver not in SOLVERS:
+                continue  # planar: a ground robot's model, not a hand-held camera's
             pa, pb = points[(m.features, m.matcher)]
             geometry = SOLVERS[m.solver](pa, pb, ka, kb, 1.0, PoseConfig().ransac_iterations)
             if geometry is None:
@@ -142,9 +155,12 @@ def run_scannet(root: Path, bank: FeatureBank) -> list[dict]:
             errors[m.name].append(max(err_t, err_r))
     rows = []
     for m in METHODS:
-        aucs = pose_auc(np.array(errors[m.name]), AUC_THRESHOLDS_DEG)
         row = {"dataset": SCANNET, "method": m.name, "default": m.default, "pairs": len(pairs)}
-        row.update({f"auc_at_{int(t)}": a for t, a in zip(AUC_THRESHOLDS_DEG, aucs, strict=True)})
+        if m.solver not in SOLVERS:
+            row.update({f"auc_at_{int(t)}": NOT_PLANAR for t in AUC_THRESHOLDS_DEG})
+        else:
+            aucs = pose_auc(np.array(errors[m.name]), AUC_THRESHOLDS_DEG)
+            row.update({f"auc_at_{int(t)}": a for t, a in zip(AUC_THRESHOLDS_DEG, aucs, strict=True)})
         rows.append(row)
     return rows
 
@@ -174,9 +190,15 @@ def run_kitti(root: Path, bank: FeatureBank) -> list[dict]:
         points = _pair_points(bank, str(pa_path), images[pa_path], str(pb_path), images[pb_path])
         T = seq.relative(k, k + n)
         for m in METHODS:
-            config = dataclasses.replace(PoseConfig(), solver=m.solver, scale_sources=("ground_plane",))
+            # the robot's settings for its row (no odometry here: the ground plane is the scale source)
+            base = RepeatSettings().pose if m.default else PoseConfig()
+            config = dataclasses.replace(base, solver=m.solver, scale_sources=("ground_plane",))
             estimator = RelativePoseEstimator(
-                config, seq.intrinsics, mount, extractor=bank.extractors["orb"], matcher=bank.matchers["mnn"]
+                config,
+                seq.intrinsics,
+                mount,
+                extractor=bank.extractors[m.features],
+                matcher=bank.matchers[m.matcher],
             )
             est = estimator.estimate_from_points(*points[(m.features, m.matcher)])
             s = stats[m.name]
