@@ -2,8 +2,9 @@
 
 Why: a frame source that imports the runtime drags the control loop into teach; an evaluation
 that imports the CLI measures argument parsing instead of the pipeline; a runtime that imports
-the simulator or an evaluation ships test scaffolding onto the robot. Imports inside functions
-count too, because they are arrows all the same.
+the simulator or an evaluation ships test scaffolding onto the robot; a simulated world that
+imports the evaluation or the runtime cannot be reused by another evaluation. Imports inside
+functions count too, because they are arrows all the same.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ FORBIDDEN = [
     ("runtime", "commands"),
     ("transport", "runtime"),
     ("transport", "sources"),
+    ("sim", "eval"),
+    ("sim", "runtime"),
 ]
 
 

@@ -4,10 +4,10 @@ from pathlib import Path
 
 import pytest
 
+from guidenav.eval.closed_loop.metrics import summarise
+from guidenav.eval.closed_loop.scenario import ScenarioConfig, repeat_route, teach_route
 from guidenav.runtime.pipeline import RepeatSettings
 from guidenav.sim.conditions import parse_conditions
-from guidenav.sim.metrics import summarise
-from guidenav.sim.scenario import ScenarioConfig, repeat_route, teach_route
 from guidenav.sim.world import TownConfig
 
 

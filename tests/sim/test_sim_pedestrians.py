@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from guidenav.sim.closed_loop import _contact
+from guidenav.eval.closed_loop.loop import _contact
 from guidenav.sim.paths import Polyline
 from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crowd
 from guidenav.sim.world import TownConfig, generate_town

@@ -9,8 +9,8 @@ import pytest
 from guidenav import provenance
 from guidenav.commands import sim as sim_cmd
 from guidenav.errors import GuideNavError
-from guidenav.sim.evaluation import SPLIT_ROUTES, EvalRun, results_json, route_seed
-from guidenav.sim.scenario import ScenarioConfig
+from guidenav.eval.closed_loop.evaluation import SPLIT_ROUTES, EvalRun, results_json, route_seed
+from guidenav.eval.closed_loop.scenario import ScenarioConfig
 
 
 def test_dev_keeps_the_seeds_of_earlier_evaluations():

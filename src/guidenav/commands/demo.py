@@ -14,9 +14,9 @@ from pathlib import Path
 from guidenav.arguments import add_parser
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
+from guidenav.eval.closed_loop.metrics import markdown_table, summarise
+from guidenav.eval.closed_loop.scenario import ScenarioConfig
 from guidenav.sim.conditions import KNOBS, parse_conditions
-from guidenav.sim.metrics import markdown_table, summarise
-from guidenav.sim.scenario import ScenarioConfig
 
 
 def register(sub) -> None:
@@ -37,9 +37,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from guidenav.eval.closed_loop.report import write_report
+    from guidenav.eval.closed_loop.scenario import repeat_route, teach_route
     from guidenav.runtime.pipeline import settings_from_dict
-    from guidenav.sim.report import write_report
-    from guidenav.sim.scenario import repeat_route, teach_route
 
     if args.route_length < 20:
         raise GuideNavError("--route-length must be at least 20 m")

@@ -13,11 +13,11 @@ from pathlib import Path
 from guidenav.arguments import add_parser
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
+from guidenav.eval.closed_loop.loop import ClosedLoopConfig
+from guidenav.eval.closed_loop.metrics import ablation_table, cause_table, markdown_table, per_km_text, totals
+from guidenav.eval.closed_loop.scenario import ScenarioConfig, scenario_from_args
 from guidenav.provenance import source_commit
-from guidenav.sim.closed_loop import ClosedLoopConfig
 from guidenav.sim.conditions import KNOBS
-from guidenav.sim.metrics import ablation_table, cause_table, markdown_table, per_km_text, totals
-from guidenav.sim.scenario import ScenarioConfig, scenario_from_args
 
 
 def register(sub) -> None:
@@ -96,7 +96,7 @@ def register(sub) -> None:
 
 
 def run_eval(args) -> int:
-    from guidenav.sim.evaluation import evaluate
+    from guidenav.eval.closed_loop.evaluation import evaluate
 
     cfg = scenario_from_args(args)
     overrides = parse_overrides(args.set)
@@ -153,7 +153,7 @@ def run_eval(args) -> int:
 
 
 def _write_json(path: str, run, cfg: ScenarioConfig, stamp: dict) -> None:
-    from guidenav.sim.evaluation import results_json
+    from guidenav.eval.closed_loop.evaluation import results_json
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -165,9 +165,9 @@ def run_world(args) -> int:
     import cv2
     import numpy as np
 
+    from guidenav.eval.closed_loop.scenario import make_world
     from guidenav.sim.paths import Polyline
     from guidenav.sim.render import TownRenderer
-    from guidenav.sim.scenario import make_world
 
     if args.views < 1:
         raise GuideNavError("--views must be at least 1")

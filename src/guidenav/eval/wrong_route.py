@@ -168,8 +168,8 @@ def sim_routes_from_dir(sim_dir: Path) -> list[tuple[Path, str, Path]]:
 
 def teach_sim_routes(work: Path, count: int, seed: int, progress: bool) -> list[tuple[Path, str, Path]]:
     """``count`` short (60 m, 2 turns) simulated routes on the test split, each in its own town."""
-    from guidenav.sim.evaluation import route_seed
-    from guidenav.sim.scenario import ScenarioConfig, teach_route
+    from guidenav.eval.closed_loop.evaluation import route_seed
+    from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
     from guidenav.sim.world import TownConfig
 
     cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)

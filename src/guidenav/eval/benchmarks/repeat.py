@@ -227,8 +227,8 @@ def run_sim(
     runtimes: tuple[str, ...] = RUNTIMES,
 ) -> dict:
     """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
+    from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
     from guidenav.sim.conditions import parse_conditions
-    from guidenav.sim.scenario import ScenarioConfig, teach_route
     from guidenav.sim.trainer import record_teach
     from guidenav.sim.world import TownConfig
     from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC

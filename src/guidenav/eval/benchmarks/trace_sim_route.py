@@ -24,10 +24,10 @@ import numpy as np
 
 from guidenav.config import parse_overrides
 from guidenav.errors import GuideNavError
+from guidenav.eval.closed_loop.evaluation import route_seed
+from guidenav.eval.closed_loop.scenario import repeat_route, scenario_from_args, teach_route
 from guidenav.provenance import source_commit
 from guidenav.runtime.pipeline import settings_from_dict
-from guidenav.sim.evaluation import route_seed
-from guidenav.sim.scenario import repeat_route, scenario_from_args, teach_route
 
 KEPT = (
     "t", "s", "state", "node", "gt_node", "confidence", "fix", "fix_inliers", "fix_matches",

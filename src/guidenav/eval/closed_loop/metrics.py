@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from guidenav.sim.closed_loop import INTERVENTION_KINDS, ClosedLoopConfig, RepeatLog
+from guidenav.eval.closed_loop.loop import INTERVENTION_KINDS, ClosedLoopConfig, RepeatLog
 
 RESET_JUMP_M = 0.5  # a position step longer than this in one tick is a reset, not driving
 

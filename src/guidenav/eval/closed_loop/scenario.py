@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from guidenav.errors import GuideNavError
+from guidenav.eval.closed_loop.loop import ClosedLoopConfig, RepeatLog, SimRobotLink, run_closed_loop
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import TeachResult, teach
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
-from guidenav.sim.closed_loop import ClosedLoopConfig, RepeatLog, SimRobotLink, run_closed_loop
 from guidenav.sim.conditions import Conditions, change_objects, parse_conditions
 from guidenav.sim.render import CameraConfig
 from guidenav.sim.robot import RobotConfig

@@ -26,11 +26,11 @@ from typing import Any
 
 from guidenav.config import dataclass_from_dict, merge
 from guidenav.errors import GuideNavError
+from guidenav.eval.closed_loop.metrics import RouteResult, summarise
+from guidenav.eval.closed_loop.scenario import ScenarioConfig, repeat_route, teach_route
 from guidenav.localization.localizer import LocalizerConfig
 from guidenav.progress import progress_bar
 from guidenav.runtime.pipeline import settings_from_dict
-from guidenav.sim.metrics import RouteResult, summarise
-from guidenav.sim.scenario import ScenarioConfig, repeat_route, teach_route
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ def _save_trace(job: _RouteJob, name: str, variant: str, log) -> None:
         return
     import base64
 
-    from guidenav.sim.report import plot_route_frame
+    from guidenav.eval.closed_loop.report import plot_route_frame
 
     png = base64.b64decode(plot_route_frame(log, job.cfg.closed_loop.xte_limit_m))
     (job.root / name / f"trace_{variant.replace('=', '-')}.png").write_bytes(png)
@@ -224,7 +224,7 @@ def evaluate(
 
 
 def results_json(run: EvalRun, cfg: ScenarioConfig) -> dict:
-    from guidenav.sim.metrics import totals
+    from guidenav.eval.closed_loop.metrics import totals
 
     keys = (
         "route",

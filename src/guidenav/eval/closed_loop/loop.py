@@ -92,7 +92,7 @@ class Snapshot:
 
 @dataclass
 class RepeatLog:
-    """Everything measured in one closed-loop run; ``guidenav.sim.metrics`` summarises it."""
+    """Everything measured in one closed-loop run; ``guidenav.eval.closed_loop.metrics`` summarises it."""
 
     route: str
     conditions: str

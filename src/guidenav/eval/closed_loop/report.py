@@ -22,8 +22,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from guidenav.sim.closed_loop import RepeatLog  # noqa: E402
-from guidenav.sim.metrics import RouteResult, markdown_table  # noqa: E402
+from guidenav.eval.closed_loop.loop import RepeatLog  # noqa: E402
+from guidenav.eval.closed_loop.metrics import RouteResult, markdown_table  # noqa: E402
 from guidenav.sim.world import Town  # noqa: E402
 
 GIF_MAX_FRAMES = 90
