@@ -5,8 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import cv2
-import numpy as np
+from walk_frames import write_walk
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -15,16 +14,6 @@ def library_block() -> str:
     text = README.read_text()
     section = text.split("## Use it as a library", 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
-
-
-def write_walk(folder: Path, n: int = 40) -> None:
-    """A sideways pan over one random panorama: every frame differs, and each is seen again."""
-    folder.mkdir()
-    rng = np.random.default_rng(0)
-    coarse = cv2.resize(rng.integers(0, 256, (6, 60, 3), dtype=np.uint8), (3 * n + 64, 48))
-    pano = np.clip(coarse.astype(np.int16) + rng.integers(-25, 26, coarse.shape), 0, 255).astype(np.uint8)
-    for i in range(n):
-        cv2.imwrite(str(folder / f"frame{i:04d}.png"), pano[:, 3 * i : 3 * i + 64])
 
 
 def test_the_readme_library_block_runs(tmp_path, monkeypatch, capsys):

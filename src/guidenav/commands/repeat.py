@@ -67,6 +67,12 @@ def register(sub) -> None:
     parser.add_argument("--max-seconds", type=float, default=None, help="stop gently after this many seconds")
     parser.add_argument("--config", default=None, metavar="YAML", help="settings file (sections as in --set)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
+    parser.add_argument(
+        "--weights",
+        default=None,
+        metavar="FILE",
+        help="local Reloc3r checkpoint (.pth) or torch.hub folder, with --set pose.solver=reloc3r",
+    )
     parser.set_defaults(func=run)
 
 
@@ -95,7 +101,11 @@ def run(args) -> int:
     if args.max_seconds is not None and not args.max_seconds > 0:
         raise GuideNavError(f"--max-seconds must be positive, got {args.max_seconds}")
     raw = merge(load_yaml(args.config) if args.config else {}, parse_overrides(args.set))
+    if args.weights is not None:
+        raw = merge(raw, {"pose": {"reloc3r": {"checkpoint": args.weights}}})
     settings = settings_from_dict(raw)
+    if args.weights is not None and settings.pose.solver != "reloc3r":
+        raise GuideNavError("--weights is the Reloc3r pose stage's checkpoint: add --set pose.solver=reloc3r")
     from guidenav.runtime.rerun_log import RerunLogger
     from guidenav.runtime.robots import create_robot
     from guidenav.runtime.telemetry import TelemetryWriter

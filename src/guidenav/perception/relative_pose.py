@@ -13,6 +13,7 @@ controller can still turn onto the taught heading. Anything we cannot trust is
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from guidenav.perception.features import (
     create_extractor,
 )
 from guidenav.perception.features import create_matcher as _create_matcher
+from guidenav.perception.reloc3r import Reloc3rConfig, Reloc3rPoseEstimator
 from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
 from guidenav.perception.twoview.planar import PlanarConfig, planar_two_view
@@ -44,7 +46,8 @@ from guidenav.types import CameraIntrinsics, Pose2D, PoseEstimate, ScaleSource
 
 ROTATION_ONLY = "rotation only: baseline too small for a translation"
 SCALE_SOURCES = ("ground_plane", "odometry")
-POSE_SOLVERS = ("planar", *SOLVERS)
+# reloc3r: the paper's learned pose, a pose stage of its own (``create_pose_stage``), no matching
+POSE_SOLVERS = ("planar", *SOLVERS, "reloc3r")
 
 
 @dataclass(frozen=True)
@@ -73,6 +76,7 @@ class PoseConfig:
     ground: GroundPlaneConfig = field(default_factory=GroundPlaneConfig)
     # ground candidates: rays at least this far below the horizon
     ground_min_depression_deg: float = setting(3.0, ge=0, le=90)
+    reloc3r: Reloc3rConfig = field(default_factory=Reloc3rConfig)  # solver=reloc3r only
 
     def __post_init__(self) -> None:
         check_ranges(self, "pose")
@@ -98,7 +102,12 @@ def pose_features(config: PoseConfig) -> tuple[FeatureExtractor, FeatureMatcher]
 
 
 class RelativePoseEstimator:
-    """Pose of a map keyframe's camera in the current robot frame, from the current image."""
+    """Pose of a map keyframe's camera in the current robot frame, from the current image.
+
+    With ``solver=reloc3r`` the pipeline's pose stage is Reloc3r (``create_pose_stage``); this
+    estimator still extracts and matches the features the route frame needs, and its own
+    estimates from matched points (the route frame's ``two_view`` mode) use ``planar``.
+    """
 
     def __init__(
         self,
@@ -110,7 +119,7 @@ class RelativePoseEstimator:
         matcher: FeatureMatcher | None = None,
     ) -> None:
         check_intrinsics(intrinsics)
-        self.config = config
+        self.config = dataclasses.replace(config, solver="planar") if config.solver == "reloc3r" else config
         self.intrinsics = intrinsics
         self.mount = mount or CameraMount()
         if isinstance(keyframes, KeyframeFeatureCache):
@@ -255,4 +264,25 @@ class RelativePoseEstimator:
         return 1.0, ScaleSource.UNIT
 
 
-__all__ = ["CameraMount", "PoseConfig", "RelativePoseEstimator", "ROTATION_ONLY", "check_intrinsics"]
+def create_pose_stage(
+    config: PoseConfig,
+    intrinsics: CameraIntrinsics,
+    mount: CameraMount,
+    keyframes: Sequence[np.ndarray],
+    features: RelativePoseEstimator,
+) -> RelativePoseEstimator | Reloc3rPoseEstimator:
+    """The pipeline's pose stage for ``config.solver``: ``features`` itself, or Reloc3r on the
+    keyframe images (its checkpoint from ``config.reloc3r``; absent or wrong: ModelWeightsError)."""
+    if config.solver != "reloc3r":
+        return features
+    return Reloc3rPoseEstimator(config.reloc3r, intrinsics, mount, keyframes=keyframes)
+
+
+__all__ = [
+    "CameraMount",
+    "PoseConfig",
+    "RelativePoseEstimator",
+    "ROTATION_ONLY",
+    "check_intrinsics",
+    "create_pose_stage",
+]

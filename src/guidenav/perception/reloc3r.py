@@ -15,6 +15,7 @@ small random stand-in. Translation is a direction: metric only with a teach-odom
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,11 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError, ModelWeightsError
 from guidenav.geometry import rotation_angle_deg
-from guidenav.perception.relative_pose import check_intrinsics
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
 from guidenav.types import CameraIntrinsics, Pose2D, PoseEstimate, ScaleSource
+
+log = logging.getLogger(__name__)
 
 WHAT_TO_SUPPLY = (
     "set reloc3r.checkpoint to a local Reloc3r checkpoint (reloc3r-512.pth from the Reloc3r release, "
@@ -38,24 +41,44 @@ WHAT_TO_SUPPLY = (
 
 @dataclass(frozen=True)
 class Reloc3rConfig:
+    """``pose.reloc3r.*``, for ``pose.solver=reloc3r``; ``repeat --weights FILE`` sets the checkpoint."""
+
     checkpoint: str = ""
     hub_entry: str = "reloc3r_relpose"  # used when checkpoint is a torch.hub directory
-    image_size: int = 512  # long side fed to the network (multiple of 16)
-    max_rotation_deg: float = 60.0
-    max_tilt_deg: float = 15.0
+    image_size: int = setting(512, ge=16)  # long side fed to the network (multiple of 16)
+    max_rotation_deg: float = setting(60.0, gt=0, le=180)
+    max_tilt_deg: float = setting(15.0, gt=0, le=180)
+    device: str = setting("auto", choices=("auto", "cuda", "cpu"))  # auto: CUDA when present
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "pose.reloc3r")
 
 
-def _views_caller(model: Any) -> Callable:
+def _views_caller(model: Any, device: str) -> Callable:
     """Reloc3r's own module takes two view dicts; present it as net(image1, image2) -> (B, 4, 4)."""
 
     def call(image1, image2):
         import torch
 
+        image1, image2 = image1.to(device), image2.to(device)
         shape = torch.tensor([image1.shape[-2:]] * image1.shape[0])
         out = model({"img": image1, "true_shape": shape}, {"img": image2, "true_shape": shape})
-        return out["pose"] if isinstance(out, dict) else out
+        pose = out["pose"] if isinstance(out, dict) else out
+        return pose.detach().cpu()
 
     return call
+
+
+def _device(config: Reloc3rConfig) -> str:
+    """CUDA when present (or asked for); on the CPU a warning, since Reloc3r is far from 5 Hz there."""
+    import torch
+
+    if config.device == "cuda" and not torch.cuda.is_available():
+        raise GuideNavError("pose.reloc3r.device=cuda, but torch sees no CUDA device here")
+    if config.device == "cpu" or not torch.cuda.is_available():
+        log.warning("Reloc3r runs on the CPU: expect seconds per pose, not the 5 Hz the paper ran on a GPU")
+        return "cpu"
+    return "cuda"
 
 
 def load_network(config: Reloc3rConfig) -> Callable:
@@ -91,8 +114,9 @@ def load_network(config: Reloc3rConfig) -> Callable:
             raise ModelWeightsError(
                 f"{path} does not fit Reloc3rRelpose({config.image_size}): {exc}"
             ) from exc
-    model.eval()
-    return _views_caller(model)
+    device = _device(config)
+    model.to(device).eval()
+    return _views_caller(model, device)
 
 
 class Reloc3rPoseEstimator:
@@ -106,6 +130,8 @@ class Reloc3rPoseEstimator:
         keyframes: Sequence[np.ndarray] | None = None,
         network: Callable | None = None,
     ) -> None:
+        from guidenav.perception.relative_pose import check_intrinsics
+
         check_intrinsics(intrinsics)
         if config.image_size < 16 or config.image_size % 16:
             raise GuideNavError(

@@ -48,7 +48,7 @@ from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import GlobalDescriptor, create_descriptor
 from guidenav.perception.descriptors.base import fingerprint
 from guidenav.perception.features.base import FeatureExtractor
-from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
+from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator, create_pose_stage
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
 from guidenav.runtime.robots import Robot, create_robot
@@ -588,6 +588,7 @@ def build_pipeline(
     intrinsics = topo.intrinsics or CameraIntrinsics.from_fov(width, height)
     localizer = Localizer(topo.descriptors, settings.localizer, topo.distances_m)
     estimator = RelativePoseEstimator(settings.pose, intrinsics, settings.mount, keyframes=images)
+    pose_stage = create_pose_stage(settings.pose, intrinsics, settings.mount, images, estimator)
     _set_torch_threads(settings.pipeline.torch_threads)
     if settings.pipeline.warm_features and estimator.cache is not None:
         warming = progress_bar(range(len(images)), desc="keyframe features", unit="kf", disable=not progress)
@@ -599,7 +600,7 @@ def build_pipeline(
     pipeline = RepeatPipeline(
         descriptor,
         localizer,
-        estimator,
+        pose_stage,
         Controller(settings.controller),
         driver,
         context,

@@ -1,0 +1,119 @@
+"""Reloc3r as the repeat's pose stage (``--set pose.solver=reloc3r --weights DIR``), end to end.
+
+The network is a small random stand-in served from a local torch.hub folder, the way a user's
+own checkpoint folder is loaded: this checks the wiring, never Reloc3r's accuracy.
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from guidenav.cli import main
+from guidenav.errors import ModelWeightsError
+from guidenav.perception.relative_pose import RelativePoseEstimator, create_pose_stage
+from guidenav.perception.reloc3r import Reloc3rPoseEstimator
+from guidenav.runtime.pipeline import settings_from_dict
+from guidenav.types import CameraIntrinsics
+from walk_frames import write_walk
+
+pytest.importorskip("torch")
+
+HUBCONF = '''
+from pathlib import Path
+
+import torch
+
+dependencies = ["torch"]
+CALLS = Path(__file__).with_name("calls.txt")
+
+
+class StandIn(torch.nn.Module):
+    """Random weights with Reloc3r's interface: two view dicts in, {"pose": (B, 4, 4)} out."""
+
+    def __init__(self):
+        super().__init__()
+        torch.manual_seed(0)
+        self.encoder = torch.nn.Sequential(torch.nn.Conv2d(3, 4, 5, stride=4), torch.nn.AdaptiveAvgPool2d(1))
+        self.head = torch.nn.Linear(8, 2)
+
+    def forward(self, view1, view2):
+        with CALLS.open("a") as calls:
+            calls.write("call\\n")
+        code = torch.cat([self.encoder(view1["img"]).flatten(1), self.encoder(view2["img"]).flatten(1)], 1)
+        yaw, forward = self.head(code).unbind(1)
+        yaw = 0.1 * torch.tanh(yaw)
+        pose = torch.eye(4).repeat(code.shape[0], 1, 1)
+        cos, sin = yaw.cos(), yaw.sin()
+        pose[:, 0, 0], pose[:, 0, 2], pose[:, 2, 0], pose[:, 2, 2] = cos, sin, -sin, cos
+        pose[:, 2, 3] = 1.0 + 0.1 * forward.abs()
+        return {"pose": pose}
+
+
+def reloc3r_relpose():
+    return StandIn()
+'''
+
+
+@pytest.fixture
+def hub(tmp_path):
+    folder = tmp_path / "reloc3r_hub"
+    folder.mkdir()
+    (folder / "hubconf.py").write_text(textwrap.dedent(HUBCONF))
+    return folder
+
+
+@pytest.fixture
+def taught(tmp_path):
+    walk = write_walk(tmp_path / "walk", n=30, width=64, height=48)
+    out = tmp_path / "walk.gnav"
+    assert main(["teach", f"folder:{walk}", "--out", str(out), "--route", "r", "--quiet"]) == 0
+    return out, walk
+
+
+def _repeat(taught, *extra: str) -> int:
+    out, walk = taught
+    args = ["repeat", "--map", str(out), "--route", "r", "--source", f"folder:{walk}", "--fps", "30"]
+    return main([*args, "--robot", "null", "--announcer", "none", *extra])
+
+
+def test_the_setting_selects_reloc3r_and_the_features_stay(hub):
+    settings = settings_from_dict({"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": str(hub)}}})
+    intrinsics = CameraIntrinsics.from_fov(64, 48)
+    images = [np.zeros((48, 64, 3), np.uint8)] * 2
+    features = RelativePoseEstimator(settings.pose, intrinsics, settings.mount, keyframes=images)
+    stage = create_pose_stage(settings.pose, intrinsics, settings.mount, images, features)
+    assert isinstance(stage, Reloc3rPoseEstimator) and features.config.solver == "planar"
+    planar = settings_from_dict({}).pose
+    assert create_pose_stage(planar, intrinsics, settings.mount, images, features) is features
+
+
+def test_repeat_runs_its_pose_stage_on_reloc3r(taught, hub, caplog):
+    assert _repeat(taught, "--set", "pose.solver=reloc3r", "--weights", str(hub)) == 0
+    assert (hub / "calls.txt").read_text().count("call") > 0
+    assert "Reloc3r runs on the CPU" in caplog.text
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (("--set", "pose.solver=reloc3r"), "Reloc3r has no checkpoint"),
+        (("--set", "pose.solver=reloc3r", "--weights", "/nowhere/reloc3r.pth"), "does not exist"),
+        (("--weights", "/nowhere/reloc3r.pth"), "add --set pose.solver=reloc3r"),
+    ],
+)
+def test_missing_or_wrong_weights_are_one_line_and_exit_2(taught, capsys, extra, message):
+    capsys.readouterr()
+    assert _repeat(taught, *extra) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and "Traceback" not in err[0]
+
+
+def test_a_file_that_is_not_a_checkpoint_is_refused(tmp_path):
+    junk = tmp_path / "reloc3r.pth"
+    junk.write_bytes(b"not a checkpoint")
+    settings = settings_from_dict({"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": str(junk)}}})
+    with pytest.raises(ModelWeightsError):
+        Reloc3rPoseEstimator(settings.pose.reloc3r, CameraIntrinsics.from_fov(64, 48))
