@@ -76,12 +76,11 @@ class AdaptiveConfig:
     # frame-to-frame steps, i.e. per unit of time, so a slow walk past a varied street kept a
     # keyframe every 0.45 m in the simulator (30 MB/km, and relative poses at baselines too short
     # to see translation). 0 turns the rule off; frames without odometry are not affected.
-    # 1.25 m (0.75 m before; trial for the map size, see docs/SIM_EVAL.md). 2 m met the map-size
-    # target and held the closed loop (test split: 42/43 turns, 3.89 interventions/km against
-    # 4.38), but on the wrong route a 2 m map was followed for 142 and 200 frames of another
-    # town's street, where a 0.75 m map went LOST by frame 16 in all ten runs (docs/TRUST.md).
-    # Turns add keyframes every min_turn_deg.
-    min_spacing_m: float = setting(1.25, ge=0)
+    # 0.75 m. 2 m met the map-size target (8 MB/km with the 3D points) and held the closed loop as
+    # well (test split: 42/43 turns, 3.89 interventions/km against 4.38), but on the wrong route a
+    # 2 m map was followed for 142 and 200 frames of another town's street, where a 0.75 m map
+    # went LOST by frame 16 in all ten runs (docs/TRUST.md). Turns add keyframes every min_turn_deg.
+    min_spacing_m: float = setting(0.75, ge=0)
     min_turn_deg: float = setting(10.0, ge=0)
 
     def __post_init__(self) -> None:
