@@ -149,7 +149,7 @@ def real_cases(data: Path, work: Path, segments: int, progress: bool) -> list[Wr
     return results
 
 
-def _bag_frames(bag: Path, limit: int) -> Iterator[Frame]:
+def bag_frames(bag: Path, limit: int) -> Iterator[Frame]:
     with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
         yield from itertools.islice(source, limit)
 
@@ -166,13 +166,20 @@ def sim_routes_from_dir(sim_dir: Path) -> list[tuple[Path, str, Path]]:
     return found
 
 
-def teach_sim_routes(work: Path, count: int, seed: int, progress: bool) -> list[tuple[Path, str, Path]]:
-    """``count`` short (60 m, 2 turns) simulated routes on the test split, each in its own town."""
-    from guidenav.eval.closed_loop.evaluation import route_seed
-    from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
+def short_town_scenario():
+    """The scenario of the simulated wrong-route cases: short (60 m, 2 turns) routes in small towns."""
+    from guidenav.eval.closed_loop.scenario import ScenarioConfig
     from guidenav.sim.world import TownConfig
 
-    cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
+    return ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
+
+
+def teach_sim_routes(work: Path, count: int, seed: int, progress: bool) -> list[tuple[Path, str, Path]]:
+    """``count`` short simulated routes on the test split, each in its own town."""
+    from guidenav.eval.closed_loop.evaluation import route_seed
+    from guidenav.eval.closed_loop.scenario import teach_route
+
+    cfg = short_town_scenario()
     routes = []
     for k in progress_bar(range(count), desc="teach sim routes", unit="route", disable=not progress):
         name = f"route{k + 1:02d}"
@@ -194,7 +201,7 @@ def sim_cases(routes: list[tuple[Path, str, Path]], runs: int, frames: int, prog
     results = []
     for (gnav, name, _), (_, other, bag) in progress_bar(pairs, desc="sim wrong-route", unit="case",
                                                          disable=not progress):
-        results.append(play(gnav, name, _bag_frames(bag, frames), "sim", f"{name} map, {other} frames"))
+        results.append(play(gnav, name, bag_frames(bag, frames), "sim", f"{name} map, {other} frames"))
     return results
 
 
