@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import io
 import json
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 from repeat_fakes import frame, make_pipeline
 
@@ -175,6 +178,27 @@ def test_rerun_recording_is_saved_to_a_file(tmp_path):
     ).run()
     rerun.close()
     assert report.frames_processed > 0 and path.stat().st_size > 1000
+    binary = Path(sys.executable).with_name("rerun")
+    if binary.is_file():  # rerun's own reader accepts the file
+        verified = subprocess.run([str(binary), "rrd", "verify", str(path)], capture_output=True, text=True)
+        assert verified.returncode == 0, verified.stderr
+
+
+def test_rerun_logs_jpegs_and_a_keyframe_only_when_the_subgoal_changes(tmp_path):
+    from guidenav.runtime.rerun_log import RerunLogger
+
+    pipe, _ = make_pipeline()
+    keyframes = [frame(i, 0.0).image for i in range(10)]
+    rerun = RerunLogger(tmp_path / "run.rrd", keyframes)
+    logged = []
+    rerun._stream.log = lambda path, value: logged.append((path, type(value).__name__))
+    for k in range(6):
+        result = pipe.step(frame(k, 0.1 * k), 0.1 * k)
+        rerun.log(frame(k, 0.1 * k).image, result)
+    images = [kind for path, kind in logged if path.startswith("camera/")]
+    assert set(images) == {"EncodedImage"}
+    subgoals = [path for path, _ in logged if path == "camera/subgoal"]
+    assert 1 <= len(subgoals) < 6  # one per change of subgoal, not one per frame
 
 
 def test_a_frame_stuck_in_the_pose_stage_does_not_keep_the_robot_moving():

@@ -2,7 +2,10 @@
 
 Logged per tick on the ``tick`` timeline: the current image, the subgoal keyframe, the
 belief over nodes (bar chart), the relative pose (an arrow in the robot's ground plane and
-scalars) and the command (v, w scalars). Images are logged only on ticks with a fresh frame.
+scalars) and the command (v, w scalars). The current image is logged as a JPEG
+(``rr.EncodedImage``), only on ticks with a fresh frame, and the subgoal keyframe only when the
+subgoal changes: raw images, and the keyframe again on every frame, made 6.1 MB of 21 frames
+(about 10 GB an hour at 10 Hz). Needs rerun-sdk 0.23 or later (``set_time``, ``rr.Scalars``).
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ import numpy as np
 
 from guidenav.errors import GuideNavError
 from guidenav.runtime.pipeline import StepResult
+
+JPEG_QUALITY = 85  # of the logged images: a tenth of the raw bytes, and the viewer decodes it
 
 
 class RerunLogger:
@@ -30,6 +35,7 @@ class RerunLogger:
         except Exception as exc:  # rerun raises its own error types for unwritable paths
             raise GuideNavError(f"cannot write the rerun recording {self.path}: {exc}") from exc
         self._tick = 0
+        self._shown_subgoal: int | None = None
 
     def log(self, image: np.ndarray | None, result: StepResult) -> None:
         rr, rec = self._rr, self._stream
@@ -37,9 +43,11 @@ class RerunLogger:
         self._tick += 1
         belief, pose, cmd = result.belief, result.pose, result.command
         if image is not None:
-            rec.log("camera/current", rr.Image(image))
-            if belief is not None and 0 <= belief.subgoal < len(self._keyframes):
-                rec.log("camera/subgoal", rr.Image(self._keyframes[belief.subgoal]))
+            rec.log("camera/current", self._jpeg(image))
+        subgoal = belief.subgoal if belief is not None else None
+        if subgoal is not None and subgoal != self._shown_subgoal and 0 <= subgoal < len(self._keyframes):
+            rec.log("camera/subgoal", self._jpeg(self._keyframes[subgoal]))
+            self._shown_subgoal = subgoal
         if belief is not None:
             if belief.probabilities is not None:
                 rec.log("belief/nodes", rr.BarChart(np.asarray(belief.probabilities, dtype=np.float32)))
@@ -56,6 +64,15 @@ class RerunLogger:
         rec.log("command/w", rr.Scalars(cmd.w))
         if result.events:
             rec.log("events", rr.TextLog(", ".join(result.events)))
+
+    def _jpeg(self, image: np.ndarray):
+        import cv2
+
+        bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+        ok, blob = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if not ok:
+            raise GuideNavError("cannot JPEG-encode an image for the rerun recording")
+        return self._rr.EncodedImage(contents=blob.tobytes(), media_type="image/jpeg")
 
     def close(self) -> None:
         self._stream.flush()
