@@ -96,13 +96,13 @@ def test_repeat_on_a_recorded_folder_keeps_its_control_rate(route, tmp_path):
     ) and "p95 ms" in proc.stderr
     records = _lines(telemetry)
     fresh = [r for r in records if r["fresh"]]
-    span = records[-1]["t"] - records[0]["t"]
+    span = records[-1]["monotonic_s"] - records[0]["monotonic_s"]
     # 30 frames at the folder's 10 fps are replayed at their own pace (not as fast as possible),
     # and the loop ticked at its rate throughout: loose functional bounds, not a timing test.
     assert span >= 2.4
     assert 0.6 * 10 * span <= len(records) <= 1.2 * 10 * span + 2
     assert len(fresh) >= 20
-    assert records[-1]["command"]["v"] == 0.0 and records[-1]["command"]["w"] == 0.0
+    assert records[-1]["cmd_v_mps"] == 0.0 and records[-1]["cmd_w_radps"] == 0.0
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

@@ -81,11 +81,11 @@ def test_pause_resume_and_stop_from_a_command_source(tmp_path):
     records = [json.loads(line) for line in (tmp_path / "t.jsonl").read_text().splitlines()]
     assert report.exit_reason == "stopped by the traveller"
     assert said.said[:3] == ["started", "paused", "resumed"] and said.said[-1] == "finished"
-    speeds = [r["command"]["v"] for r in records]
+    speeds = [r["cmd_v_mps"] for r in records]
     assert max(speeds[:29]) > 0.2  # moving before the pause
     assert speeds[58] < max(speeds[:29])  # slowed during the pause
     assert speeds[-1] == 0.0 and robot.recent[-1][0] == "stop"
-    assert all(set(r) >= {"node", "confidence", "state", "pose", "command", "timings_ms"} for r in records)
+    assert all(set(r) >= {"node", "confidence", "state", "pose_x_m", "cmd_v_mps", "ms_total"} for r in records)
 
 
 def test_estop_latches_until_reset_and_resume():

@@ -165,7 +165,7 @@ class RepeatLoop:
             self.processed += 1
             self.stats.add(result.timings_ms)
         if self.telemetry is not None:
-            self.telemetry.write(step_record(now, result, paused=hold))
+            self.telemetry.write(step_record(self.ticks, now, result, frame, paused=hold))
         if self.rerun is not None:
             self.rerun.log(frame.image if frame is not None else None, result)
         for event in result.events:

@@ -1,14 +1,21 @@
 """Per-tick telemetry (JSONL) and per-stage latency statistics.
 
-One JSON object per control tick, so a run can be replayed in a notebook or diffed between
-versions: which node, how confident, which state, the relative pose, the command sent and
-what each stage cost. Lines are flushed in batches; ``close`` flushes the rest.
+One flat JSON object per control tick (``TelemetryRow``, documented field by field in
+``docs/TELEMETRY.md``), so that ``pandas.read_json(path, lines=True)`` gives typed columns and a
+run can be joined with its bag and rerun recording: every row has the tick index, the wall-clock
+time, the loop's monotonic clock and the source's stamp of the frame it used. Units are in the
+names (``_m``, ``_rad``, ``_mps``, ``_radps``, ``_s``, ``_ms``). A number that is not finite is
+written as null (JSON has no NaN). Lines are flushed in batches; ``close`` flushes the rest.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import time
+import typing
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
@@ -16,42 +23,103 @@ import numpy as np
 
 from guidenav.errors import GuideNavError
 from guidenav.runtime.pipeline import STAGES, StepResult
+from guidenav.types import Frame
 
 
-def _num(x: float) -> float | None:
+def _num(x: float | None) -> float | None:
     """JSON has no NaN: a non-finite number is written as null."""
-    return round(float(x), 6) if math.isfinite(x) else None
+    return round(float(x), 6) if x is not None and math.isfinite(x) else None
 
 
-def step_record(now: float, result: StepResult, paused: bool = False) -> dict:
-    belief, pose, cmd = result.belief, result.pose, result.command
-    record: dict = {
-        "t": _num(now),
-        "frame": result.frame_index,
-        "fresh": result.fresh,
-        "paused": paused,
-        "node": belief.node if belief else None,
-        "subgoal": belief.subgoal if belief else None,
-        "confidence": _num(belief.confidence) if belief else None,
-        "state": belief.state.value if belief else None,
-        "goal_reached": bool(belief.goal_reached) if belief else False,
-        "pose": None,
-        "command": {"v": _num(cmd.v), "w": _num(cmd.w), "reason": cmd.reason},
-        "yaw_ahead": _num(result.yaw_ahead_rad),
-        "events": list(result.events),
-        "timings_ms": {k: _num(v) for k, v in result.timings_ms.items()},
-    }
-    if pose is not None:
-        record["pose"] = {
-            "valid": pose.valid,
-            "x": _num(pose.pose.x) if pose.pose else None,
-            "y": _num(pose.pose.y) if pose.pose else None,
-            "yaw": _num(pose.pose.yaw) if pose.pose else None,
-            "scale": pose.scale_source.value,
-            "inliers": pose.inliers,
-            "reason": pose.reason,
-        }
-    return record
+@dataclass(frozen=True)
+class TelemetryRow:
+    """One control tick: the columns of the telemetry file (docs/TELEMETRY.md)."""
+
+    tick: int
+    wall_time_s: float
+    monotonic_s: float | None
+    frame_index: int | None
+    frame_stamp_s: float | None
+    fresh: bool
+    paused: bool
+    state: str | None
+    node: int | None
+    subgoal: int | None
+    confidence: float | None
+    goal_reached: bool
+    route_fix: str | None
+    route_along_m: float | None
+    route_lateral_m: float | None
+    route_heading_rad: float | None
+    pose_valid: bool | None
+    pose_x_m: float | None
+    pose_y_m: float | None
+    pose_yaw_rad: float | None
+    pose_scale: str | None
+    pose_inliers: int | None
+    pose_reason: str | None
+    cmd_v_mps: float | None
+    cmd_w_radps: float | None
+    cmd_reason: str
+    yaw_ahead_rad: float | None
+    events: str
+    ms_descriptor: float | None
+    ms_localizer: float | None
+    ms_pose: float | None
+    ms_control: float | None
+    ms_total: float | None
+
+
+def pandas_dtypes() -> dict[str, str]:
+    """The column types of ``TelemetryRow`` for ``pandas.read_json(path, lines=True, dtype=...)``:
+    pandas' own inference turns a float column whose values are whole into int64, and an int
+    column with nulls into float64; nullable dtypes keep each column what the field is."""
+    nullable = {int: "Int64", float: "Float64", bool: "boolean", str: "string"}
+    out = {}
+    for name, hint in typing.get_type_hints(TelemetryRow).items():
+        base = next(a for a in (*typing.get_args(hint), hint) if a in nullable)
+        out[name] = nullable[base]
+    return out
+
+
+def step_record(
+    tick: int, now: float, result: StepResult, frame: Frame | None = None, paused: bool = False
+) -> dict:
+    """The telemetry row of one tick, as the dict that is written (``TelemetryRow``'s fields)."""
+    belief, pose, cmd, route = result.belief, result.pose, result.command, result.route
+    estimate = pose.pose if pose is not None else None
+    row = TelemetryRow(
+        tick=tick,
+        wall_time_s=round(time.time(), 6),
+        monotonic_s=_num(now),
+        frame_index=result.frame_index,
+        frame_stamp_s=_num(frame.timestamp) if frame is not None else None,
+        fresh=result.fresh,
+        paused=paused,
+        state=belief.state.value if belief else None,
+        node=belief.node if belief else None,
+        subgoal=belief.subgoal if belief else None,
+        confidence=_num(belief.confidence) if belief else None,
+        goal_reached=bool(belief.goal_reached) if belief else False,
+        route_fix=route.measurement if route is not None else None,
+        route_along_m=_num(route.projection.along_m) if route is not None else None,
+        route_lateral_m=_num(route.projection.lateral_m) if route is not None else None,
+        route_heading_rad=_num(route.projection.heading_rad) if route is not None else None,
+        pose_valid=pose.valid if pose is not None else None,
+        pose_x_m=_num(estimate.x) if estimate else None,
+        pose_y_m=_num(estimate.y) if estimate else None,
+        pose_yaw_rad=_num(estimate.yaw) if estimate else None,
+        pose_scale=pose.scale_source.value if pose is not None else None,
+        pose_inliers=pose.inliers if pose is not None else None,
+        pose_reason=pose.reason if pose is not None else None,
+        cmd_v_mps=_num(cmd.v),
+        cmd_w_radps=_num(cmd.w),
+        cmd_reason=cmd.reason,
+        yaw_ahead_rad=_num(result.yaw_ahead_rad),
+        events=";".join(result.events),
+        **{f"ms_{stage}": _num(result.timings_ms.get(stage)) for stage in STAGES},
+    )
+    return dataclasses.asdict(row)
 
 
 class TelemetryWriter:
