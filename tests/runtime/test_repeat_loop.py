@@ -85,7 +85,8 @@ def test_pause_resume_and_stop_from_a_command_source(tmp_path):
     assert max(speeds[:29]) > 0.2  # moving before the pause
     assert speeds[58] < max(speeds[:29])  # slowed during the pause
     assert speeds[-1] == 0.0 and robot.recent[-1][0] == "stop"
-    assert all(set(r) >= {"node", "confidence", "state", "pose_x_m", "cmd_v_mps", "ms_total"} for r in records)
+    wanted = {"node", "confidence", "state", "pose_x_m", "cmd_v_mps", "ms_total"}
+    assert all(set(r) >= wanted for r in records)
 
 
 def test_estop_latches_until_reset_and_resume():
