@@ -121,13 +121,11 @@ class _Recorder:
             bag_writer.RECORD_INFO_TOPIC,
         )
         self.intrinsics = source.intrinsics
-        self.first = True
 
     def write(self, frame: Frame) -> None:
         image_topic, odom_topic, info_topic = self.topics
-        if self.first and self.intrinsics is not None:
+        if self.intrinsics is not None:  # with every image, as camera drivers publish it
             self.writer.write_camera_info(info_topic, frame.timestamp, self.intrinsics)
-        self.first = False
         self.writer.write_image(image_topic, frame, compressed=True, jpeg_quality=self.jpeg_quality)
         if frame.odometry is not None:
             self.writer.write_odometry(odom_topic, frame.timestamp, frame.odometry)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidenav.geometry import wrap_angle
+from guidenav.geometry import CAM_TO_ROBOT, pitch_rotation, wrap_angle
 from guidenav.progress import progress_bar
 from guidenav.sim.conditions import Conditions
 from guidenav.sim.paths import Polyline
@@ -112,6 +112,8 @@ def record_teach(
     times, poses = [], []
     limit_s = cfg.timeout_factor * line.length_m / (cfg.speed_m_s * cfg.corner_speed_scale)
     intr = camera.intrinsics()
+    camera_to_base = CAM_TO_ROBOT @ pitch_rotation(math.radians(camera.pitch_deg)).T
+    mount_xyz = (0.0, 0.0, camera.height_m)
     bar = progress_bar(
         total=int(line.length_m),
         unit="m",
@@ -134,8 +136,9 @@ def record_teach(
                 st.x, st.y, st.yaw, yaw_rate=st.w, pedestrians=crowd.positions(t) if crowd else None
             )
             frame = Frame(image, t, k, robot.odometry(), intr)
-            if k == 0:
-                bag.write_camera_info(RECORD_INFO_TOPIC, t, intr)
+            if k == 0:  # the mount: base_link -> the camera's optical frame
+                bag.write_static_transform(t, "base_link", "camera", mount_xyz, camera_to_base)
+            bag.write_camera_info(RECORD_INFO_TOPIC, t, intr)  # with every image, as drivers publish it
             bag.write_image(RECORD_IMAGE_TOPIC, frame, compressed=cfg.compressed)
             if frame.odometry is not None:
                 bag.write_odometry(RECORD_ODOM_TOPIC, t, frame.odometry)

@@ -3,7 +3,10 @@
 Used by ``teach --record`` to keep the raw stream of a live teach for later re-teaching and
 evaluation, by the simulator to record its teach runs, and by tests. A bag is a directory
 (``metadata.yaml`` + one storage file named after it, ``DIR/DIR.mcap``), exactly what
-``ros2 bag play`` and ``bag:`` read.
+``ros2 bag play`` and ``bag:`` read, and what Foxglove plots: odometry carries its twist
+(differentiated from the previous pose on its topic, in the child frame), every odometry message
+is also an ``odom -> base_link`` transform on ``/tf``, and ``write_static_transform`` puts the
+camera's mount on ``/tf_static``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_typestore
 
 from guidenav.errors import SourceError
+from guidenav.geometry import quaternion_xyzw, relative_odometry
 from guidenav.sources.recording import (  # noqa: F401  (re-exported: the simulator records with them)
     RECORD_IMAGE_TOPIC,
     RECORD_INFO_TOPIC,
@@ -26,12 +30,14 @@ from guidenav.sources.recording import (  # noqa: F401  (re-exported: the simula
 from guidenav.types import CameraIntrinsics, Frame, Odometry
 
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
-IMAGE, COMPRESSED, ODOMETRY, CAMERA_INFO = (
+IMAGE, COMPRESSED, ODOMETRY, CAMERA_INFO, TF = (
     "sensor_msgs/msg/Image",
     "sensor_msgs/msg/CompressedImage",
     "nav_msgs/msg/Odometry",
     "sensor_msgs/msg/CameraInfo",
+    "tf2_msgs/msg/TFMessage",
 )
+TF_TOPIC, TF_STATIC_TOPIC = "/tf", "/tf_static"
 _STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
 
@@ -61,6 +67,7 @@ class BagWriter:
         except WriterError as exc:
             raise SourceError(f"cannot record to {self.path}: {exc}") from exc
         self._connections: dict[str, object] = {}
+        self._last_odometry: dict[str, tuple[float, Odometry]] = {}  # per topic, for the twist
 
     def _connection(self, topic: str, msgtype: str):
         conn = self._connections.get(topic)
@@ -138,16 +145,52 @@ class BagWriter:
                 x=0.0, y=0.0, z=math.sin(odom.yaw / 2.0), w=math.cos(odom.yaw / 2.0)
             ),
         )
-        zero = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        vx = vy = wz = 0.0
+        previous = self._last_odometry.get(topic)
+        if previous is not None and timestamp > previous[0]:
+            dt = timestamp - previous[0]
+            step = relative_odometry(previous[1], odom)  # in the child frame of the earlier pose
+            vx, vy, wz = step.x / dt, step.y / dt, step.yaw / dt
+        self._last_odometry[topic] = (timestamp, odom)
+        vector = t["geometry_msgs/msg/Vector3"]
         msg = t[ODOMETRY](
             header=_header(timestamp, frame_id),
             child_frame_id=child_frame_id,
             pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
             twist=t["geometry_msgs/msg/TwistWithCovariance"](
-                twist=t["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.zeros(36)
+                twist=t["geometry_msgs/msg/Twist"](
+                    linear=vector(x=vx, y=vy, z=0.0), angular=vector(x=0.0, y=0.0, z=wz)
+                ),
+                covariance=np.zeros(36),
             ),
         )
         self._write(topic, ODOMETRY, timestamp, msg)
+        self._write_transform(
+            TF_TOPIC, timestamp, frame_id, child_frame_id, (odom.x, odom.y, 0.0), pose.orientation
+        )
+
+    def write_static_transform(
+        self, timestamp: float, parent: str, child: str, translation: tuple[float, float, float], rotation
+    ) -> None:
+        """A fixed transform on ``/tf_static`` (e.g. base_link -> camera from the mount); ``rotation``
+        is the 3x3 matrix taking child-frame vectors to the parent frame."""
+        x, y, z, w = quaternion_xyzw(rotation)
+        quaternion = TYPESTORE.types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
+        self._write_transform(TF_STATIC_TOPIC, timestamp, parent, child, translation, quaternion)
+
+    def _write_transform(self, topic: str, timestamp: float, parent: str, child: str, translation, rotation):
+        t = TYPESTORE.types
+        transform = t["geometry_msgs/msg/TransformStamped"](
+            header=_header(timestamp, parent),
+            child_frame_id=child,
+            transform=t["geometry_msgs/msg/Transform"](
+                translation=t["geometry_msgs/msg/Vector3"](
+                    x=translation[0], y=translation[1], z=translation[2]
+                ),
+                rotation=rotation,
+            ),
+        )
+        self._write(topic, TF, timestamp, t[TF](transforms=[transform]))
 
     def write_camera_info(
         self, topic: str, timestamp: float, intrinsics: CameraIntrinsics, frame_id: str = "camera"
