@@ -62,7 +62,14 @@ def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = N
     return lines
 
 
-def settings_epilog(cls: type, notes: dict[str, str] | None = None, extra: list[str] | None = None) -> str:
-    """The ``--help`` epilog of a command whose settings are the dataclass ``cls``."""
-    head = "settings (--set SECTION.KEY=VALUE or --config YAML), with their defaults:"
+def settings_epilog(
+    cls: type,
+    notes: dict[str, str] | None = None,
+    extra: list[str] | None = None,
+    config_file: bool = False,
+) -> str:
+    """The ``--help`` epilog of a command whose settings are the dataclass ``cls``
+    (``config_file``: the command also takes ``--config YAML``)."""
+    how = "--set SECTION.KEY=VALUE or --config YAML" if config_file else "--set SECTION.KEY=VALUE"
+    head = f"settings ({how}), with their defaults:"
     return "\n".join([head, *settings_lines(cls, "", notes), *(extra or [])])

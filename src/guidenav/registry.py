@@ -65,15 +65,20 @@ class Registry(Generic[T]):
         return wrap
 
     def _import(self, module_name: str) -> None:
-        """Import ``package.module_name``; a module that cannot load here is recorded, not raised."""
-        if self.package is None:
+        """Import ``package.module_name``; a module that cannot load here is recorded, not raised.
+
+        Any exception counts: an optional package that is installed but broken (a binding whose
+        C library will not load raises its own exception type) must not take the CLI down with
+        it. Helper modules of a package start with ``_`` and are never imported as backends.
+        """
+        if self.package is None or not module_name.isidentifier() or module_name.startswith("_"):
             return
         module = f"{self.package}.{module_name}"
         try:
             if importlib.util.find_spec(module) is None:
                 return
             importlib.import_module(module)
-        except (ImportError, GuideNavError) as exc:
+        except Exception as exc:  # noqa: BLE001 - see the docstring
             self.unavailable[module_name] = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
     def load_all(self) -> None:

@@ -6,7 +6,9 @@ own checkpoint folder is loaded: this checks the wiring, never Reloc3r's accurac
 
 from __future__ import annotations
 
+import sys
 import textwrap
+import types
 
 import numpy as np
 import pytest
@@ -91,7 +93,8 @@ def test_the_setting_selects_reloc3r_and_the_features_stay(hub):
 
 
 def test_repeat_runs_its_pose_stage_on_reloc3r(taught, hub, caplog):
-    assert _repeat(taught, "--set", "pose.solver=reloc3r", "--weights", str(hub)) == 0
+    cpu = ("--set", "pose.reloc3r.device=cpu")  # the warning is the CPU's, on any machine
+    assert _repeat(taught, "--set", "pose.solver=reloc3r", *cpu, "--weights", str(hub)) == 0
     assert (hub / "calls.txt").read_text().count("call") > 0
     assert "Reloc3r runs on the CPU" in caplog.text
 
@@ -111,9 +114,14 @@ def test_missing_or_wrong_weights_are_one_line_and_exit_2(taught, capsys, extra,
     assert len(err) == 1 and message in err[0] and "Traceback" not in err[0]
 
 
-def test_a_file_that_is_not_a_checkpoint_is_refused(tmp_path):
+def test_a_file_that_is_not_a_checkpoint_is_refused(tmp_path, monkeypatch):
+    # The Reloc3r code stands in as an importable module, so the refusal is the checkpoint's own.
+    code = types.ModuleType("reloc3r.reloc3r_relpose")
+    code.Reloc3rRelpose = lambda img_size: None
+    monkeypatch.setitem(sys.modules, "reloc3r", types.ModuleType("reloc3r"))
+    monkeypatch.setitem(sys.modules, "reloc3r.reloc3r_relpose", code)
     junk = tmp_path / "reloc3r.pth"
     junk.write_bytes(b"not a checkpoint")
     settings = settings_from_dict({"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": str(junk)}}})
-    with pytest.raises(ModelWeightsError):
+    with pytest.raises(ModelWeightsError, match="cannot read .* as a weights-only checkpoint"):
         Reloc3rPoseEstimator(settings.pose.reloc3r, CameraIntrinsics.from_fov(64, 48))

@@ -13,7 +13,6 @@ from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import ANNOUNCERS, Announcer, create_announcer
 from guidenav.runtime.loop import LoopConfig, RepeatLoop
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline, settings_from_dict
-from guidenav.runtime.robots import ROBOTS
 from guidenav.runtime.traveller import KEY_HELP, CommandSource, KeyboardCommands, TravellerControl
 
 # Recordings are replayed at their own pace: a folder as fast as the disk allows would
@@ -28,7 +27,9 @@ def _epilog() -> str:
         "pose.matcher_config": "the local feature matcher's settings (see `guidenav backends`)",
         "localizer.filter_settings": "the filter mode's settings (see `guidenav backends filter`)",
     }
-    return settings_epilog(RepeatSettings, notes, [KEY_HELP + " (when stdin is a terminal)"])
+    return settings_epilog(
+        RepeatSettings, notes, [KEY_HELP + " (when stdin is a terminal)"], config_file=True
+    )
 
 
 def register(sub) -> None:
@@ -40,7 +41,8 @@ def register(sub) -> None:
     parser.add_argument(
         "--source", required=True, help="frame source: cam:0, ros2:/image_raw, folder:DIR, ..."
     )
-    parser.add_argument("--robot", default="null", choices=ROBOTS.names(), help="robot interface")
+    # No choices= list: listing the robots imports their DDS modules, on every command's start.
+    parser.add_argument("--robot", default="null", help="robot interface (see `guidenav backends robot`)")
     parser.add_argument("--rate", type=float, default=10.0, help="control rate in Hz")
     parser.add_argument("--fps", type=float, default=None, help="frame rate of a folder/video recording")
     parser.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic of a bag source")

@@ -39,7 +39,7 @@ def register(sub) -> None:
         "--selector", default=DEFAULT_SELECTOR, choices=SELECTORS.names(), help="keyframe selector"
     )
     parser.add_argument(
-        "--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor (`guidenav descriptors`)"
+        "--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor (`guidenav backends descriptor`)"
     )
     parser.add_argument(
         "--weights", default=None, help="local checkpoint of a learned descriptor (dinov3, cosplace)"

@@ -56,8 +56,7 @@ class PoseMethod:
     @property
     def name(self) -> str:
         if self.features == RUNTIME:
-            pose = RepeatSettings().pose
-            return f"runtime (pose stage: {pose.extractor}+{pose.matcher}+{self.solver})"
+            return f"runtime (pose stage: {ROBOT_POSE.extractor}+{ROBOT_POSE.matcher}+{self.solver})"
         return f"{self.features}+{self.matcher}+{self.solver}"
 
     @property
@@ -66,8 +65,9 @@ class PoseMethod:
 
 
 RUNTIME = "runtime"  # the pose stage's own extractor and matcher, from RepeatSettings
+ROBOT_POSE = RepeatSettings().pose
 METHODS = (
-    PoseMethod(RUNTIME, RUNTIME, RepeatSettings().pose.solver),
+    PoseMethod(RUNTIME, RUNTIME, ROBOT_POSE.solver),
     *(
         PoseMethod(f, m, s)
         # xfeat_torch: XFeat's network on torch instead of the default ONNX Runtime, same decoding
@@ -95,7 +95,7 @@ class FeatureBank:
     """Features of each image once per extractor, and matches once per (extractor, matcher) pair."""
 
     def __init__(self, keypoints: int) -> None:
-        runtime_extractor, runtime_matcher = pose_features(RepeatSettings().pose)
+        runtime_extractor, runtime_matcher = pose_features(ROBOT_POSE)
         self.extractors = {
             RUNTIME: runtime_extractor,
             "xfeat": create_extractor("xfeat", {"max_keypoints": keypoints}),
@@ -191,7 +191,7 @@ def run_kitti(root: Path, bank: FeatureBank) -> list[dict]:
         T = seq.relative(k, k + n)
         for m in METHODS:
             # the robot's settings for its row (no odometry here: the ground plane is the scale source)
-            base = RepeatSettings().pose if m.default else PoseConfig()
+            base = ROBOT_POSE if m.default else PoseConfig()
             config = dataclasses.replace(base, solver=m.solver, scale_sources=("ground_plane",))
             estimator = RelativePoseEstimator(
                 config,

@@ -183,10 +183,15 @@ class RouteMeasurer:
             if len(full):
                 d2 = ((stored[:, None, :] - full[None, :, :]) ** 2).sum(axis=2)
                 nearest = np.argmin(d2, axis=1)
+                best = d2[np.arange(len(stored)), nearest]
                 for radius in radii:
-                    close = d2[np.arange(len(stored)), nearest] < radius**2
-                    if close.sum() >= 0.5 * len(stored):
-                        found = (nearest[close], np.flatnonzero(close))
+                    close = best < radius**2
+                    # two points may not claim one keypoint: the nearer keeps it
+                    order = np.flatnonzero(close)[np.argsort(best[close], kind="stable")]
+                    _, first = np.unique(nearest[order], return_index=True)
+                    kept = np.sort(order[first])
+                    if len(kept) >= 0.5 * len(stored):
+                        found = (nearest[kept], kept)
                         break
         self._associations[k] = found
         return found

@@ -122,13 +122,14 @@ class RelativePoseEstimator:
         self.config = dataclasses.replace(config, solver="planar") if config.solver == "reloc3r" else config
         self.intrinsics = intrinsics
         self.mount = mount or CameraMount()
+        made = pose_features(config) if extractor is None or matcher is None else (extractor, matcher)
         if isinstance(keyframes, KeyframeFeatureCache):
             self.extractor = keyframes.extractor
             self.cache: KeyframeFeatureCache | None = keyframes
         else:
-            self.extractor = extractor or pose_features(config)[0]
+            self.extractor = extractor or made[0]
             self.cache = None if keyframes is None else KeyframeFeatureCache(keyframes, self.extractor)
-        self.matcher = matcher or pose_features(config)[1]
+        self.matcher = matcher or made[1]
 
     def _check_size(self, shape: tuple[int, ...], what: str) -> None:
         k = self.intrinsics

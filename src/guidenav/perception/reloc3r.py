@@ -33,9 +33,9 @@ from guidenav.types import CameraIntrinsics, Pose2D, PoseEstimate, ScaleSource
 log = logging.getLogger(__name__)
 
 WHAT_TO_SUPPLY = (
-    "set reloc3r.checkpoint to a local Reloc3r checkpoint (reloc3r-512.pth from the Reloc3r release, "
-    "with the "
-    "Reloc3r code on PYTHONPATH) or to a local torch.hub directory with hubconf.py; nothing is downloaded"
+    "give repeat --weights (pose.reloc3r.checkpoint) a local Reloc3r checkpoint (reloc3r-512.pth from "
+    "the Reloc3r release, with the Reloc3r code on PYTHONPATH) or a local torch.hub directory with "
+    "hubconf.py; nothing is downloaded"
 )
 
 
@@ -88,7 +88,10 @@ def load_network(config: Reloc3rConfig) -> Callable:
     path = Path(config.checkpoint).expanduser()
     if not path.exists():
         raise ModelWeightsError(f"Reloc3r checkpoint {path} does not exist: {WHAT_TO_SUPPLY}")
-    import torch
+    try:
+        import torch
+    except ImportError as exc:
+        raise ModelWeightsError(f"Reloc3r needs torch (pip install torch==2.13.0): {exc}") from exc
 
     if path.is_dir():
         if not (path / "hubconf.py").is_file():
@@ -115,7 +118,10 @@ def load_network(config: Reloc3rConfig) -> Callable:
                 f"{path} does not fit Reloc3rRelpose({config.image_size}): {exc}"
             ) from exc
     device = _device(config)
-    model.to(device).eval()
+    try:
+        model.to(device).eval()
+    except (AttributeError, RuntimeError) as exc:  # the user's hub entry returned no torch module
+        raise ModelWeightsError(f"the Reloc3r model from {path} cannot run on {device}: {exc}") from exc
     return _views_caller(model, device)
 
 
@@ -135,7 +141,7 @@ class Reloc3rPoseEstimator:
         check_intrinsics(intrinsics)
         if config.image_size < 16 or config.image_size % 16:
             raise GuideNavError(
-                f"reloc3r.image_size must be a positive multiple of 16, got {config.image_size}"
+                f"pose.reloc3r.image_size must be a positive multiple of 16, got {config.image_size}"
             )
         self.config = config
         self.intrinsics = intrinsics

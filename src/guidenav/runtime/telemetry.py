@@ -92,7 +92,7 @@ def step_record(
         tick=tick,
         wall_time_s=round(time.time(), 6),
         monotonic_s=_num(now),
-        frame_index=result.frame_index,
+        frame_index=result.frame_index if result.fresh else None,
         frame_stamp_s=_num(frame.timestamp) if frame is not None else None,
         fresh=result.fresh,
         paused=paused,

@@ -8,7 +8,7 @@ name before the first import; an SDK that ships ``b2`` is imported untouched. No
 uses ``b2`` (it is the B2 robot's API), so the placeholder is never read.
 
 The SDK is installed with ``--no-deps`` because it pins its own cyclonedds; the 0.10 check in
-``guidenav.runtime.dds`` (imported first) makes sure the binding it finds is the right one.
+``guidenav.transport`` (imported first) makes sure the binding it finds is the right one.
 """
 
 from __future__ import annotations

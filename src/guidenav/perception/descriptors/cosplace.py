@@ -20,8 +20,8 @@ from torch import nn
 
 from guidenav.config import setting
 from guidenav.errors import GuideNavError, ModelWeightsError
+from guidenav.perception.descriptors._learned import describe_batched, load_checkpoint_into
 from guidenav.perception.descriptors.base import DESCRIPTORS
-from guidenav.perception.descriptors.learned import describe_batched, load_checkpoint_into
 
 # depth -> (block kind, blocks per stage)
 _RESNETS = {
