@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import re
 import typing
 from pathlib import Path
 
 import pytest
-from repeat_fakes import make_pipeline
 
-from guidenav.runtime.announcer import TextAnnouncer
-from guidenav.runtime.loop import LoopConfig, RepeatLoop
 from guidenav.runtime.telemetry import TelemetryRow, TelemetryWriter, pandas_dtypes
-from guidenav.runtime.traveller import TravellerControl
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "TELEMETRY.md"
 TYPES = {int: "int", float: "float", str: "str", bool: "bool"}
@@ -55,20 +50,11 @@ def test_units_are_in_the_names():
 
 @pytest.fixture
 def written(tmp_path):
-    from test_repeat_loop import camera  # the fake camera of the loop tests
+    from test_repeat_loop import camera, run_loop  # the fake camera and loop of the loop tests
 
-    pipe, _ = make_pipeline()
     path = tmp_path / "run.jsonl"
     telemetry = TelemetryWriter(path)
-    RepeatLoop(
-        pipe,
-        camera(20, fps=100.0),
-        TextAnnouncer(stream=io.StringIO()),
-        TravellerControl([]),
-        LoopConfig(rate_hz=50.0),
-        telemetry=telemetry,
-        out=io.StringIO(),
-    ).run()
+    run_loop(camera(20, fps=100.0), telemetry=telemetry)
     telemetry.close()
     return path
 
