@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 from guidenav.geometry import CAM_TO_ROBOT, quaternion_xyzw, rotation_z
 from guidenav.sources.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
@@ -48,3 +49,8 @@ def test_a_recorded_bag_decodes_with_twist_camera_info_and_tf(tmp_path):
     assert twists[0].linear.x == 0.0  # nothing to differentiate against yet
     assert twists[-1].linear.x == pytest.approx(0.5, rel=0.05) and twists[-1].angular.z == pytest.approx(0.2)
     assert frames == {("base_link", "camera"), ("odom", "base_link")}
+    # /tf_static is latched (transient local, durability 1) in the bag's metadata, as tf2 offers it
+    topics = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    static = next(t["topic_metadata"] for t in topics["topics_with_message_count"]
+                  if t["topic_metadata"]["name"] == "/tf_static")
+    assert yaml.safe_load(static["offered_qos_profiles"])[0]["durability"] == 1

@@ -117,9 +117,13 @@ def run(args) -> int:
     try:
         with ExitStack() as stack:
             robot = create_robot(args.robot, settings.robot)
-            pipeline = build_pipeline(
-                args.map, args.route, settings, robot=robot, allow_incomplete=args.allow_incomplete
-            )
+            try:
+                pipeline = build_pipeline(
+                    args.map, args.route, settings, robot=robot, allow_incomplete=args.allow_incomplete
+                )
+            except BaseException:
+                robot.close()  # nothing drives it yet; its transport and log are released
+                raise
             if not pipeline.route.complete:
                 print(
                     f"repeat: warning: route {args.route!r} is incomplete; it ends where its teach "

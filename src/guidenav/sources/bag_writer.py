@@ -16,6 +16,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_typestore
@@ -38,6 +39,11 @@ IMAGE, COMPRESSED, ODOMETRY, CAMERA_INFO, TF = (
     "tf2_msgs/msg/TFMessage",
 )
 TF_TOPIC, TF_STATIC_TOPIC = "/tf", "/tf_static"
+_FOREVER = QosTime(sec=0, nsec=0)
+LATCHED = Qos(
+    QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+    _FOREVER, _FOREVER, QosLiveliness.AUTOMATIC, _FOREVER, False,
+)
 _STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
 
@@ -72,7 +78,10 @@ class BagWriter:
     def _connection(self, topic: str, msgtype: str):
         conn = self._connections.get(topic)
         if conn is None:
-            conn = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+            # /tf_static is latched (transient local), as tf2 publishes it: `ros2 bag play` then
+            # offers it to a listener that starts after the first instant, as RViz does.
+            qos = (LATCHED,) if topic == TF_STATIC_TOPIC else ()
+            conn = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=qos)
             self._connections[topic] = conn
         elif conn.msgtype != msgtype:
             raise SourceError(f"topic {topic} already carries {conn.msgtype}, cannot also write {msgtype}")

@@ -19,6 +19,7 @@ odometry must agree on ``domain_id`` and ``network_interface``.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 from dataclasses import dataclass
@@ -31,6 +32,10 @@ from guidenav.transport.go2 import init_unitree_channels, lasting_client
 from guidenav.types import Command
 
 log = logging.getLogger(__name__)
+
+# Listed as unavailable by `guidenav backends` where the SDK is absent, rather than failing later.
+if importlib.util.find_spec("unitree_sdk2py") is None:
+    raise ImportError("the Go2 needs the Unitree SDK: pip install --no-deps unitree-sdk2==1.0.1")
 
 GO2_MOVE_HOLD_S = 1.0  # how long the sport service keeps walking after the last Move (observed, see above)
 
