@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 from pathlib import Path
+
+import pytest
 
 from walk_frames import write_walk
 
@@ -26,6 +29,15 @@ def test_the_readme_library_block_runs(tmp_path, monkeypatch, capsys):
     keyframes = int(printed.split()[0])
     assert keyframes >= 2 and "keyframes;" in printed
     assert (tmp_path / "town.gnav").is_file()
+
+
+@pytest.mark.parametrize("stage", ["guidenav.mapping", "guidenav.localization", "guidenav.runtime",
+                                   "guidenav.control", "guidenav.perception"])
+def test_each_stage_exports_the_names_it_lists(stage):
+    package = importlib.import_module(stage)
+    assert package.__all__ and all(getattr(package, name) is not None for name in package.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        package.nothing  # noqa: B018
 
 
 def test_the_public_names_resolve_and_unknown_ones_say_so():

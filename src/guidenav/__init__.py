@@ -12,7 +12,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 __version__ = "0.1.0"
 
 # The names a user of the library needs, each with the module that defines it. They load on
-# first use (PEP 562), so that ``import guidenav`` stays light and still runs before numpy.
+# first use (guidenav.lazy), so that ``import guidenav`` stays light and still runs before numpy.
+from guidenav.lazy import lazy_exports  # noqa: E402  (after the thread settings above)
+
 _PUBLIC = {
     "open_source": "guidenav.sources",
     "MapStore": "guidenav.mapping.map_store",
@@ -29,18 +31,5 @@ _PUBLIC = {
     "LocalizerState": "guidenav.types",
     "GuideNavError": "guidenav.errors",
 }
-__all__ = ["__version__", *_PUBLIC]
-
-
-def __getattr__(name: str):
-    if name not in _PUBLIC:
-        raise AttributeError(f"module 'guidenav' has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(_PUBLIC[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
+__getattr__, __dir__, _names = lazy_exports(__name__, _PUBLIC)
+__all__ = ["__version__", *_names]
