@@ -52,6 +52,9 @@ class HeadingMethod:
 METHODS = (
     HeadingMethod("runtime (pose-stage features + matches, shift2d)", "runtime", "runtime", "shift2d", True),
     HeadingMethod("xfeat+mnn+shift2d", "xfeat", "mnn", "shift2d"),
+    # which of the two differences from the row above costs the runtime its accuracy
+    HeadingMethod("runtime features (1024) + open mutual NN, shift2d", "runtime", "mnn", "shift2d"),
+    HeadingMethod("xfeat 4096 + the pose stage's matcher (0.82), shift2d", "xfeat", "runtime", "shift2d"),
     # the same network on torch instead of the default ONNX Runtime, same decoding
     HeadingMethod("xfeat_torch+mnn+shift2d", "xfeat_torch", "mnn", "shift2d"),
     HeadingMethod("xfeat+mnn+histogram (BearNav vote)", "xfeat", "mnn", "histogram"),
@@ -90,7 +93,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
     }
     estimators = {
         m.name: runtime
-        if m.features == "runtime"
+        if m.features == "runtime" and m.matcher == "runtime"
         else HeadingEstimator(dataclasses.replace(default, vote=m.vote), xfeat, matchers["mnn"])
         for m in METHODS
     }
