@@ -50,11 +50,11 @@ class HeadingMethod:
 
 
 METHODS = (
-    HeadingMethod("runtime (pose-stage features, open MNN, shift2d)", "runtime", "runtime", "shift2d", True),
+    HeadingMethod("runtime (pose-stage features + matches, shift2d)", "runtime", "runtime", "shift2d", True),
     HeadingMethod("xfeat+mnn+shift2d", "xfeat", "mnn", "shift2d"),
-    # the pose stage's 0.82 similarity floor, which the heading measurement used before
-    HeadingMethod("runtime features + pose matcher (0.82 floor), shift2d", "runtime", "pose", "shift2d"),
-    HeadingMethod("xfeat 4096 + pose matcher (0.82 floor), shift2d", "xfeat", "pose", "shift2d"),
+    # which of the two differences from the row above costs the runtime its accuracy
+    HeadingMethod("runtime features (1024) + open mutual NN, shift2d", "runtime", "mnn", "shift2d"),
+    HeadingMethod("xfeat 4096 + the pose stage's matcher (0.82), shift2d", "xfeat", "runtime", "shift2d"),
     # the same network on torch instead of the default ONNX Runtime, same decoding
     HeadingMethod("xfeat_torch+mnn+shift2d", "xfeat_torch", "mnn", "shift2d"),
     HeadingMethod("xfeat+mnn+histogram (BearNav vote)", "xfeat", "mnn", "histogram"),
@@ -75,7 +75,8 @@ def _top(features: LocalFeatures, k: int) -> LocalFeatures:
 def runtime_heading(settings: RepeatSettings | None = None) -> HeadingEstimator:
     """The robot's heading measurement, built as the pipeline builds it (the default row)."""
     settings = settings or RepeatSettings()
-    return measurement_heading(settings.measurement, pose_features(settings.pose)[0])
+    extractor, matcher = pose_features(settings.pose)
+    return measurement_heading(settings.measurement, extractor, matcher)
 
 
 def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int = 1024) -> list[dict]:
@@ -89,7 +90,6 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
         "mnn": create_matcher("mnn", dict(default.matcher_config)),
         "lighterglue": create_matcher("lighterglue"),
         "runtime": runtime.matcher,
-        "pose": pose_features(RepeatSettings().pose)[1],
     }
     estimators = {
         m.name: runtime

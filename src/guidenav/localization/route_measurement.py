@@ -114,13 +114,12 @@ class MeasurementReport:
     covariance: np.ndarray | None = None
 
 
-def measurement_heading(config: MeasurementConfig, extractor: FeatureExtractor) -> HeadingEstimator:
-    """The route frame's heading measurement: the shift vote over the pose stage's own features
-    (no second extraction per frame), matched by the heading's own matcher (``measurement.heading``:
-    mutual NN with no similarity floor). The pose stage's 0.82 floor, used here before, made 8.8 %
-    of GRIEF's season pairs wrong against 1.2 % without it (``eval heading``): across seasons the
-    right matches are the weak ones. ``eval heading`` builds its default row with this function."""
-    return HeadingEstimator(config.heading, extractor=extractor)
+def measurement_heading(
+    config: MeasurementConfig, extractor: FeatureExtractor, matcher: FeatureMatcher
+) -> HeadingEstimator:
+    """The route frame's heading measurement: the shift vote over the pose stage's own features and
+    matches (no second extraction per frame). ``eval heading`` builds its default row with it."""
+    return HeadingEstimator(config.heading, extractor=extractor, matcher=matcher)
 
 
 class RouteMeasurer:
@@ -144,7 +143,7 @@ class RouteMeasurer:
         self.matcher = matcher
         self.keyframe_features = keyframe_features
         self.two_view = two_view
-        self.heading = measurement_heading(config, keyframe_features.extractor)
+        self.heading = measurement_heading(config, keyframe_features.extractor, matcher)
         self._points: list[tuple[LocalFeatures, np.ndarray] | None] = []
         for k, kp in enumerate(points):
             if kp is None or len(kp) < config.min_points:
