@@ -172,14 +172,13 @@ def run_info(args) -> int:
     for key, value in rows:
         print(f"{key:12s} {value}")
     if args.json:
-        km = info.length_m / 1000.0 if info.mb_per_km is not None else None
         write_json(
             args.json,
             {
                 "what": f"guidenav map info {args.file} {args.route}",
                 "route": dataclasses.asdict(info),
                 "mb_per_km": info.mb_per_km,
-                "mb_per_km_by_part": {k: v / 1e6 / km for k, v in info.bytes_by_part.items()} if km else None,
+                "mb_per_km_by_part": info.mb_per_km_by_part,
             },
         )
     return 0
@@ -187,10 +186,10 @@ def run_info(args) -> int:
 
 def _parts_line(info) -> str:
     """Where the bytes go, in MB/km where the length is known and in MB otherwise."""
-    km = info.length_m / 1000.0 if info.mb_per_km is not None else None
-    unit = "MB/km" if km else "MB"
-    parts = ", ".join(f"{part} {v / 1e6 / (km or 1.0):.2f}" for part, v in info.bytes_by_part.items())
-    return f"{parts} ({unit})"
+    per_km = info.mb_per_km_by_part
+    values = per_km if per_km is not None else {k: v / 1e6 for k, v in info.bytes_by_part.items()}
+    parts = ", ".join(f"{part} {value:.2f}" for part, value in values.items())
+    return f"{parts} ({'MB/km' if per_km is not None else 'MB'})"
 
 
 def _scale_line(info) -> str:

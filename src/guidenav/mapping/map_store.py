@@ -196,6 +196,13 @@ class RouteInfo:
             return None
         return self.megabytes / (self.length_m / 1000.0)
 
+    @property
+    def mb_per_km_by_part(self) -> dict[str, float] | None:
+        """``bytes_by_part`` per km of route; None where the length is not known."""
+        if self.mb_per_km is None:
+            return None
+        return {part: n / 1e6 / (self.length_m / 1000.0) for part, n in self.bytes_by_part.items()}
+
 
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")

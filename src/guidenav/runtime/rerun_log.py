@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from guidenav.errors import GuideNavError
@@ -66,8 +67,6 @@ class RerunLogger:
             rec.log("events", rr.TextLog(", ".join(result.events)))
 
     def _jpeg(self, image: np.ndarray):
-        import cv2
-
         bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
         ok, blob = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         if not ok:
