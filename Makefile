@@ -30,7 +30,7 @@ demo: install
 # (ROS 2 and the Go2 over real Cyclone DDS on loopback): the long process crashed (SIGSEGV, with
 # no Python frame reported) shortly after them, once in CI and once in five local runs, while
 # the DDS tests alone passed every time; their DDS threads now live in a process of their own.
-DDS_TESTS = tests/runtime/test_ros2_dds.py tests/runtime/test_go2_sport.py tests/sources/test_go2_camera_source.py
+DDS_TESTS = tests/runtime/test_ros2_dds.py tests/runtime/test_ros2_node.py tests/runtime/test_go2_sport.py tests/sources/test_go2_camera_source.py
 
 test: install
 	$(PY) -m pytest -q --ignore=tests/sim $(addprefix --ignore=,$(DDS_TESTS))

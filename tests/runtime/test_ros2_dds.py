@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import itertools
 import json
 import os
 import subprocess
@@ -37,11 +36,6 @@ from guidenav.sources.ros2 import (  # noqa: E402
 from guidenav.transport import msgs  # noqa: E402
 from guidenav.transport.participant import ros2_topic_name, wait_until  # noqa: E402
 from guidenav.types import CameraIntrinsics, Command  # noqa: E402
-
-LOOPBACK_URI = (
-    '<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface name="lo"/></Interfaces>'
-    "</General></Domain></CycloneDDS>"
-)
 
 PEER_TYPES = """
 from dataclasses import dataclass
@@ -280,17 +274,6 @@ EXPECTED_RGB = np.zeros((24, 32, 3), np.uint8)
 EXPECTED_RGB[:, :, 0] = np.arange(32, dtype=np.uint8)[None, :] * 8
 EXPECTED_RGB[:, :, 1] = np.arange(24, dtype=np.uint8)[:, None] * 10
 EXPECTED_RGB[:, :, 2] = 200
-
-
-_DOMAIN_SEQUENCE = itertools.count()
-
-
-@pytest.fixture
-def dds_domain(monkeypatch) -> int:
-    """A domain id of this test's own, with Cyclone bound to the loopback interface."""
-    monkeypatch.setenv("CYCLONEDDS_URI", LOOPBACK_URI)
-    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
-    return 100 + (os.getpid() * 7 + next(_DOMAIN_SEQUENCE)) % 120
 
 
 def start_peer(script: str, *args: object) -> subprocess.Popen:

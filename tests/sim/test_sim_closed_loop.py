@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+from mcap_ros2.reader import read_ros2_messages
 
 from guidenav.eval.closed_loop.metrics import summarise
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, repeat_route, teach_route
@@ -22,6 +23,7 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
     taught, _ = teach_route(cfg, tmp_path, "short", seed=3, progress=False)
     assert (tmp_path / "short_teach" / "metadata.yaml").is_file()  # a real ROS 2 bag was recorded
     assert taught.teach_result.keyframes >= 10
+    _bag_reads_as_a_recording(next((tmp_path / "short_teach").glob("*.mcap")))
     log, _, _ = repeat_route(cfg, taught, RepeatSettings(), seed=3, progress=False)
     result = summarise(log, config=cfg.closed_loop)
     # The route-frame stack ran: PnP fixes against the taught points, not the two-view fallback.
@@ -32,3 +34,23 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
     assert result.collisions == 0
     assert result.turns_ok == 2
     assert log.completed
+
+
+def _bag_reads_as_a_recording(mcap: Path) -> None:
+    """What Foxglove shows of the simulator's bag: 2020s stamps, moving twists, honest covariance, TF."""
+    stamps, speeds, along_var, frames = [], [], [], set()
+    for item in read_ros2_messages(str(mcap)):
+        msg = item.ros_msg
+        if hasattr(msg, "header"):
+            stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+        if item.channel.topic.endswith("odom"):
+            speeds.append(msg.twist.twist.linear.x)
+            along_var.append(msg.pose.covariance[0])
+            assert msg.twist.covariance[0] > 0
+        if item.channel.topic in ("/tf", "/tf_static"):
+            frames |= {(tf.header.frame_id, tf.child_frame_id) for tf in msg.transforms}
+            stamps += [tf.header.stamp.sec for tf in msg.transforms]
+    assert min(stamps) > 1_577_836_800  # after 2020-01-01: the wall clock, not 1970
+    assert max(speeds) > 0.5
+    assert along_var[-1] > along_var[len(along_var) // 2] > 0  # grows as it drives
+    assert frames == {("base_link", "camera"), ("odom", "base_link")}

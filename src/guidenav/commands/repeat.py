@@ -11,7 +11,7 @@ from guidenav.arguments import add_parser, settings_epilog
 from guidenav.config import load_yaml, merge, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import ANNOUNCERS, Announcer, create_announcer
-from guidenav.runtime.loop import LoopConfig, RepeatLoop
+from guidenav.runtime.loop import LoopConfig, RepeatLoop, RowSink
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline, settings_from_dict
 from guidenav.runtime.traveller import KEY_HELP, CommandSource, KeyboardCommands, TravellerControl
 
@@ -57,8 +57,9 @@ def register(sub) -> None:
     parser.add_argument(
         "--dds-traveller",
         action="store_true",
-        help="also take traveller commands from the ROS 2 topic /guidenav/traveller_command and publish "
-        "events on /guidenav/events (DDS, $ROS_DOMAIN_ID)",
+        help="join the ROS 2 graph as the node /guidenav: take traveller commands from "
+        "/guidenav/traveller_command, publish events on /guidenav/events and the state on /guidenav/state "
+        "(DDS, $ROS_DOMAIN_ID)",
     )
     parser.add_argument("--wait-for-start", action="store_true", help="stand until told to start")
     parser.add_argument(
@@ -83,18 +84,19 @@ def _terminate_as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _traveller_io(args) -> tuple[Announcer, list[CommandSource]]:
-    """The announcer and the command sources: the keyboard, plus the DDS topics when asked for."""
+def _traveller_io(args) -> tuple[Announcer, list[CommandSource], RowSink | None]:
+    """The announcer, the command sources (the keyboard, plus the DDS topics when asked for)
+    and the state topic's publisher (None without DDS)."""
     announcer: Announcer = create_announcer(args.announcer)
     sources: list[CommandSource] = [KeyboardCommands()]
-    if args.dds_traveller:
-        try:
-            from guidenav.runtime.traveller_topic import DdsAnnouncer, DdsTravellerCommands
-        except ImportError as exc:
-            raise GuideNavError(f"--dds-traveller needs cyclonedds (install guidenav[ros2]): {exc}") from exc
-        sources.append(DdsTravellerCommands())
-        announcer = DdsAnnouncer(local=announcer)
-    return announcer, sources
+    if not args.dds_traveller:
+        return announcer, sources, None
+    try:
+        from guidenav.runtime.traveller_topic import DdsAnnouncer, DdsStatePublisher, DdsTravellerCommands
+    except ImportError as exc:
+        raise GuideNavError(f"--dds-traveller needs cyclonedds (install guidenav[ros2]): {exc}") from exc
+    sources.append(DdsTravellerCommands())
+    return DdsAnnouncer(local=announcer), sources, DdsStatePublisher()
 
 
 def run(args) -> int:
@@ -141,8 +143,10 @@ def run(args) -> int:
             rerun = RerunLogger(args.rerun, pipeline.keyframe_images) if args.rerun else None
             if rerun is not None:
                 stack.callback(rerun.close)
-            announcer, sources = _traveller_io(args)
+            announcer, sources, state = _traveller_io(args)
             stack.callback(announcer.close)
+            if state is not None:
+                stack.callback(state.close)
             traveller = TravellerControl(sources, wait_for_start=args.wait_for_start)
             stack.callback(traveller.close)
             loop = RepeatLoop(
@@ -153,6 +157,7 @@ def run(args) -> int:
                 LoopConfig(rate_hz=args.rate, max_seconds=args.max_seconds),
                 telemetry,
                 rerun,
+                state=state,
             )
             loop.run()
     finally:

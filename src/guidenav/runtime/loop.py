@@ -16,7 +16,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, Protocol
 
 from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
@@ -108,6 +108,12 @@ class LoopReport:
         return self.ticks / self.seconds if self.seconds > 0 else 0.0
 
 
+class RowSink(Protocol):
+    """Takes each tick's telemetry row: the telemetry file, the ROS 2 state topic."""
+
+    def write(self, record: dict) -> None: ...
+
+
 def _at_rest(result: StepResult) -> bool:
     return result.command.v == 0.0 and result.command.w == 0.0
 
@@ -123,6 +129,7 @@ class RepeatLoop:
         telemetry: TelemetryWriter | None = None,
         rerun: RerunLogger | None = None,
         clock: Callable[[], float] = time.monotonic,
+        state: RowSink | None = None,
         out: IO[str] | None = None,
     ) -> None:
         self.pipeline = pipeline
@@ -131,6 +138,7 @@ class RepeatLoop:
         self.traveller = traveller
         self.telemetry = telemetry
         self.rerun = rerun
+        self.state = state
         self.clock = clock
         self.out = out
         self.slot = LatestFrameSlot()
@@ -164,8 +172,11 @@ class RepeatLoop:
         if result.fresh:
             self.processed += 1
             self.stats.add(result.timings_ms)
-        if self.telemetry is not None:
-            self.telemetry.write(step_record(self.ticks, now, result, frame, paused=hold))
+        if self.telemetry is not None or self.state is not None:
+            record = step_record(self.ticks, now, result, frame, paused=hold)
+            for sink in (self.telemetry, self.state):
+                if sink is not None:
+                    sink.write(record)
         if self.rerun is not None:
             self.rerun.log(frame.image if frame is not None else None, result)
         for event in result.events:

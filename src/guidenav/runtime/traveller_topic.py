@@ -1,4 +1,4 @@
-"""Traveller commands from, and announcements to, ROS 2 topics over DDS.
+"""Traveller commands from, and announcements and state to, ROS 2 topics over DDS.
 
 A phone app, a button box on the harness or ``ros2 topic pub`` sends ``std_msgs/msg/String``
 on ``/guidenav/traveller_command`` with ``start``, ``pause``, ``resume``, ``stop`` (also
@@ -11,6 +11,11 @@ dropped: a remote typo must not end a route halfway across a street.
 haptic node elsewhere can voice it, and passes it on to a local announcer (text, speech).
 Both use rmw's default QoS (reliable, volatile, keep-last 10), so a command is not lost to a
 dropped packet and matches ``ros2 topic pub``/``echo`` defaults.
+
+``DdsStatePublisher`` publishes the localizer's state every tick on ``/guidenav/state``, a JSON
+``std_msgs/String`` (``{"tick": 12, "stamp": ..., "state": "tracking", "node": 4, ...}``: a few
+telemetry columns, named as in docs/TELEMETRY.md). It is latched (transient local, keep-last
+1), so ``ros2 topic echo`` started mid-route prints the current state at once.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import Announcer, message_for
 from guidenav.runtime.traveller import TravellerCommand, parse_command
 from guidenav.transport.msgs import String
-from guidenav.transport.participant import Participant, default_qos
+from guidenav.transport.participant import Participant, default_qos, latched_qos
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +39,7 @@ class TravellerTopicConfig:
     domain_id: int | None = None  # None: $ROS_DOMAIN_ID, else 0
     command_topic: str = "guidenav/traveller_command"
     event_topic: str = "guidenav/events"
+    state_topic: str = "guidenav/state"
 
 
 class DdsTravellerCommands:
@@ -56,6 +62,8 @@ class DdsTravellerCommands:
         return commands
 
     def close(self) -> None:
+        if self._subscription is not None:
+            self._subscription.close()
         self._subscription = None
         self._participant = None
 
@@ -87,7 +95,47 @@ class DdsAnnouncer:
             return
         if self._publication.subscribers:
             self._publication.wait_for_acks(0.5)
+        self._publication.close()
         self._publication = None
         self._participant = None
         if self.local is not None:
             self.local.close()
+
+
+# The telemetry columns (docs/TELEMETRY.md) that a listener of the state topic needs.
+STATE_FIELDS = (
+    "tick",
+    "state",
+    "node",
+    "confidence",
+    "goal_reached",
+    "paused",
+    "route_along_m",
+    "route_lateral_m",
+    "cmd_v_mps",
+    "cmd_w_radps",
+)
+
+
+class DdsStatePublisher:
+    """Publishes each tick's state on ``state_topic`` (latched: a late subscriber gets the last)."""
+
+    def __init__(self, config: TravellerTopicConfig | None = None) -> None:
+        self.config = config or TravellerTopicConfig()
+        self._participant: Participant | None = Participant(self.config.domain_id)
+        self._publication = self._participant.publication(self.config.state_topic, String, latched_qos())
+
+    def write(self, record: dict) -> None:
+        """``record``: one telemetry row (``step_record``)."""
+        if self._participant is None:
+            return
+        payload = {"tick": record["tick"], "stamp": record["wall_time_s"]}
+        payload.update({name: record[name] for name in STATE_FIELDS})
+        self._publication.write(String(json.dumps(payload)))
+
+    def close(self) -> None:
+        if self._participant is None:
+            return
+        self._publication.close()
+        self._publication = None
+        self._participant = None

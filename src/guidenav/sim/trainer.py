@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from guidenav.sim.render import CameraConfig, TownRenderer
 from guidenav.sim.robot import RobotConfig, SimRobot
 from guidenav.sim.world import Route, Town
 from guidenav.sources.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
+from guidenav.sources.odometry_noise import DeadReckoningNoise
 from guidenav.types import Command, Frame
 
 
@@ -43,6 +45,9 @@ class TrainerConfig:
     physics_substeps: int = 2
     compressed: bool = True  # CompressedImage (JPEG) keeps a 300 m bag near 50 MB; raw Image is 20x bigger
     timeout_factor: float = 3.0  # give up after this many times the nominal route duration
+    # the bag's stamp of the first frame; None: the wall clock when the drive starts (whole
+    # seconds), so that Foxglove and ROS tools show the day it was recorded, not 1970
+    stamp_origin_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -50,7 +55,7 @@ class TeachRun:
     """What the teach run recorded plus the ground truth the metrics need."""
 
     bag: Path
-    times_s: np.ndarray  # (N,) frame timestamps
+    times_s: np.ndarray  # (N,) frame stamps as written in the bag (from ``stamp_origin_s``)
     poses: np.ndarray  # (N, 3) true x, y, yaw at each frame
     route: Route
 
@@ -79,6 +84,17 @@ class _Weave:
 
     def __call__(self, s: float) -> float:
         return sum(a * math.sin(2 * math.pi * s / lam + ph) for a, lam, ph in self.waves)
+
+
+def odometry_noise(config: RobotConfig) -> DeadReckoningNoise:
+    """The simulated odometry's own error model, for the covariance its bag messages carry: the
+    per-run scale bias (uniform, so its std is max/sqrt 3) with the correlated scale error."""
+    return DeadReckoningNoise(
+        scale_std=math.hypot(config.odom_scale_bias_max / math.sqrt(3.0), config.odom_scale_noise_std),
+        step_scale_std=config.odom_noise_frac,
+        yaw_step_std_rad_per_m=config.odom_yaw_noise_std,
+        yaw_rate_bias_std_radps=config.odom_yaw_rate_noise_std,
+    )
 
 
 def record_teach(
@@ -123,11 +139,13 @@ def record_teach(
     )
     with (
         TownRenderer(town, conditions, camera, seed=seed + 3) as renderer,
-        BagWriter(bag_path, "mcap") as bag,
+        BagWriter(bag_path, "mcap", odometry_noise=odometry_noise(robot.config)) as bag,
     ):
         k = 0
+        origin_s = float(math.floor(time.time())) if cfg.stamp_origin_s is None else cfg.stamp_origin_s
         while True:
-            t = k * dt
+            t = k * dt  # simulated time; the bag's stamp is origin_s + t
+            stamp = origin_s + t
             st = robot.state
             proj = line.project(st.x, st.y, (s_prev - 3.0, s_prev + 6.0))
             bar.update(int(proj.s_m) - bar.n)
@@ -135,14 +153,14 @@ def record_teach(
             image = renderer.render(
                 st.x, st.y, st.yaw, yaw_rate=st.w, pedestrians=crowd.positions(t) if crowd else None
             )
-            frame = Frame(image, t, k, robot.odometry(), intr)
+            frame = Frame(image, stamp, k, robot.odometry(), intr)
             if k == 0:  # the mount: base_link -> the camera's optical frame
-                bag.write_static_transform(t, "base_link", "camera", mount_xyz, camera_to_base)
-            bag.write_camera_info(RECORD_INFO_TOPIC, t, intr)  # with every image, as drivers publish it
+                bag.write_static_transform(stamp, "base_link", "camera", mount_xyz, camera_to_base)
+            bag.write_camera_info(RECORD_INFO_TOPIC, stamp, intr)  # with every image, as drivers publish it
             bag.write_image(RECORD_IMAGE_TOPIC, frame, compressed=cfg.compressed)
             if frame.odometry is not None:
-                bag.write_odometry(RECORD_ODOM_TOPIC, t, frame.odometry)
-            times.append(t)
+                bag.write_odometry(RECORD_ODOM_TOPIC, stamp, frame.odometry)
+            times.append(stamp)
             poses.append((st.x, st.y, st.yaw))
             if proj.s_m >= line.length_m - 0.15 or t > limit_s:
                 break

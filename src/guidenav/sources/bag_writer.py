@@ -4,7 +4,8 @@ Used by ``teach --record`` to keep the raw stream of a live teach for later re-t
 evaluation, by the simulator to record its teach runs, and by tests. A bag is a directory
 (``metadata.yaml`` + one storage file named after it, ``DIR/DIR.mcap``), exactly what
 ``ros2 bag play`` and ``bag:`` read, and what Foxglove plots: odometry carries its twist
-(differentiated from the previous pose on its topic, in the child frame), every odometry message
+(differentiated from the previous pose on its topic, in the child frame) and dead reckoning's
+covariance (``odometry_noise``: the writer's error model, propagated), every odometry message
 is also an ``odom -> base_link`` transform on ``/tf``, and ``write_static_transform`` puts the
 camera's mount on ``/tf_static``.
 """
@@ -23,6 +24,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from guidenav.errors import SourceError
 from guidenav.geometry import quaternion_xyzw, relative_odometry
+from guidenav.sources.odometry_noise import DeadReckoningCovariance, DeadReckoningNoise
 from guidenav.sources.recording import (  # noqa: F401  (re-exported: the simulator records with them)
     RECORD_IMAGE_TOPIC,
     RECORD_INFO_TOPIC,
@@ -61,9 +63,15 @@ def _header(stamp_s: float, frame_id: str):
 
 
 class BagWriter:
-    """``BagWriter(path, storage="mcap")``; call ``write_*`` in time order, then close."""
+    """``BagWriter(path, storage="mcap")``; call ``write_*`` in time order, then close.
 
-    def __init__(self, path: str | Path, storage: str = "mcap") -> None:
+    ``odometry_noise`` is the error model of the odometry written (the simulator passes its own;
+    the default is a legged base's few per cent), from which each message's covariance comes.
+    """
+
+    def __init__(
+        self, path: str | Path, storage: str = "mcap", odometry_noise: DeadReckoningNoise | None = None
+    ) -> None:
         if storage not in _STORAGE:
             raise SourceError(f"bag storage must be one of {', '.join(_STORAGE)}, got {storage!r}")
         self.path = Path(path)
@@ -74,6 +82,8 @@ class BagWriter:
             raise SourceError(f"cannot record to {self.path}: {exc}") from exc
         self._connections: dict[str, object] = {}
         self._last_odometry: dict[str, tuple[float, Odometry]] = {}  # per topic, for the twist
+        self._odometry_noise = odometry_noise or DeadReckoningNoise()
+        self._covariance: dict[str, DeadReckoningCovariance] = {}  # per topic
 
     def _connection(self, topic: str, msgtype: str):
         conn = self._connections.get(topic)
@@ -155,22 +165,26 @@ class BagWriter:
             ),
         )
         vx = vy = wz = 0.0
+        covariance = self._covariance.setdefault(topic, DeadReckoningCovariance(self._odometry_noise))
         previous = self._last_odometry.get(topic)
         if previous is not None and timestamp > previous[0]:
             dt = timestamp - previous[0]
             step = relative_odometry(previous[1], odom)  # in the child frame of the earlier pose
             vx, vy, wz = step.x / dt, step.y / dt, step.yaw / dt
+            covariance.step(previous[1], odom, dt)
         self._last_odometry[topic] = (timestamp, odom)
         vector = t["geometry_msgs/msg/Vector3"]
         msg = t[ODOMETRY](
             header=_header(timestamp, frame_id),
             child_frame_id=child_frame_id,
-            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](
+                pose=pose, covariance=covariance.pose_covariance()
+            ),
             twist=t["geometry_msgs/msg/TwistWithCovariance"](
                 twist=t["geometry_msgs/msg/Twist"](
                     linear=vector(x=vx, y=vy, z=0.0), angular=vector(x=0.0, y=0.0, z=wz)
                 ),
-                covariance=np.zeros(36),
+                covariance=covariance.twist_covariance(vx, vy),
             ),
         )
         self._write(topic, ODOMETRY, timestamp, msg)

@@ -157,6 +157,7 @@ class Ros2ImageSource(SourceBase):
             info_topic = camera_info_topic(topic) if config.camera_info == "auto" else config.camera_info
             info = self._participant.subscription(info_topic, CameraInfo, sensor_data_qos(depth=1))
             msg = info.take_latest(config.camera_info_timeout_s)
+            info.close()  # read once; the node no longer lists it
             self.intrinsics = None if msg is None else intrinsics_from_camera_info(msg, "rect" in topic)
             if self.intrinsics is None:
                 log.info("%s: no calibrated CameraInfo on %s; intrinsics unknown", self.where, info_topic)
@@ -223,6 +224,9 @@ class Ros2ImageSource(SourceBase):
 
     def close(self) -> None:
         """Leave the DDS graph; an iteration blocked in a wait on another thread ends quietly."""
+        for subscription in (self._images, self._odometry):
+            if subscription is not None:
+                subscription.close()
         self._images = None
         self._odometry = None
         self._participant = None

@@ -1,9 +1,10 @@
-"""One DDS participant per interface, with ROS 2's topic names and default QoS.
+"""One DDS participant per process and domain, a ROS 2 node, with ROS 2's topic names and QoS.
 
 A ROS 2 topic ``/cmd_vel`` is the DDS topic ``rt/cmd_vel``. Endpoints only match when their
 QoS is compatible, so we use what ``rmw`` uses: the *default* profile (reliable, volatile,
-keep-last 10) for commands and state, and the *sensor data* profile (best effort, volatile,
-keep-last 5) for camera streams. A best-effort reader matches both reliable and best-effort
+keep-last 10) for commands and events, the *sensor data* profile (best effort, volatile,
+keep-last 5) for camera streams, and a latched one (transient local, keep-last 1) for state;
+every writer has autodispose off, as rmw sets it. A best-effort reader matches both reliable and best-effort
 writers, which is why frame readers use it: camera drivers publish either way.
 
 The network side (interface, peers) is Cyclone's own configuration, ``CYCLONEDDS_URI``, exactly
@@ -12,23 +13,25 @@ as for a ROS 2 node; ``ROS_DOMAIN_ID`` has its usual meaning through the configs
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 import threading
 import time
+import uuid
+import weakref
 from typing import Any
 
 from cyclonedds.core import (
     DDSException,
     InstanceState,
-    Listener,
     ReadCondition,
     SampleState,
     ViewState,
     WaitSet,
 )
 from cyclonedds.domain import DomainParticipant
-from cyclonedds.internal import InvalidSample
+from cyclonedds.internal import InvalidSample, dds_c_t, load_cyclonedds
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
@@ -36,6 +39,7 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from guidenav.errors import GuideNavError
+from guidenav.transport.ros2_graph import Ros2NodeEntry, participant_qos
 
 ROS2_TOPIC_PREFIX = "rt/"
 # RTPS maps the domain id into UDP ports; 232 is the largest that fits with default port settings.
@@ -78,32 +82,68 @@ def resolve_domain_id(domain_id: int | None) -> int:
     return int(raw)
 
 
+# rmw_cyclonedds turns autodispose off on every writer: ROS 2 has no instances to dispose, and
+# with it on, every reader would get a dispose sample when a writer goes away.
+_NO_AUTODISPOSE = Policy.WriterDataLifecycle(autodispose=False)
+
+
 def default_qos(depth: int = 10) -> Qos:
     """rmw's default profile: reliable, volatile, keep-last ``depth``."""
     return Qos(
         Policy.Reliability.Reliable(duration(milliseconds=100)),
         Policy.Durability.Volatile,
         Policy.History.KeepLast(depth),
+        _NO_AUTODISPOSE,
+    )
+
+
+def latched_qos() -> Qos:
+    """A state topic: reliable, transient local, keep-last 1, so a late subscriber gets the
+    current value at once (what ROS 1 called latched; rmw's profile for ``/tf_static``)."""
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100)),
+        Policy.Durability.TransientLocal,
+        Policy.History.KeepLast(1),
+        _NO_AUTODISPOSE,
     )
 
 
 def sensor_data_qos(depth: int = 5) -> Qos:
     """rmw's sensor data profile: best effort, volatile, keep-last ``depth``."""
-    return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(depth))
+    return Qos(
+        Policy.Reliability.BestEffort,
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(depth),
+        _NO_AUTODISPOSE,
+    )
 
 
-class _MatchCount(Listener):
-    """Counts the remote endpoints currently matched, as reported by Cyclone's discovery thread."""
+# Matched-endpoint counts are read from the entity's status on demand, not kept by a Listener.
+# A Listener's callbacks are ctypes thunks owned by a Python object in a reference cycle; once
+# the cyclic GC frees it, the binding (0.10.2) can skip deleting the C entity (its registry is
+# a WeakValueDictionary, cleared before finalizers run), and the next match event (a peer
+# leaving) calls freed memory: a segfault with no Python frame, long after the endpoint's test.
+_ddsc = load_cyclonedds()
+_ddsc.dds_get_publication_matched_status.argtypes = [
+    ctypes.c_int32, ctypes.POINTER(dds_c_t.publication_matched_status)
+]
+_ddsc.dds_get_subscription_matched_status.argtypes = [
+    ctypes.c_int32, ctypes.POINTER(dds_c_t.subscription_matched_status)
+]
 
-    def __init__(self) -> None:
-        super().__init__()
-        self.count = 0
 
-    def on_publication_matched(self, writer: Any, status: Any) -> None:
-        self.count = status.current_count
+def _matched_subscriptions(writer: DataWriter) -> int:
+    status = dds_c_t.publication_matched_status()
+    if _ddsc.dds_get_publication_matched_status(writer._ref, ctypes.byref(status)) != 0:
+        return 0
+    return int(status.current_count)
 
-    def on_subscription_matched(self, reader: Any, status: Any) -> None:
-        self.count = status.current_count
+
+def _matched_publications(reader: DataReader) -> int:
+    status = dds_c_t.subscription_matched_status()
+    if _ddsc.dds_get_subscription_matched_status(reader._ref, ctypes.byref(status)) != 0:
+        return 0
+    return int(status.current_count)
 
 
 def wait_until(predicate, timeout_s: float, poll_s: float = 0.01) -> bool:
@@ -116,30 +156,61 @@ def wait_until(predicate, timeout_s: float, poll_s: float = 0.01) -> bool:
     return True
 
 
-class Participant:
-    """A DDS domain participant that hands out ROS 2-named publications and subscriptions."""
+class _Domain:
+    """This process's one DDS participant on a domain: its ROS 2 node entry and its topics.
 
-    def __init__(self, domain_id: int | None) -> None:
-        domain_id = resolve_domain_id(domain_id)
-        if not 0 <= domain_id <= MAX_DOMAIN_ID:
-            raise GuideNavError(f"DDS domain id must be within 0..{MAX_DOMAIN_ID}, got {domain_id}")
+    A ROS 2 process is one participant per domain (rmw creates one per context) with its nodes
+    on it, so the robot, the frame source and the traveller topics of one repeat share this:
+    ``ros2 node list`` then shows one ``/guidenav`` owning all their topics.
+    """
+
+    def __init__(self, domain_id: int) -> None:
         try:
-            self._participant = DomainParticipant(domain_id)
+            self.participant = DomainParticipant(domain_id, qos=participant_qos())
         except DDSException as exc:
             raise GuideNavError(
                 f"cannot join DDS domain {domain_id}: {exc.msg} "
                 "(check CYCLONEDDS_URI and the network interface)"
             ) from exc
+        self.node = Ros2NodeEntry(self.participant)
+        self.topics: dict[str, tuple[Topic, type]] = {}
+        self.lock = threading.Lock()
+
+
+# Kept while any Participant handle (and so any endpoint) uses it; then it leaves the domain.
+_domains: weakref.WeakValueDictionary[int, _Domain] = weakref.WeakValueDictionary()
+_domains_lock = threading.Lock()
+
+
+class Participant:
+    """A handle on the process's participant for one domain, handing out ROS 2-named endpoints."""
+
+    def __init__(self, domain_id: int | None) -> None:
+        domain_id = resolve_domain_id(domain_id)
+        if not 0 <= domain_id <= MAX_DOMAIN_ID:
+            raise GuideNavError(f"DDS domain id must be within 0..{MAX_DOMAIN_ID}, got {domain_id}")
+        with _domains_lock:
+            domain = _domains.get(domain_id)
+            if domain is None:
+                domain = _Domain(domain_id)
+                _domains[domain_id] = domain
         _joined_domains.add(domain_id)
         self.domain_id = domain_id
-        self._topics: dict[str, tuple[Topic, type]] = {}
+        self._domain = domain
+
+    @property
+    def guid(self) -> uuid.UUID:
+        """The DDS participant's GUID: the gid its ROS 2 node entry is published under."""
+        return self._domain.participant.guid
 
     def _topic(self, ros2_name: str, message_type: type) -> Topic:
         """One Topic per name; DDS ties a topic name to a single type within a participant."""
         dds_name = ros2_topic_name(ros2_name)
-        if dds_name not in self._topics:
-            self._topics[dds_name] = (Topic(self._participant, dds_name, message_type), message_type)
-        topic, known_type = self._topics[dds_name]
+        with self._domain.lock:
+            topics = self._domain.topics
+            if dds_name not in topics:
+                topics[dds_name] = (Topic(self._domain.participant, dds_name, message_type), message_type)
+            topic, known_type = topics[dds_name]
         if known_type is not message_type:
             raise GuideNavError(
                 f"topic {ros2_name} is already used with {known_type.__name__}, not {message_type.__name__}"
@@ -147,26 +218,31 @@ class Participant:
         return topic
 
     def publication(self, ros2_name: str, message_type: type, qos: Qos | None = None) -> Publication:
-        return Publication(self._participant, self._topic(ros2_name, message_type), qos or default_qos())
+        return Publication(self._domain, self._topic(ros2_name, message_type), qos or default_qos())
 
     def subscription(self, ros2_name: str, message_type: type, qos: Qos | None = None) -> Subscription:
-        return Subscription(self._participant, self._topic(ros2_name, message_type), qos or default_qos())
+        return Subscription(self._domain, self._topic(ros2_name, message_type), qos or default_qos())
 
 
 class Publication:
     """A DataWriter that knows how many subscribers it has and can wait for them to acknowledge."""
 
-    def __init__(self, participant: DomainParticipant, topic: Topic, qos: Qos) -> None:
-        self._matches = _MatchCount()
-        self._writer = DataWriter(participant, topic, qos, listener=self._matches)
+    def __init__(self, domain: _Domain, topic: Topic, qos: Qos) -> None:
+        self._domain = domain  # the participant outlives its endpoints
+        self._writer = DataWriter(domain.participant, topic, qos)
         self.topic_name = topic.name
+        domain.node.add_writer(self._writer)
+
+    def close(self) -> None:
+        """Leave the node's entry; the writer itself goes with the last reference to it."""
+        self._domain.node.remove(self._writer)
 
     @property
     def subscribers(self) -> int:
-        return self._matches.count
+        return _matched_subscriptions(self._writer)
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
-        return wait_until(lambda: self._matches.count > 0, timeout_s)
+        return wait_until(lambda: self.subscribers > 0, timeout_s)
 
     def write(self, sample: Any) -> None:
         self._writer.write(sample)
@@ -188,17 +264,22 @@ class Publication:
 class Subscription:
     """A DataReader with bounded waits: every blocking call here takes a timeout."""
 
-    def __init__(self, participant: DomainParticipant, topic: Topic, qos: Qos) -> None:
-        self._matches = _MatchCount()
-        self._reader = DataReader(participant, topic, qos, listener=self._matches)
-        self._waitset = WaitSet(participant)
+    def __init__(self, domain: _Domain, topic: Topic, qos: Qos) -> None:
+        self._domain = domain
+        self._reader = DataReader(domain.participant, topic, qos)
+        self._waitset = WaitSet(domain.participant)
         self._waitset.attach(ReadCondition(self._reader, SampleState.Any | ViewState.Any | InstanceState.Any))
         self._lock = threading.Lock()
         self.topic_name = topic.name
+        domain.node.add_reader(self._reader)
+
+    def close(self) -> None:
+        """Leave the node's entry; the reader itself goes with the last reference to it."""
+        self._domain.node.remove(self._reader)
 
     @property
     def publishers(self) -> int:
-        return self._matches.count
+        return _matched_publications(self._reader)
 
     def take(self, max_samples: int = 64) -> list[Any]:
         """Every sample received since the last call (up to the history depth), oldest first."""

@@ -312,7 +312,7 @@ def run_closed_loop(
         else None
     )
     dt = 1.0 / cfg.control_hz
-    limit_s = cfg.time_factor * float(teach_run.times_s[-1]) + 30.0
+    limit_s = cfg.time_factor * float(teach_run.times_s[-1] - teach_run.times_s[0]) + 30.0
     intr = camera.intrinsics()
     rows: dict[str, list] = {f.name: [] for f in dataclasses.fields(TickRow)}
     kf_poses = keyframe_poses(topomap, teach_run)

@@ -112,5 +112,6 @@ class Ros2Robot:
                 self.topic,
                 self.config.stop_ack_timeout_s,
             )
+        self._publication.close()
         self._publication = None
         self._participant = None
