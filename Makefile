@@ -28,8 +28,10 @@ demo: install
 # Three processes. The simulator's tests: MuJoCo's offscreen GL context crashed (SIGSEGV) when it
 # was created late in one long process that had run the whole suite before it. The DDS tests
 # (ROS 2 and the Go2 over real Cyclone DDS on loopback): the long process crashed (SIGSEGV, with
-# no Python frame reported) shortly after them, once in CI and once in five local runs, while
-# the DDS tests alone passed every time; their DDS threads now live in a process of their own.
+# no Python frame reported) shortly after them, once in CI and once in five local runs. A likely
+# cause, since removed: match-count Listeners whose ctypes callbacks the GC freed while their C
+# entities lived on (transport/participant.py says how). Their DDS threads keep a process of
+# their own all the same, so a crash in native code cannot take the rest of the suite with it.
 DDS_TESTS = tests/runtime/test_ros2_dds.py tests/runtime/test_ros2_node.py tests/runtime/test_go2_sport.py tests/sources/test_go2_camera_source.py
 
 test: install
