@@ -12,7 +12,13 @@ from guidenav.sources.odometry_noise import UNOBSERVED_VARIANCE, DeadReckoningCo
 from guidenav.types import Odometry
 
 NOISE = DeadReckoningNoise(
-    scale_std=0.03, step_scale_std=0.02, yaw_step_std_rad_per_m=0.01, yaw_rate_bias_std_radps=0.005
+    scale_bias_std=0.02,
+    scale_drift_std=0.01,
+    yaw_rate_bias_std_radps=0.003,
+    yaw_rate_drift_std_radps=0.005,
+    drift_tau_s=5.0,
+    step_scale_std=0.02,
+    yaw_step_std_rad_per_m=0.01,
 )
 STEP_M, DT_S, TURN_RAD = 0.1, 0.1, 0.004  # 1 m/s along a gentle curve
 
@@ -27,14 +33,23 @@ def _nominal_path(steps: int) -> list[Odometry]:
 
 
 def _monte_carlo_final(steps: int, runs: int, rng: np.random.Generator) -> np.ndarray:
-    """Final (x, y, yaw) of many runs drawn from the model the propagation assumes."""
-    scale = rng.normal(0.0, NOISE.scale_std, runs)
-    bias = rng.normal(0.0, NOISE.yaw_rate_bias_std_radps, runs)
+    """Final (x, y, yaw) of many runs drawn from the model the propagation assumes (the wandering
+    errors as exactly discretised Gauss-Markov processes, started stationary, as the simulator's)."""
+    n = NOISE
+    scale_bias = rng.normal(0.0, n.scale_bias_std, runs)
+    rate_bias = rng.normal(0.0, n.yaw_rate_bias_std_radps, runs)
+    scale_drift = rng.normal(0.0, n.scale_drift_std, runs)
+    rate_drift = rng.normal(0.0, n.yaw_rate_drift_std_radps, runs)
+    decay = math.exp(-DT_S / n.drift_tau_s)
     x, y, yaw = np.zeros(runs), np.zeros(runs), np.zeros(runs)
     for _ in range(steps):
-        d = STEP_M * (1.0 + scale + rng.normal(0.0, NOISE.step_scale_std, runs))
+        d = STEP_M * (1.0 + scale_bias + scale_drift + rng.normal(0.0, n.step_scale_std, runs))
         x, y = x + d * np.cos(yaw), y + d * np.sin(yaw)
-        yaw = yaw + TURN_RAD + bias * DT_S + rng.normal(0.0, NOISE.yaw_step_std_rad_per_m * STEP_M, runs)
+        jitter = rng.normal(0.0, n.yaw_step_std_rad_per_m * STEP_M, runs)
+        yaw = yaw + TURN_RAD + (rate_bias + rate_drift) * DT_S + jitter
+        keep = math.sqrt(1.0 - decay**2)
+        scale_drift = decay * scale_drift + n.scale_drift_std * keep * rng.standard_normal(runs)
+        rate_drift = decay * rate_drift + n.yaw_rate_drift_std_radps * keep * rng.standard_normal(runs)
     return np.stack([x, y, yaw], axis=1)
 
 
@@ -54,7 +69,9 @@ def test_propagated_covariance_matches_the_spread_of_simulated_runs():
 
 def test_scale_error_makes_position_error_grow_with_distance_not_its_root():
     straight = [Odometry(0.1 * k, 0.0, 0.0) for k in range(201)]
-    only_scale = DeadReckoningCovariance(DeadReckoningNoise(0.03, 0.0, 0.0, 0.0))
+    only_scale = DeadReckoningCovariance(
+        DeadReckoningNoise(0.03, 0.0, 0.0, 0.0, step_scale_std=0.0, yaw_step_std_rad_per_m=0.0)
+    )
     stds = []
     for k, (previous, current) in enumerate(zip(straight[:-1], straight[1:], strict=True), start=1):
         only_scale.step(previous, current, DT_S)
@@ -77,5 +94,5 @@ def test_covariances_are_symmetric_with_unobserved_axes_marked():
 
 
 def test_negative_noise_is_a_config_error():
-    with pytest.raises(GuideNavError, match="scale_std"):
-        DeadReckoningNoise(scale_std=-0.01)
+    with pytest.raises(GuideNavError, match="scale_bias_std"):
+        DeadReckoningNoise(scale_bias_std=-0.01)

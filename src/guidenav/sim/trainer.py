@@ -88,12 +88,16 @@ class _Weave:
 
 def odometry_noise(config: RobotConfig) -> DeadReckoningNoise:
     """The simulated odometry's own error model, for the covariance its bag messages carry: the
-    per-run scale bias (uniform, so its std is max/sqrt 3) with the correlated scale error."""
+    per-run scale bias is uniform (its std is the bound over sqrt 3), and the odometry does not
+    see the executed yaw drift, which is therefore its yaw-rate bias."""
     return DeadReckoningNoise(
-        scale_std=math.hypot(config.odom_scale_bias_max / math.sqrt(3.0), config.odom_scale_noise_std),
+        scale_bias_std=config.odom_scale_bias_max / math.sqrt(3.0),
+        scale_drift_std=config.odom_scale_noise_std,
+        yaw_rate_bias_std_radps=config.yaw_drift_rad_s,
+        yaw_rate_drift_std_radps=config.odom_yaw_rate_noise_std,
+        drift_tau_s=config.odom_noise_tau_s,
         step_scale_std=config.odom_noise_frac,
         yaw_step_std_rad_per_m=config.odom_yaw_noise_std,
-        yaw_rate_bias_std_radps=config.odom_yaw_rate_noise_std,
     )
 
 

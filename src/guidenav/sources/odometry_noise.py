@@ -2,15 +2,18 @@
 
 A bag's odometry with all-zero covariance tells a fusion node (robot_localization, a pose
 graph) that the pose is exact, and it then ignores every other sensor. Odometry only knows its
-own error model, so the writer propagates one along the recorded motion:
+own error model, so the writer propagates one along the recorded motion. The model is the
+simulator's (``sim/robot.py``), which is also the default for a real base:
 
-- a distance scale error (``scale_std``), constant over the run: a legged base's is a few per
-  cent, and it is what makes position error grow with distance rather than its square root;
-- white jitter on each step's distance (``step_scale_std``) and heading (``yaw_step_std_rad_per_m``);
-- a yaw-rate bias (``yaw_rate_bias_std_radps``), constant over the run, which bends the path.
+- a distance scale bias and a yaw-rate bias, constant over the run (a legged base's scale is
+  off by a few per cent; uneven legs or terrain turn it), which make the error grow with
+  distance and time rather than their square roots;
+- a distance scale error and a yaw-rate error that wander (first-order Gauss-Markov, with a
+  stationary std and a time constant), so they neither average out nor stay constant;
+- white jitter on each step's distance and heading.
 
-The state is (x, y, yaw, scale error, yaw-rate bias) in the odom frame, propagated with the
-Jacobian of each recorded step, as an EKF's prediction does. The unobserved axes of a planar
+The state is (x, y, yaw, scale bias, scale drift, yaw-rate bias, yaw-rate drift), propagated
+with each recorded step's Jacobian, as an EKF's prediction does. The unobserved axes of a planar
 base (z, roll, pitch) get ``UNOBSERVED_VARIANCE``, the usual "do not use" value.
 """
 
@@ -31,13 +34,20 @@ _STILL_SPEED_STD_MPS = 0.01  # a twist differentiated from poses is not exactly 
 
 @dataclass(frozen=True)
 class DeadReckoningNoise:
-    scale_std: float = setting(0.03, ge=0)  # distance scale error over the run, a fraction
+    scale_bias_std: float = setting(0.017, ge=0)  # constant over the run (uniform +-3 %: 0.03/sqrt 3)
+    scale_drift_std: float = setting(0.01, ge=0)  # wandering scale error, stationary std (fraction)
+    yaw_rate_bias_std_radps: float = setting(0.01, ge=0)  # constant over the run
+    yaw_rate_drift_std_radps: float = setting(0.005, ge=0)  # wandering yaw-rate error, stationary std
+    drift_tau_s: float = setting(15.0, gt=0)  # time constant of both wandering errors
     step_scale_std: float = setting(0.02, ge=0)  # white jitter of each step's distance, a fraction
     yaw_step_std_rad_per_m: float = setting(0.005, ge=0)  # white heading jitter per metre moved
-    yaw_rate_bias_std_radps: float = setting(0.005, ge=0)  # yaw-rate bias over the run
 
     def __post_init__(self) -> None:
         check_ranges(self, "odometry noise")
+
+
+# state: x, y, yaw, scale bias, scale drift, yaw-rate bias, yaw-rate drift
+_X, _Y, _YAW, _BIAS, _DRIFT, _RATE_BIAS, _RATE = range(7)
 
 
 class DeadReckoningCovariance:
@@ -45,24 +55,32 @@ class DeadReckoningCovariance:
 
     def __init__(self, noise: DeadReckoningNoise | None = None) -> None:
         self.noise = noise or DeadReckoningNoise()
-        self._p = np.zeros((5, 5))
-        self._p[3, 3] = self.noise.scale_std**2
-        self._p[4, 4] = self.noise.yaw_rate_bias_std_radps**2
+        n = self.noise
+        stds = [0.0, 0.0, 0.0, n.scale_bias_std, n.scale_drift_std]
+        self._p = np.diag(np.square([*stds, n.yaw_rate_bias_std_radps, n.yaw_rate_drift_std_radps]))
 
     def step(self, previous: Odometry, current: Odometry, dt_s: float) -> None:
         """Propagate over the motion from ``previous`` to ``current`` (both in the odom frame)."""
+        n = self.noise
+        dt_s = max(dt_s, 0.0)
         local = relative_odometry(previous, current)
         distance = math.hypot(local.x, local.y)
         direction = previous.yaw + math.atan2(local.y, local.x) if distance > 0 else previous.yaw
         c, s = math.cos(direction), math.sin(direction)
-        jacobian = np.eye(5)
-        jacobian[0, 2], jacobian[1, 2] = -distance * s, distance * c  # heading error swings the step
-        jacobian[0, 3], jacobian[1, 3] = distance * c, distance * s  # scale error stretches it
-        jacobian[2, 4] = max(dt_s, 0.0)  # yaw-rate bias turns the heading with time
-        n = self.noise
-        g = np.array([[c, 0.0], [s, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
-        white = np.diag([(n.step_scale_std * distance) ** 2, (n.yaw_step_std_rad_per_m * distance) ** 2])
-        self._p = jacobian @ self._p @ jacobian.T + g @ white @ g.T
+        decay = math.exp(-dt_s / n.drift_tau_s)
+        f = np.eye(7)
+        f[_X, _YAW], f[_Y, _YAW] = -distance * s, distance * c  # heading error swings the step
+        for scale in (_BIAS, _DRIFT):  # scale errors stretch it
+            f[_X, scale], f[_Y, scale] = distance * c, distance * s
+        f[_YAW, _RATE_BIAS] = f[_YAW, _RATE] = dt_s  # yaw-rate errors turn the heading with time
+        f[_DRIFT, _DRIFT] = f[_RATE, _RATE] = decay
+        q = np.zeros((7, 7))
+        step_var = (n.step_scale_std * distance) ** 2
+        q[:2, :2] = step_var * np.array([[c * c, c * s], [c * s, s * s]])
+        q[_YAW, _YAW] = (n.yaw_step_std_rad_per_m * distance) ** 2
+        q[_DRIFT, _DRIFT] = n.scale_drift_std**2 * (1.0 - decay**2)
+        q[_RATE, _RATE] = n.yaw_rate_drift_std_radps**2 * (1.0 - decay**2)
+        self._p = f @ self._p @ f.T + q
 
     def pose_covariance(self) -> np.ndarray:
         """The 6x6 row-major pose covariance (x, y, z, roll, pitch, yaw) of ``nav_msgs/Odometry``."""
@@ -76,12 +94,13 @@ class DeadReckoningCovariance:
     def twist_covariance(self, vx_mps: float, vy_mps: float) -> np.ndarray:
         """The 6x6 twist covariance (child frame) of a twist moving at (``vx_mps``, ``vy_mps``)."""
         n = self.noise
-        speed_var = n.scale_std**2 + n.step_scale_std**2
+        speed_var = n.scale_bias_std**2 + n.scale_drift_std**2 + n.step_scale_std**2
         speed = math.hypot(vx_mps, vy_mps)
         out = np.zeros((6, 6))
         out[0, 0] = speed_var * vx_mps**2 + _STILL_SPEED_STD_MPS**2
         out[1, 1] = speed_var * vy_mps**2 + _STILL_SPEED_STD_MPS**2
-        out[5, 5] = n.yaw_rate_bias_std_radps**2 + (n.yaw_step_std_rad_per_m * speed) ** 2
+        rate_var = n.yaw_rate_bias_std_radps**2 + n.yaw_rate_drift_std_radps**2
+        out[5, 5] = rate_var + (n.yaw_step_std_rad_per_m * speed) ** 2
         for axis in (2, 3, 4):
             out[axis, axis] = UNOBSERVED_VARIANCE
         return out.ravel()
