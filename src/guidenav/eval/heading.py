@@ -1,9 +1,10 @@
 """``guidenav eval heading``: image-shift heading on GRIEF stromovka, every ordered session pair.
 
 Every method runs on the same pairs in the same run. The default row is what the robot runs: the
-route frame's heading measurement (``measurement_heading``) over the pose stage's own features
-and matches, all built from ``RepeatSettings`` (XFeat at the pose stage's keypoint count, mutual
-NN at its similarity floor, the 2-D shift consensus). Beside it: XFeat at 4096 keypoints with an
+route frame's heading measurement (``measurement_heading``) over the pose stage's own features,
+all built from ``RepeatSettings`` (XFeat at the pose stage's keypoint count, the heading's own
+mutual-NN matcher, the 2-D shift consensus). Two rows put the pose stage's matcher (its 0.82
+similarity floor) in its place, which is what the robot ran before. Beside it: XFeat at 4096 keypoints with an
 open matcher, the BearNav/GRIEF histogram vote and a plain median over the same XFeat matches,
 XFeat + LighterGlue, and ORB with the histogram vote. The error rate counts pairs whose shift
 is off by more than 35 px (the GRIEF journal paper's tolerance); invalid estimates count as errors.
@@ -50,11 +51,15 @@ class HeadingMethod:
 
 
 METHODS = (
-    HeadingMethod("runtime (pose-stage features + matches, shift2d)", "runtime", "runtime", "shift2d", True),
+    HeadingMethod(
+        "runtime (pose-stage features, heading matcher, shift2d)", "runtime", "runtime", "shift2d", True
+    ),
     HeadingMethod("xfeat+mnn+shift2d", "xfeat", "mnn", "shift2d"),
-    # which of the two differences from the row above costs the runtime its accuracy
-    HeadingMethod("runtime features (1024) + open mutual NN, shift2d", "runtime", "mnn", "shift2d"),
-    HeadingMethod("xfeat 4096 + the pose stage's matcher (0.82), shift2d", "xfeat", "runtime", "shift2d"),
+    # the pose stage's matcher in the heading's place: its similarity floor is what costs
+    HeadingMethod(
+        "runtime features + the pose stage's matcher (0.82), shift2d", "runtime", "pose", "shift2d"
+    ),
+    HeadingMethod("xfeat 4096 + the pose stage's matcher (0.82), shift2d", "xfeat", "pose", "shift2d"),
     # the same network on torch instead of the default ONNX Runtime, same decoding
     HeadingMethod("xfeat_torch+mnn+shift2d", "xfeat_torch", "mnn", "shift2d"),
     HeadingMethod("xfeat+mnn+histogram (BearNav vote)", "xfeat", "mnn", "histogram"),
@@ -75,8 +80,8 @@ def _top(features: LocalFeatures, k: int) -> LocalFeatures:
 def runtime_heading(settings: RepeatSettings | None = None) -> HeadingEstimator:
     """The robot's heading measurement, built as the pipeline builds it (the default row)."""
     settings = settings or RepeatSettings()
-    extractor, matcher = pose_features(settings.pose)
-    return measurement_heading(settings.measurement, extractor, matcher)
+    extractor, _ = pose_features(settings.pose)
+    return measurement_heading(settings.measurement, extractor)
 
 
 def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int = 1024) -> list[dict]:
@@ -90,6 +95,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
         "mnn": create_matcher("mnn", dict(default.matcher_config)),
         "lighterglue": create_matcher("lighterglue"),
         "runtime": runtime.matcher,
+        "pose": pose_features(RepeatSettings().pose)[1],
     }
     estimators = {
         m.name: runtime
@@ -183,8 +189,9 @@ def _main(args: argparse.Namespace) -> int:
     runtime = RepeatSettings()
     print(
         "\nfull resolution 1024x384; the default row is the robot's heading measurement "
-        f"({runtime.pose.extractor} {dict(runtime.pose.extractor_config)}, {runtime.pose.matcher} "
-        f"{dict(runtime.pose.matcher_config)}, {runtime.measurement.heading.vote}); "
+        f"({runtime.pose.extractor} {dict(runtime.pose.extractor_config)}, "
+        f"{runtime.measurement.heading.matcher} {dict(runtime.measurement.heading.matcher_config)}, "
+        f"{runtime.measurement.heading.vote}); "
         f"XFeat {args.xfeat_keypoints} keypoints "
         f"(LighterGlue on the best {args.lighterglue_keypoints}, one match per unordered pair); "
         f"published rows are quoted, not measured; {elapsed:.0f} s"

@@ -114,12 +114,13 @@ class MeasurementReport:
     covariance: np.ndarray | None = None
 
 
-def measurement_heading(
-    config: MeasurementConfig, extractor: FeatureExtractor, matcher: FeatureMatcher
-) -> HeadingEstimator:
-    """The route frame's heading measurement: the shift vote over the pose stage's own features and
-    matches (no second extraction per frame). ``eval heading`` builds its default row with it."""
-    return HeadingEstimator(config.heading, extractor=extractor, matcher=matcher)
+def measurement_heading(config: MeasurementConfig, extractor: FeatureExtractor) -> HeadingEstimator:
+    """The route frame's heading measurement: the shift vote over the pose stage's own features
+    (no second extraction per frame), matched with the heading's own matcher
+    (``measurement.heading.matcher_config``). The vote rejects outliers itself, so it gains from
+    the matches that the pose stage's similarity floor drops (``eval heading``'s rows show it);
+    ``eval heading`` builds its default row with this function."""
+    return HeadingEstimator(config.heading, extractor=extractor)
 
 
 class RouteMeasurer:
@@ -143,7 +144,7 @@ class RouteMeasurer:
         self.matcher = matcher
         self.keyframe_features = keyframe_features
         self.two_view = two_view
-        self.heading = measurement_heading(config, keyframe_features.extractor, matcher)
+        self.heading = measurement_heading(config, keyframe_features.extractor)
         self._points: list[tuple[LocalFeatures, np.ndarray] | None] = []
         for k, kp in enumerate(points):
             if kp is None or len(kp) < config.min_points:
@@ -368,7 +369,8 @@ class RouteMeasurer:
         failed: MeasurementReport | None = None,
     ) -> MeasurementReport:
         k = chosen[0]
-        live, kf = self._matched_points(features, k)
+        keyframe = self.keyframe_features.get(k)
+        live, kf = self.heading.matcher.match(features, keyframe).points(features, keyframe)
         shift = self.heading.shift_from_points(kf, live, self.intrinsics.width)  # shift = live - keyframe
         why = f"{failed.reason}; " if failed is not None else ""
         # A PnP pose that was set aside stays in the report (telemetry shows what was refused).
