@@ -96,3 +96,14 @@ def test_covariances_are_symmetric_with_unobserved_axes_marked():
 def test_negative_noise_is_a_config_error():
     with pytest.raises(GuideNavError, match="scale_bias_std"):
         DeadReckoningNoise(scale_bias_std=-0.01)
+
+
+def test_a_long_drive_never_reports_more_than_a_heading_lost_and_the_distance_driven():
+    covariance = DeadReckoningCovariance(DeadReckoningNoise(yaw_rate_bias_std_radps=0.01))
+    straight = [Odometry(0.1 * k, 0.0, 0.0) for k in range(4001)]  # 400 m in 400 s
+    for previous, current in zip(straight[:-1], straight[1:], strict=True):
+        covariance.step(previous, current, DT_S)
+    pose = covariance.pose_covariance().reshape(6, 6)
+    assert pose[5, 5] == pytest.approx(math.pi**2 / 3)  # 4 rad of linearised std: unknown
+    assert pose[0, 0] <= 400.0**2 / 2 + 1e-6 and pose[1, 1] <= 400.0**2 / 2 + 1e-6
+    assert np.all(np.linalg.eigvalsh(pose) >= -1e-9)

@@ -50,12 +50,34 @@ class DeadReckoningNoise:
 _X, _Y, _YAW, _BIAS, _DRIFT, _RATE_BIAS, _RATE = range(7)
 
 
+# Heading uniformly unknown: the variance of an angle uniform on (-pi, pi].
+_UNKNOWN_HEADING_VARIANCE = math.pi**2 / 3.0
+
+
+def _bounded(planar: np.ndarray, travelled_m: float) -> np.ndarray:
+    """The linearised (x, y, yaw) covariance, held to what is physically possible.
+
+    Once the heading error nears a radian the linearisation overstates everything: it gives a
+    heading variance beyond a uniform angle's and a position spread beyond the distance driven.
+    Each axis is capped there (a heading that is unknown; an end point anywhere on the circle of
+    the distance travelled, per-axis variance d^2/2) by scaling its row and column, which keeps
+    the matrix positive semi-definite.
+    """
+    caps = np.array([travelled_m**2 / 2.0, travelled_m**2 / 2.0, _UNKNOWN_HEADING_VARIANCE])
+    variances = np.diag(planar)
+    scale = np.ones(3)
+    over = variances > caps
+    scale[over] = np.sqrt(caps[over] / variances[over])
+    return planar * np.outer(scale, scale)
+
+
 class DeadReckoningCovariance:
     """Covariance of one odometry stream, stepped with each new pose."""
 
     def __init__(self, noise: DeadReckoningNoise | None = None) -> None:
         self.noise = noise or DeadReckoningNoise()
         n = self.noise
+        self._travelled_m = 0.0
         stds = [0.0, 0.0, 0.0, n.scale_bias_std, n.scale_drift_std]
         self._p = np.diag(np.square([*stds, n.yaw_rate_bias_std_radps, n.yaw_rate_drift_std_radps]))
 
@@ -65,6 +87,7 @@ class DeadReckoningCovariance:
         dt_s = max(dt_s, 0.0)
         local = relative_odometry(previous, current)
         distance = math.hypot(local.x, local.y)
+        self._travelled_m += distance
         direction = previous.yaw + math.atan2(local.y, local.x) if distance > 0 else previous.yaw
         c, s = math.cos(direction), math.sin(direction)
         decay = math.exp(-dt_s / n.drift_tau_s)
@@ -86,7 +109,7 @@ class DeadReckoningCovariance:
         """The 6x6 row-major pose covariance (x, y, z, roll, pitch, yaw) of ``nav_msgs/Odometry``."""
         out = np.zeros((6, 6))
         planar = [0, 1, 5]
-        out[np.ix_(planar, planar)] = self._p[:3, :3]
+        out[np.ix_(planar, planar)] = _bounded(self._p[:3, :3], self._travelled_m)
         for axis in (2, 3, 4):
             out[axis, axis] = UNOBSERVED_VARIANCE
         return out.ravel()
