@@ -118,3 +118,53 @@ def test_the_pose_default_row_is_the_robots_pose_stage():
     extractor, matcher = bank.extractors[defaults[0].features], bank.matchers[defaults[0].matcher]
     assert extractor.config.max_keypoints == settings.extractor_config["max_keypoints"]
     assert matcher.config.min_similarity == settings.matcher_config["min_similarity"]
+
+
+def _small_pose_sets(shared_data, root):
+    """Two ScanNet pairs and the first 12 frames of one KITTI sequence, in the loaders' layout."""
+    scannet = shared_data("scannet_superglue_sample_pairs")
+    kitti = shared_data("kitti_odometry_excerpts") / "KITTI_sequence_1"
+    copy = root / "scannet_superglue_sample_pairs"
+    (copy / "scannet_sample_images").mkdir(parents=True)
+    lines = (scannet / "scannet_sample_pairs_with_gt.txt").read_text().splitlines()[:2]
+    (copy / "scannet_sample_pairs_with_gt.txt").write_text("\n".join(lines) + "\n")
+    for name in {field for line in lines for field in line.split()[:2]}:
+        (copy / "scannet_sample_images" / name).symlink_to(scannet / "scannet_sample_images" / name)
+    sequence = root / "kitti_odometry_excerpts" / "KITTI_sequence_1"
+    (sequence / "image_l").mkdir(parents=True)
+    (sequence / "calib.txt").symlink_to(kitti / "calib.txt")
+    poses = (kitti / "poses.txt").read_text().splitlines()[:12]
+    (sequence / "poses.txt").write_text("\n".join(poses) + "\n")
+    for image in sorted((kitti / "image_l").glob("*.png"))[:12]:
+        (sequence / "image_l" / image.name).symlink_to(image)
+
+
+def test_pose_eval_runs_reloc3r_from_a_local_checkpoint(shared_data, tmp_path, capsys):
+    """With --reloc3r-weights (here a random stand-in) its rows are computed; without, not measured."""
+    pytest.importorskip("torch")
+    from reloc3r_stand_in import write_stand_in_hub
+
+    _small_pose_sets(shared_data, tmp_path)
+    hub = write_stand_in_hub(tmp_path / "hub")
+    out = tmp_path / "pose.json"
+    args = argparse.Namespace(data=str(tmp_path), json=str(out), keypoints=256, reloc3r_weights=str(hub))
+    assert pose_eval._main(args) == 0
+    rows = {(r["dataset"], r["method"]): r for r in json.loads(out.read_text())["rows"]}
+    scannet = rows[(pose_eval.SCANNET, pose_eval.RELOC3R)]
+    kitti = rows[(pose_eval.KITTI, pose_eval.RELOC3R)]
+    assert scannet["pairs"] == 2 and 0.0 <= scannet["auc_at_20"] <= 1.0
+    assert kitti["pairs"] == 11 and kitti["valid_fraction"] == 1.0  # k = 0 (n = 1..10) and k = 10 (n = 1)
+    assert 0.0 <= kitti["median_rotation_error_deg"] < 180.0
+    calls = (hub / "calls.txt").read_text().count("call")
+    assert calls == 2 + 11  # one network call per pair
+    assert pose_eval.RELOC3R in capsys.readouterr().out
+    without = pose_eval.run_kitti(tmp_path, pose_eval.FeatureBank(256))
+    assert without[-1]["median_rotation_error_deg"] == pose_eval.NOT_MEASURED
+
+
+def test_pose_eval_with_absent_reloc3r_weights_is_a_one_line_error(tmp_path, capsys):
+    from guidenav.cli import main
+
+    assert main(["eval", "pose", "--data", str(tmp_path), "--reloc3r-weights", str(tmp_path / "no.pth")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not exist" in err[0]

@@ -7,7 +7,6 @@ own checkpoint folder is loaded: this checks the wiring, never Reloc3r's accurac
 from __future__ import annotations
 
 import sys
-import textwrap
 import types
 
 import numpy as np
@@ -19,52 +18,16 @@ from guidenav.perception.relative_pose import RelativePoseEstimator, create_pose
 from guidenav.perception.reloc3r import Reloc3rPoseEstimator
 from guidenav.runtime.pipeline import settings_from_dict
 from guidenav.types import CameraIntrinsics
+from reloc3r_stand_in import write_stand_in_hub
 from walk_frames import write_walk
 
 pytest.importorskip("torch")
 
-HUBCONF = '''
-from pathlib import Path
-
-import torch
-
-dependencies = ["torch"]
-CALLS = Path(__file__).with_name("calls.txt")
-
-
-class StandIn(torch.nn.Module):
-    """Random weights with Reloc3r's interface: two view dicts in, {"pose": (B, 4, 4)} out."""
-
-    def __init__(self):
-        super().__init__()
-        torch.manual_seed(0)
-        self.encoder = torch.nn.Sequential(torch.nn.Conv2d(3, 4, 5, stride=4), torch.nn.AdaptiveAvgPool2d(1))
-        self.head = torch.nn.Linear(8, 2)
-
-    def forward(self, view1, view2):
-        with CALLS.open("a") as calls:
-            calls.write("call\\n")
-        code = torch.cat([self.encoder(view1["img"]).flatten(1), self.encoder(view2["img"]).flatten(1)], 1)
-        yaw, forward = self.head(code).unbind(1)
-        yaw = 0.1 * torch.tanh(yaw)
-        pose = torch.eye(4).repeat(code.shape[0], 1, 1)
-        cos, sin = yaw.cos(), yaw.sin()
-        pose[:, 0, 0], pose[:, 0, 2], pose[:, 2, 0], pose[:, 2, 2] = cos, sin, -sin, cos
-        pose[:, 2, 3] = 1.0 + 0.1 * forward.abs()
-        return {"pose": pose}
-
-
-def reloc3r_relpose():
-    return StandIn()
-'''
 
 
 @pytest.fixture
 def hub(tmp_path):
-    folder = tmp_path / "reloc3r_hub"
-    folder.mkdir()
-    (folder / "hubconf.py").write_text(textwrap.dedent(HUBCONF))
-    return folder
+    return write_stand_in_hub(tmp_path / "reloc3r_hub")
 
 
 @pytest.fixture

@@ -32,6 +32,7 @@ from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_ta
 from guidenav.geometry import angle_between_deg, rotation_angle_deg
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator, pose_features
+from guidenav.perception.reloc3r import Reloc3rConfig, Reloc3rPoseEstimator, load_network
 from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
@@ -65,6 +66,9 @@ class PoseMethod:
 
 
 RUNTIME = "runtime"  # the pose stage's own extractor and matcher, from RepeatSettings
+# The paper's learned pose, on the pair's images (no features); a row only with a checkpoint.
+RELOC3R = "reloc3r (local checkpoint)"
+NOT_MEASURED = "not measured (no --reloc3r-weights)"
 ROBOT_POSE = RepeatSettings().pose
 METHODS = (
     PoseMethod(RUNTIME, RUNTIME, ROBOT_POSE.solver),
@@ -130,9 +134,24 @@ def _pair_points(bank: FeatureBank, key_a, image_a, key_b, image_b) -> dict[tupl
     return out
 
 
-def run_scannet(root: Path, bank: FeatureBank) -> list[dict]:
+def reloc3r_errors(
+    network, intrinsics, image_a: np.ndarray, image_b: np.ndarray, T_ab: np.ndarray
+) -> tuple[float, float]:
+    """Reloc3r's rotation and translation-direction errors (degrees) on one pair, infinite when
+    it gives no answer; the same conventions as the solvers' rows."""
+    estimator = Reloc3rPoseEstimator(Reloc3rConfig(), intrinsics, network=network)
+    answer = estimator.relative_pose(image_a, image_b)
+    if isinstance(answer, str):
+        return float("inf"), float("inf")
+    R, t = answer
+    return rotation_angle_deg(T_ab[:3, :3].T @ R), angle_between_deg(t, T_ab[:3, 3])
+
+
+def run_scannet(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
+    """``reloc3r``: a loaded network (``load_network``) for its row, else the row says not measured."""
     pairs = load_scannet_pairs(dataset_dir(root, SCANNET))
     errors: dict[str, list[float]] = {m.name: [] for m in METHODS}
+    errors[RELOC3R] = []
     for pair in progress_bar(pairs, desc="ScanNet pairs", unit="pair", leave=False):
         images = [
             cv2.resize(read_rgb(p), SCANNET_SIZE, interpolation=cv2.INTER_AREA)
@@ -153,6 +172,9 @@ def run_scannet(root: Path, bank: FeatureBank) -> list[dict]:
             err_t = min(err_t, 180.0 - err_t)
             err_r = rotation_angle_deg(R_gt.T @ geometry.R)
             errors[m.name].append(max(err_t, err_r))
+        if reloc3r is not None:
+            err_r, err_t = reloc3r_errors(reloc3r, ka, images[0], images[1], pair.T_ab)
+            errors[RELOC3R].append(max(min(err_t, 180.0 - err_t), err_r))
     rows = []
     for m in METHODS:
         row = {"dataset": SCANNET, "method": m.name, "default": m.default, "pairs": len(pairs)}
@@ -162,6 +184,11 @@ def run_scannet(root: Path, bank: FeatureBank) -> list[dict]:
             aucs = pose_auc(np.array(errors[m.name]), AUC_THRESHOLDS_DEG)
             row.update({f"auc_at_{int(t)}": a for t, a in zip(AUC_THRESHOLDS_DEG, aucs, strict=True)})
         rows.append(row)
+    row = {"dataset": SCANNET, "method": RELOC3R, "default": False, "pairs": len(pairs)}
+    aucs = pose_auc(np.array(errors[RELOC3R]), AUC_THRESHOLDS_DEG) if reloc3r is not None else None
+    for i, threshold in enumerate(AUC_THRESHOLDS_DEG):
+        row[f"auc_at_{int(threshold)}"] = aucs[i] if aucs is not None else NOT_MEASURED
+    rows.append(row)
     return rows
 
 
@@ -169,11 +196,12 @@ def _median(values: list[float]) -> float | None:
     return float(np.median(values)) if values else None
 
 
-def run_kitti(root: Path, bank: FeatureBank) -> list[dict]:
+def run_kitti(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
     sequences = load_kitti(dataset_dir(root, KITTI))
     mount = CameraMount(height_m=KITTI_CAMERA_HEIGHT_M, pitch_deg=0.0)
     stats = {
-        m.name: {"rot": [], "dir": [], "metric": [], "relative": [], "valid": 0, "ground": 0} for m in METHODS
+        name: {"rot": [], "dir": [], "metric": [], "relative": [], "valid": 0, "ground": 0}
+        for name in [m.name for m in METHODS] + [RELOC3R]
     }
     jobs = [
         (s, k, n)
@@ -214,6 +242,11 @@ def run_kitti(root: Path, bank: FeatureBank) -> list[dict]:
                 error = float(np.linalg.norm(est.translation - T[:3, 3]))
                 s["metric"].append(error)
                 s["relative"].append(error / max(float(np.linalg.norm(T[:3, 3])), 1e-9))
+        if reloc3r is not None:  # unit translation: no metric error
+            err_r, err_t = reloc3r_errors(reloc3r, seq.intrinsics, images[pa_path], images[pb_path], T)
+            stats[RELOC3R]["rot"].append(err_r)
+            stats[RELOC3R]["dir"].append(err_t)
+            stats[RELOC3R]["valid"] += int(np.isfinite(err_r))
     rows = []
     for m in METHODS:
         s = stats[m.name]
@@ -231,6 +264,22 @@ def run_kitti(root: Path, bank: FeatureBank) -> list[dict]:
                 "median_relative_translation_error": _median(s["relative"]),
             }
         )
+    s = stats[RELOC3R]
+    measured = reloc3r is not None
+    rows.append(
+        {
+            "dataset": KITTI,
+            "method": RELOC3R,
+            "default": False,
+            "pairs": len(jobs),
+            "valid_fraction": s["valid"] / len(jobs) if measured else NOT_MEASURED,
+            "median_rotation_error_deg": _median(s["rot"]) if measured else NOT_MEASURED,
+            "median_translation_direction_error_deg": _median(s["dir"]) if measured else NOT_MEASURED,
+            "ground_scale_fraction": 0.0 if measured else NOT_MEASURED,
+            "median_translation_error_m": None,
+            "median_relative_translation_error": None,
+        }
+    )
     return rows
 
 
@@ -259,8 +308,11 @@ def _main(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     root = Path(args.data)
     bank = FeatureBank(args.keypoints)
-    scannet = run_scannet(root, bank)
-    kitti = run_kitti(root, bank)
+    reloc3r = None
+    if args.reloc3r_weights:
+        reloc3r = load_network(Reloc3rConfig(checkpoint=args.reloc3r_weights))
+    scannet = run_scannet(root, bank, reloc3r)
+    kitti = run_kitti(root, bank, reloc3r)
     elapsed = time.perf_counter() - start
     print(
         f"ScanNet sample pairs (SuperGlue protocol, {SCANNET_SIZE[0]}x{SCANNET_SIZE[1]}, "
@@ -286,4 +338,11 @@ def register(evsub) -> None:
     )
     parser.add_argument("--json", default=None, help="write the rows as JSON here")
     parser.add_argument("--keypoints", type=int, default=2048, help="keypoints per image (XFeat and ORB)")
+    parser.add_argument(
+        "--reloc3r-weights",
+        default=None,
+        metavar="FILE",
+        help="a local Reloc3r checkpoint (.pth) or torch.hub folder: adds its measured rows "
+        "(without it, the rows say not measured)",
+    )
     parser.set_defaults(func=_main)

@@ -177,30 +177,35 @@ class Reloc3rPoseEstimator:
             )
         return self.estimate_pair(current_image, self.keyframes[keyframe_index], scale_hint_m)
 
-    def estimate_pair(
-        self, current: np.ndarray, keyframe: np.ndarray, scale_hint_m: float | None = None
-    ) -> PoseEstimate:
+    def relative_pose(self, current: np.ndarray, keyframe: np.ndarray) -> tuple[np.ndarray, np.ndarray] | str:
+        """The network's answer as (R current -> keyframe, unit t), as ``PoseEstimate`` holds them,
+        with no ground-robot checks (``eval pose`` scores hand-held pairs too); a reason if none."""
         import torch
 
         with torch.inference_mode():
             out = self.network(self._tensor(current), self._tensor(keyframe))
-        T = np.asarray(out, dtype=np.float64).reshape(-1, 4, 4)[
-            0
-        ]  # keyframe camera in the current camera frame
-
-        def invalid(reason: str) -> PoseEstimate:
-            return PoseEstimate(False, None, ScaleSource.UNIT, reason=reason)
-
+        T = np.asarray(out, dtype=np.float64).reshape(-1, 4, 4)[0]  # keyframe camera in the current's frame
         if not np.all(np.isfinite(T)):
-            return invalid("Reloc3r returned non-finite numbers")
+            return "Reloc3r returned non-finite numbers"
         u, _, vt = np.linalg.svd(T[:3, :3])
         R_kf_in_cur = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt  # nearest rotation
         centre = T[:3, 3]
         norm = float(np.linalg.norm(centre))
         if norm < 1e-9:
-            return invalid("Reloc3r returned no translation direction")
+            return "Reloc3r returned no translation direction"
         R = R_kf_in_cur.T  # current -> keyframe, as PoseEstimate.rotation
-        t = -R @ (centre / norm)
+        return R, -R @ (centre / norm)
+
+    def estimate_pair(
+        self, current: np.ndarray, keyframe: np.ndarray, scale_hint_m: float | None = None
+    ) -> PoseEstimate:
+        def invalid(reason: str) -> PoseEstimate:
+            return PoseEstimate(False, None, ScaleSource.UNIT, reason=reason)
+
+        answer = self.relative_pose(current, keyframe)
+        if isinstance(answer, str):
+            return invalid(answer)
+        R, t = answer
         angle = rotation_angle_deg(R)
         if angle > self.config.max_rotation_deg:
             return invalid(f"rotation of {angle:.0f} deg is implausible for a neighbouring keyframe")

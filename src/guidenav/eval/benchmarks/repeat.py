@@ -154,24 +154,28 @@ def _time_ticks(timed: dict[str, _Timed], frames: list[Frame], passes: int, warm
 def _tick(entry: _Timed, frame: Frame, tick: int, warmup: int) -> None:
     pipeline = entry.pipeline
     navigation = pipeline.navigation
-    extractor = navigation.extractor if navigation is not None else pipeline.pose_estimator.extractor
+    # Reloc3r's pose stage extracts no features: then there is no extraction to time alone
+    stage = pipeline.pose_estimator
+    extractor = navigation.extractor if navigation is not None else getattr(stage, "extractor", None)
     cpu_start = time.process_time()
     step = pipeline.step(frame, now=0.1 * tick)
     cpu_ms = (time.process_time() - cpu_start) * 1e3
-    image = pipeline.prepare(frame.image)
-    t0 = time.perf_counter()
-    extractor.extract(image)
-    extract_ms = (time.perf_counter() - t0) * 1e3
-    network_ms = _network_ms(extractor, image)
+    alone = {}
+    if extractor is not None:
+        image = pipeline.prepare(frame.image)
+        t0 = time.perf_counter()
+        extractor.extract(image)
+        alone["extraction"] = (time.perf_counter() - t0) * 1e3
+        network_ms = _network_ms(extractor, image)
+        if network_ms is not None:
+            alone["network"] = network_ms
     if tick < warmup:
         return
     entry.every.add(step.timings_ms)
     if step.pose is not None and step.pose.reason not in ("lost", "localizing"):
         entry.full.add({**step.timings_ms, "cpu_total": cpu_ms})
-        alone = {"extraction": extract_ms}
-        if network_ms is not None:
-            alone["network"] = network_ms
-        entry.alone.add(alone)
+        if alone:
+            entry.alone.add(alone)
 
 
 def _network_ms(extractor, image) -> float | None:
@@ -197,15 +201,16 @@ def _runtime_report(timed: dict[str, _Timed]) -> dict:
 
 def _report_dict(stages, every: StageStats, full: StageStats, extraction: StageStats) -> dict:
     measured = extraction.summary()
-    alone = measured.get("extraction", {"p50_ms": 0.0, "p95_ms": 0.0})
+    alone = measured.get("extraction")  # None: the pose stage extracts no features (Reloc3r)
+    alone_p95 = alone["p95_ms"] if alone else 0.0
     network = measured.get("network")
     p95 = stages["total"]["p95_ms"]
     return {
         "p50_ms": round(stages["total"]["p50_ms"], 3),
         "p95_ms": round(p95, 3),
-        "extraction_p50_ms": round(alone["p50_ms"], 3),
-        "extraction_p95_ms": round(alone["p95_ms"], 3),
-        "tick_over_extraction_p95": round(p95 / alone["p95_ms"], 3) if alone["p95_ms"] > 0 else None,
+        "extraction_p50_ms": round(alone["p50_ms"], 3) if alone else None,
+        "extraction_p95_ms": round(alone["p95_ms"], 3) if alone else None,
+        "tick_over_extraction_p95": round(p95 / alone_p95, 3) if alone_p95 > 0 else None,
         "network_p50_ms": round(network["p50_ms"], 3) if network else None,
         "network_p95_ms": round(network["p95_ms"], 3) if network else None,
         "tick_over_network_p95": round(p95 / network["p95_ms"], 3) if network else None,
@@ -288,6 +293,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor of the map")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="repeat setting")
     parser.add_argument(
+        "--weights",
+        default=None,
+        metavar="FILE",
+        help="local Reloc3r checkpoint (.pth) or torch.hub folder: times the pose stage on Reloc3r",
+    )
+    parser.add_argument(
         "--runtimes",
         default=",".join(RUNTIMES),
         help="XFeat network runtimes, timed interleaved in one run; the first is reported at the top level",
@@ -305,6 +316,8 @@ def _report(args: argparse.Namespace) -> int:
     if args.passes < 1 or args.warmup < 0 or args.width < 16 or args.height < 16:
         raise GuideNavError("--passes >= 1, --warmup >= 0 and an image of at least 16x16 are needed")
     overrides = parse_overrides(args.set)
+    if args.weights is not None:  # as repeat --weights: the paper's pose stage
+        overrides = merge(overrides, {"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": args.weights}}})
     runtimes = tuple(r.strip() for r in args.runtimes.split(",") if r.strip())
     if not runtimes or any(r not in RUNTIMES for r in runtimes) or len(set(runtimes)) != len(runtimes):
         raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")
@@ -349,10 +362,9 @@ def _report(args: argparse.Namespace) -> int:
     for name in names:
         r = report["runtimes"][name]
         network = f", {r['tick_over_network_p95']}x the network p95" if r["tick_over_network_p95"] else ""
-        print(
-            f"{name}: end to end p50 {r['p50_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms, "
-            f"{r['tick_over_extraction_p95']}x the extraction p95{network}"
-        )
+        ratio = r["tick_over_extraction_p95"]
+        extraction = f"{ratio}x the extraction p95" if ratio else "no feature extraction in this pose stage"
+        print(f"{name}: end to end p50 {r['p50_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms, {extraction}{network}")
     print(f"load average {report['load_average_1min'][0]} -> {report['load_average_1min'][1]}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")

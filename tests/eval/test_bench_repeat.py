@@ -1,0 +1,34 @@
+"""bench/repeat.py times the paper's pose stage too: Reloc3r from a local checkpoint (a stand-in)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from guidenav.eval.benchmarks.repeat import main
+
+
+def test_the_timing_bench_runs_the_pipeline_on_reloc3r(shared_data, tmp_path, capsys):
+    pytest.importorskip("torch")
+    from reloc3r_stand_in import write_stand_in_hub
+
+    nordland = shared_data("nordland_640x360_f900-950")
+    hub = write_stand_in_hub(tmp_path / "hub")
+    out = tmp_path / "bench.json"
+    args = ["--scene", "nordland", "--teach", str(nordland / "summer"), "--repeat", str(nordland / "winter")]
+    assert main([*args, "--runtimes", "onnx", "--weights", str(hub), "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["settings"]["pose"]["solver"] == "reloc3r"
+    assert report["frames_timed"] > 0 and report["p95_ms"] > 0
+    assert report["extraction_p95_ms"] is None  # no features in this pose stage, nothing timed alone
+    assert (hub / "calls.txt").read_text().count("call") >= report["frames_timed"]
+    assert "no feature extraction in this pose stage" in capsys.readouterr().out
+
+
+def test_absent_reloc3r_weights_are_one_line_and_exit_2(shared_data, tmp_path, capsys):
+    nordland = shared_data("nordland_640x360_f900-950")
+    args = ["--scene", "nordland", "--teach", str(nordland / "summer"), "--repeat", str(nordland / "winter")]
+    assert main([*args, "--weights", str(tmp_path / "none.pth")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not exist" in err[-1]
