@@ -17,7 +17,8 @@ def one_hot(n: int, i: int) -> np.ndarray:
 
 def test_prediction_follows_odometry_over_uneven_keyframe_spacing():
     positions = np.array([0.0, 1.0, 2.0, 4.0, 8.0, 9.0, 10.0])
-    f = FILTERS.create("odometry", {"relocalize_mass": 0.0})
+    # the odometry's scale taken as exact: the motion model alone
+    f = FILTERS.create("odometry", {"relocalize_mass": 0.0, "odometry_scale_std": 0.0})
     prior = f.predict(one_hot(7, 2), 2.0, positions)  # 2 m from node 2 (at 2 m) is node 3 (at 4 m)
     assert int(np.argmax(prior)) == 3
     assert prior[2:5].sum() == pytest.approx(1.0, abs=1e-6)
@@ -116,3 +117,37 @@ def test_a_hub_keyframe_that_matches_every_frame_loses_its_pull():
     assert not any(correct({"baseline_rate": 0.0}))  # raw distances: locked on the hubs for good
     with_baseline = correct({})
     assert all(with_baseline[-10:])  # each node's running mean exposes the hubs, the lock is left
+
+
+def _track(config: dict, odometry_scale: float, steps: int = 120, seed: int = 0) -> tuple[list[int], object]:
+    """A 1 m-spaced route driven one node per frame, the odometry reading ``odometry_scale`` of
+    each metre; every frame's descriptor distances are noisy with the true node the closest."""
+    rng = np.random.default_rng(seed)
+    n = steps + 20
+    positions = np.arange(n, dtype=float)
+    f = FILTERS.create("odometry", {"relocalize_mass": 0.0, **config})
+
+    def observe(true_node: int) -> np.ndarray:
+        d = 1.0 + 0.02 * np.abs(np.arange(n) - true_node).clip(max=10) + 0.05 * rng.standard_normal(n)
+        return np.clip(d, 0.0, 2.0)
+
+    belief = f.start(observe(0))
+    nodes = []
+    for k in range(1, steps):
+        belief = step(f, belief, observe(k), odometry_scale * 1.0, positions)
+        nodes.append(int(np.argmax(belief)) - k)
+    return nodes, f
+
+
+def test_scale_hypotheses_learn_a_speed_mismatch_that_a_fixed_scale_drags_behind():
+    fixed, _ = _track({"odometry_scale_std": 0.0}, 0.9)
+    learnt, f = _track({}, 0.9)
+    on_node = lambda errors: np.mean(np.abs(errors[60:]) <= 1)  # noqa: E731
+    assert on_node(learnt) > on_node(fixed)
+    believed = float(f.scale_weights @ f.scales)
+    assert believed == pytest.approx(1.0 / 0.9, abs=0.04)  # the map's metres per odometry metre
+
+
+def test_with_an_exact_odometry_the_scale_stays_near_one():
+    _, f = _track({}, 1.0)
+    assert float(f.scale_weights @ f.scales) == pytest.approx(1.0, abs=0.03)

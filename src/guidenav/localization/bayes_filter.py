@@ -213,6 +213,14 @@ class OdometryFilterConfig:
     # without odometry: PlaceNav's box kernel over node offsets [lower, upper)
     no_odometry_lower: int = setting(-1, ge=-1000, le=1000)
     no_odometry_upper: int = setting(2, ge=-1000, le=1000)
+    # The repeat's odometry scale against the map's (teach) distances: a prior std (a legged
+    # base is off by a few per cent each day, a wheeled one by its tyres); hypotheses over
+    # +-2.5 std (odometry_scale_bins of them) are weighed by how well each one's prediction
+    # explains the frames. 0: trust the odometry's scale.
+    odometry_scale_std: float = setting(0.1, ge=0, lt=0.4)
+    odometry_scale_bins: int = setting(11, ge=1, le=101)
+    # per metre, the share of each hypothesis's weight that moves to its neighbours (a slow drift)
+    odometry_scale_drift_per_m: float = setting(0.001, ge=0, lt=1)
 
     def __post_init__(self) -> None:
         check_ranges(self, "filter mode odometry")
@@ -248,6 +256,13 @@ class OdometryFilter:
         self._evidence = 1.0  # weight of the next frame's likelihood, set by the motion since the last one
         self._progress_m = 0.0  # distance driven so far (a frame without odometry counts as one lag step)
         self._waiting: deque[tuple[float, np.ndarray]] = deque()  # (progress, distances) not yet in the means
+        bins, std = config.odometry_scale_bins, config.odometry_scale_std
+        if bins > 1 and std > 0:
+            self.scales = np.linspace(1.0 - 2.5 * std, 1.0 + 2.5 * std, bins)
+            self.scale_weights = normalised(np.exp(-0.5 * ((self.scales - 1.0) / std) ** 2))
+        else:
+            self.scales, self.scale_weights = np.ones(1), np.ones(1)
+        self._moved_by_scale: np.ndarray | None = None  # (bins, nodes) of the last prediction
 
     def _relative(self, distances: np.ndarray) -> np.ndarray:
         """Each node's distance relative to its own running mean over earlier live frames.
@@ -324,14 +339,7 @@ class OdometryFilter:
             # belief that once lands there (a look-alike destination) never leaves it.
             moved = box_transition(belief, self.config.no_odometry_lower, self.config.no_odometry_upper)
         else:
-            index = np.arange(n, dtype=np.float64)
-            target = np.interp(positions_m + odom_delta_m, positions_m, index)  # clamps at both ends
-            travelled_nodes = float(np.dot(belief, np.abs(target - index)))  # where the mass is
-            low = np.floor(target).astype(np.int64)
-            frac = target - low
-            high = np.minimum(low + 1, n - 1)
-            moved = np.bincount(low, belief * (1.0 - frac), minlength=n)
-            moved += np.bincount(high, belief * frac, minlength=n)
+            moved, travelled_nodes = self._move_by_odometry(belief, odom_delta_m, positions_m)
         sigma = min(self.config.spread_nodes + self.config.spread_per_node * travelled_nodes,
                     self.config.max_spread_nodes)
         half = max(1, math.ceil(3.0 * sigma))
@@ -347,8 +355,48 @@ class OdometryFilter:
             eps = 1.0 - (1.0 - eps) ** abs(odom_delta_m)
         return (1.0 - eps) * smoothed + eps / n
 
+    def _move_by_odometry(
+        self, belief: np.ndarray, odom_delta_m: float, positions_m: np.ndarray
+    ) -> tuple[np.ndarray, float]:
+        """Each node's mass moved ``odom_delta_m`` along the route under every scale hypothesis,
+        mixed by the hypotheses' weights; the nodes travelled (their weighted mean) set the blur.
+
+        The per-hypothesis predictions are kept: ``weigh`` scores each against the frame, which
+        is how a consistent speed mismatch (odometry off by some per cent against the teach's
+        distances) comes to be believed instead of dragging the belief behind or ahead.
+        """
+        n = belief.size
+        index = np.arange(n, dtype=np.float64)
+        drift = self.config.odometry_scale_drift_per_m
+        if self.scales.size > 1 and drift > 0:
+            q = 1.0 - (1.0 - drift) ** abs(odom_delta_m)
+            w = self.scale_weights
+            spread = np.r_[w[:1], w[:-1]] + np.r_[w[1:], w[-1:]]  # neighbours, reflected at the ends
+            self.scale_weights = (1.0 - q) * w + 0.5 * q * spread
+        moved_by_scale = np.empty((self.scales.size, n))
+        travelled = 0.0
+        for k, scale in enumerate(self.scales):
+            target = np.interp(positions_m + scale * odom_delta_m, positions_m, index)  # clamps at both ends
+            travelled += self.scale_weights[k] * float(np.dot(belief, np.abs(target - index)))
+            low = np.floor(target).astype(np.int64)
+            frac = target - low
+            high = np.minimum(low + 1, n - 1)
+            moved_by_scale[k] = np.bincount(low, belief * (1.0 - frac), minlength=n)
+            moved_by_scale[k] += np.bincount(high, belief * frac, minlength=n)
+        self._moved_by_scale = moved_by_scale if self.scales.size > 1 else None
+        return self.scale_weights @ moved_by_scale, travelled
+
     def weigh(self, prior: np.ndarray, distances: np.ndarray) -> np.ndarray:
-        return normalised(prior * self._likelihood(self._relative(distances)))
+        likelihood = self._likelihood(self._relative(distances))
+        if self._moved_by_scale is not None:
+            # Each scale hypothesis by the evidence for its own prediction (a multiple-model filter).
+            evidence = self._moved_by_scale @ likelihood
+            weights = self.scale_weights * evidence
+            total = float(weights.sum())
+            if np.isfinite(total) and total > 0:
+                self.scale_weights = weights / total
+            self._moved_by_scale = None
+        return normalised(prior * likelihood)
 
 
 def node_positions(n: int, distances_m: np.ndarray | None, fallback_spacing_m: float = 1.0) -> np.ndarray:
