@@ -78,7 +78,8 @@ def trace(dataset: str, root: Path, mismatch: float, sign: int, step_noise: floa
         "misses_in_first_half": sum(1 for r in misses if r["query"] < half),
         "misses_in_second_half": sum(1 for r in misses if r["query"] >= half),
         "single_frame_recall_at_1": round(float(np.mean([r["best_match_hit"] for r in rows])), 4),
-        "rows": rows,
+        # every miss, and every 25th query (the believed scale over the traversal)
+        "rows": [r for r in rows if not r["hit"] or r["query"] % 25 == 0],
     }
 
 
