@@ -90,7 +90,12 @@ def _cyclonedds(*args: str, env: dict, listen_s: float | None = None) -> str:
         if listen_s is not None:
             time.sleep(listen_s)
             run.send_signal(signal.SIGINT)
-        return run.communicate(timeout=60)[0]
+        return run.communicate(timeout=60 if listen_s is None else 10)[0]
+    except subprocess.TimeoutExpired:
+        # an interrupt that came while the tool was still starting can be lost: what it printed
+        # so far is the answer
+        run.kill()
+        return run.communicate()[0]
     finally:
         if run.poll() is None:
             run.kill()
@@ -126,7 +131,7 @@ def dds_check(bag: Path, map_path: Path, route: str, domain_id: int, seconds: fl
     try:
         time.sleep(seconds / 2)  # the pipeline loads its map, joins the domain and starts
         listing = _cyclonedds("ls", "-i", str(domain_id), "-r", "4s", env=env)
-        state = _cyclonedds("subscribe", "rt/guidenav/state", "-i", str(domain_id), env=env, listen_s=5.0)
+        state = _cyclonedds("subscribe", "rt/guidenav/state", "-i", str(domain_id), env=env, listen_s=8.0)
         out, err = repeat.communicate(timeout=seconds + 120)
     finally:
         if repeat.poll() is None:
