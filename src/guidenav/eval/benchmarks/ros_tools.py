@@ -40,9 +40,19 @@ def _iso(stamp_s: float) -> str:
     return datetime.datetime.fromtimestamp(stamp_s, datetime.UTC).isoformat(timespec="seconds")
 
 
+def _tally(topic: str, msg, counts: dict, stamps: list, frames: set) -> None:
+    counts[topic] = counts.get(topic, 0) + 1
+    if hasattr(msg, "header"):
+        stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+    if hasattr(msg, "transforms"):
+        frames |= {(tf.header.frame_id, tf.child_frame_id) for tf in msg.transforms}
+        stamps += [tf.header.stamp.sec + 1e-9 * tf.header.stamp.nanosec for tf in msg.transforms]
+
+
 def decode_bag(bag: Path) -> dict:
     """What ``mcap-ros2-support`` reads from ``bag`` (a rosbag2 folder holding one .mcap)."""
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
 
     files = sorted(bag.glob("*.mcap"))
     if not files:
@@ -51,25 +61,21 @@ def decode_bag(bag: Path) -> dict:
     stamps: list[float] = []
     frames: set[tuple[str, str]] = set()
     moving_twist, last_odometry = None, None
-    for item in read_ros2_messages(str(files[0])):
-        topic, msg = item.channel.topic, item.ros_msg
-        counts[topic] = counts.get(topic, 0) + 1
-        if hasattr(msg, "header"):
-            stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
-        if hasattr(msg, "transforms"):
-            frames |= {(tf.header.frame_id, tf.child_frame_id) for tf in msg.transforms}
-            stamps += [tf.header.stamp.sec + 1e-9 * tf.header.stamp.nanosec for tf in msg.transforms]
-        if hasattr(msg, "child_frame_id") and hasattr(msg, "twist"):
-            last_odometry = msg
-            twist = msg.twist.twist
-            if moving_twist is None and abs(twist.linear.x) > 0.3:
-                moving_twist = {
-                    "stamp": _iso(msg.header.stamp.sec),
-                    "linear_x_mps": twist.linear.x,
-                    "linear_y_mps": twist.linear.y,
-                    "angular_z_radps": twist.angular.z,
-                    "covariance_diagonal": [msg.twist.covariance[i * 7] for i in range(6)],
-                }
+    with files[0].open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            _tally(channel.topic, msg, counts, stamps, frames)
+            if hasattr(msg, "child_frame_id") and hasattr(msg, "twist"):
+                last_odometry = msg
+                twist = msg.twist.twist
+                if moving_twist is None and abs(twist.linear.x) > 0.3:
+                    moving_twist = {
+                        "stamp": _iso(msg.header.stamp.sec),
+                        "linear_x_mps": twist.linear.x,
+                        "linear_y_mps": twist.linear.y,
+                        "angular_z_radps": twist.angular.z,
+                        "covariance_diagonal": [msg.twist.covariance[i * 7] for i in range(6)],
+                    }
     pose_cov = [] if last_odometry is None else [last_odometry.pose.covariance[i * 7] for i in range(6)]
     return {
         "file": files[0].name,
