@@ -29,7 +29,7 @@ from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_ta
 from guidenav.localization.route_measurement import measurement_heading
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
 from guidenav.perception.heading import HeadingConfig, HeadingEstimator
-from guidenav.perception.relative_pose import pose_features
+from guidenav.perception.relative_pose import pose_features, pose_matcher
 from guidenav.progress import progress_bar
 from guidenav.provenance import write_json
 from guidenav.runtime.pipeline import RepeatSettings
@@ -95,7 +95,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
         "mnn": create_matcher("mnn", dict(default.matcher_config)),
         "lighterglue": create_matcher("lighterglue"),
         "runtime": runtime.matcher,
-        "pose": pose_features(RepeatSettings().pose)[1],
+        "pose": pose_matcher(RepeatSettings().pose),
     }
     estimators = {
         m.name: runtime

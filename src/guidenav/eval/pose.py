@@ -134,6 +134,12 @@ def _pair_points(bank: FeatureBank, key_a, image_a, key_b, image_b) -> dict[tupl
     return out
 
 
+def _scannet_error(rotation_deg: float, direction_deg: float) -> float:
+    """SuperGlue's pose error: the worse of rotation and translation direction, the direction's
+    sign ignored (an essential matrix does not fix it)."""
+    return max(rotation_deg, min(direction_deg, 180.0 - direction_deg))
+
+
 def reloc3r_errors(
     network, intrinsics, image_a: np.ndarray, image_b: np.ndarray, T_ab: np.ndarray
 ) -> tuple[float, float]:
@@ -168,13 +174,11 @@ def run_scannet(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
             if geometry is None:
                 errors[m.name].append(float("inf"))
                 continue
-            err_t = angle_between_deg(geometry.t, t_gt)
-            err_t = min(err_t, 180.0 - err_t)
             err_r = rotation_angle_deg(R_gt.T @ geometry.R)
-            errors[m.name].append(max(err_t, err_r))
+            errors[m.name].append(_scannet_error(err_r, angle_between_deg(geometry.t, t_gt)))
         if reloc3r is not None:
             err_r, err_t = reloc3r_errors(reloc3r, ka, images[0], images[1], pair.T_ab)
-            errors[RELOC3R].append(max(min(err_t, 180.0 - err_t), err_r))
+            errors[RELOC3R].append(_scannet_error(err_r, err_t))
     rows = []
     for m in METHODS:
         row = {"dataset": SCANNET, "method": m.name, "default": m.default, "pairs": len(pairs)}
@@ -265,20 +269,17 @@ def run_kitti(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
             }
         )
     s = stats[RELOC3R]
-    measured = reloc3r is not None
+    figures = {
+        "valid_fraction": s["valid"] / len(jobs),
+        "median_rotation_error_deg": _median(s["rot"]),
+        "median_translation_direction_error_deg": _median(s["dir"]),
+        "ground_scale_fraction": 0.0,
+    }
+    if reloc3r is None:
+        figures = dict.fromkeys(figures, NOT_MEASURED)
     rows.append(
-        {
-            "dataset": KITTI,
-            "method": RELOC3R,
-            "default": False,
-            "pairs": len(jobs),
-            "valid_fraction": s["valid"] / len(jobs) if measured else NOT_MEASURED,
-            "median_rotation_error_deg": _median(s["rot"]) if measured else NOT_MEASURED,
-            "median_translation_direction_error_deg": _median(s["dir"]) if measured else NOT_MEASURED,
-            "ground_scale_fraction": 0.0 if measured else NOT_MEASURED,
-            "median_translation_error_m": None,
-            "median_relative_translation_error": None,
-        }
+        {"dataset": KITTI, "method": RELOC3R, "default": False, "pairs": len(jobs), **figures}
+        | {"median_translation_error_m": None, "median_relative_translation_error": None}
     )
     return rows
 

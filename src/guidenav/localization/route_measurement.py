@@ -355,10 +355,12 @@ class RouteMeasurer:
                 best = (node, result)
         return best
 
-    def _matched_points(self, features: LocalFeatures, k: int) -> tuple[np.ndarray, np.ndarray]:
+    def _matched_points(
+        self, features: LocalFeatures, k: int, matcher: FeatureMatcher | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Matched pixels (live, keyframe ``k``), with the pose stage's matcher unless told another."""
         kf = self.keyframe_features.get(k)
-        matches = self.matcher.match(features, kf)
-        return matches.points(features, kf)
+        return (matcher or self.matcher).match(features, kf).points(features, kf)
 
     def _heading(
         self,
@@ -369,8 +371,7 @@ class RouteMeasurer:
         failed: MeasurementReport | None = None,
     ) -> MeasurementReport:
         k = chosen[0]
-        keyframe = self.keyframe_features.get(k)
-        live, kf = self.heading.matcher.match(features, keyframe).points(features, keyframe)
+        live, kf = self._matched_points(features, k, self.heading.matcher)
         shift = self.heading.shift_from_points(kf, live, self.intrinsics.width)  # shift = live - keyframe
         why = f"{failed.reason}; " if failed is not None else ""
         # A PnP pose that was set aside stays in the report (telemetry shows what was refused).

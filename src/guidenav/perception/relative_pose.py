@@ -92,13 +92,15 @@ def check_intrinsics(k: CameraIntrinsics) -> None:
         raise GuideNavError(f"camera intrinsics must be finite with positive focal lengths and size, got {k}")
 
 
+def pose_matcher(config: PoseConfig) -> FeatureMatcher:
+    """The pose stage's matcher alone (``eval heading`` puts it beside the heading's own)."""
+    return _create_matcher(config.matcher, dict(config.matcher_config))
+
+
 def pose_features(config: PoseConfig) -> tuple[FeatureExtractor, FeatureMatcher]:
     """The local features the pose stage extracts and matches, which the route frame's PnP and
     heading measurements share; evaluations build the robot's configuration through this too."""
-    return (
-        create_extractor(config.extractor, dict(config.extractor_config)),
-        _create_matcher(config.matcher, dict(config.matcher_config)),
-    )
+    return create_extractor(config.extractor, dict(config.extractor_config)), pose_matcher(config)
 
 
 class RelativePoseEstimator:

@@ -129,8 +129,7 @@ class DdsStatePublisher:
         """``record``: one telemetry row (``step_record``)."""
         if self._participant is None:
             return
-        payload = {"tick": record["tick"], "stamp": record["wall_time_s"]}
-        payload.update({name: record[name] for name in STATE_FIELDS})
+        payload = {"stamp": record["wall_time_s"], **{name: record[name] for name in STATE_FIELDS}}
         self._publication.write(String(json.dumps(payload)))
 
     def close(self) -> None:

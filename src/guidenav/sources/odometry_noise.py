@@ -71,6 +71,15 @@ def _bounded(planar: np.ndarray, travelled_m: float) -> np.ndarray:
     return planar * np.outer(scale, scale)
 
 
+def _row_major_6x6(planar: np.ndarray) -> np.ndarray:
+    """A planar (x, y, yaw) covariance as ROS's 6x6 (x, y, z, roll, pitch, yaw), flattened; the
+    axes a planar base does not observe get ``UNOBSERVED_VARIANCE``."""
+    out = np.diag([0.0, 0.0, UNOBSERVED_VARIANCE, UNOBSERVED_VARIANCE, UNOBSERVED_VARIANCE, 0.0])
+    axes = [0, 1, 5]
+    out[np.ix_(axes, axes)] = planar
+    return out.ravel()
+
+
 class DeadReckoningCovariance:
     """Covariance of one odometry stream, stepped with each new pose."""
 
@@ -107,23 +116,16 @@ class DeadReckoningCovariance:
 
     def pose_covariance(self) -> np.ndarray:
         """The 6x6 row-major pose covariance (x, y, z, roll, pitch, yaw) of ``nav_msgs/Odometry``."""
-        out = np.zeros((6, 6))
-        planar = [0, 1, 5]
-        out[np.ix_(planar, planar)] = _bounded(self._p[:3, :3], self._travelled_m)
-        for axis in (2, 3, 4):
-            out[axis, axis] = UNOBSERVED_VARIANCE
-        return out.ravel()
+        return _row_major_6x6(_bounded(self._p[:3, :3], self._travelled_m))
 
     def twist_covariance(self, vx_mps: float, vy_mps: float) -> np.ndarray:
         """The 6x6 twist covariance (child frame) of a twist moving at (``vx_mps``, ``vy_mps``)."""
         n = self.noise
         speed_var = n.scale_bias_std**2 + n.scale_drift_std**2 + n.step_scale_std**2
         speed = math.hypot(vx_mps, vy_mps)
-        out = np.zeros((6, 6))
-        out[0, 0] = speed_var * vx_mps**2 + _STILL_SPEED_STD_MPS**2
-        out[1, 1] = speed_var * vy_mps**2 + _STILL_SPEED_STD_MPS**2
         rate_var = n.yaw_rate_bias_std_radps**2 + n.yaw_rate_drift_std_radps**2
-        out[5, 5] = rate_var + (n.yaw_step_std_rad_per_m * speed) ** 2
-        for axis in (2, 3, 4):
-            out[axis, axis] = UNOBSERVED_VARIANCE
-        return out.ravel()
+        return _row_major_6x6(np.diag([
+            speed_var * vx_mps**2 + _STILL_SPEED_STD_MPS**2,
+            speed_var * vy_mps**2 + _STILL_SPEED_STD_MPS**2,
+            rate_var + (n.yaw_step_std_rad_per_m * speed) ** 2,
+        ]))

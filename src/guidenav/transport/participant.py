@@ -33,12 +33,13 @@ from cyclonedds.core import (
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.internal import InvalidSample, dds_c_t, load_cyclonedds
 from cyclonedds.pub import DataWriter
-from cyclonedds.qos import Policy, Qos
+from cyclonedds.qos import Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from guidenav.errors import GuideNavError
+from guidenav.transport.qos import default_qos, latched_qos, sensor_data_qos  # noqa: F401 (re-exported)
 from guidenav.transport.ros2_graph import Ros2NodeEntry, participant_qos
 
 ROS2_TOPIC_PREFIX = "rt/"
@@ -82,42 +83,6 @@ def resolve_domain_id(domain_id: int | None) -> int:
     return int(raw)
 
 
-# rmw_cyclonedds turns autodispose off on every writer: ROS 2 has no instances to dispose, and
-# with it on, every reader would get a dispose sample when a writer goes away.
-_NO_AUTODISPOSE = Policy.WriterDataLifecycle(autodispose=False)
-
-
-def default_qos(depth: int = 10) -> Qos:
-    """rmw's default profile: reliable, volatile, keep-last ``depth``."""
-    return Qos(
-        Policy.Reliability.Reliable(duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(depth),
-        _NO_AUTODISPOSE,
-    )
-
-
-def latched_qos() -> Qos:
-    """A state topic: reliable, transient local, keep-last 1, so a late subscriber gets the
-    current value at once (what ROS 1 called latched; rmw's profile for ``/tf_static``)."""
-    return Qos(
-        Policy.Reliability.Reliable(duration(milliseconds=100)),
-        Policy.Durability.TransientLocal,
-        Policy.History.KeepLast(1),
-        _NO_AUTODISPOSE,
-    )
-
-
-def sensor_data_qos(depth: int = 5) -> Qos:
-    """rmw's sensor data profile: best effort, volatile, keep-last ``depth``."""
-    return Qos(
-        Policy.Reliability.BestEffort,
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(depth),
-        _NO_AUTODISPOSE,
-    )
-
-
 # Matched-endpoint counts are read from the entity's status on demand, not kept by a Listener.
 # A Listener's callbacks are ctypes thunks owned by a Python object in a reference cycle; once
 # the cyclic GC frees it, the binding (0.10.2) can skip deleting the C entity (its registry is
@@ -132,18 +97,13 @@ _ddsc.dds_get_subscription_matched_status.argtypes = [
 ]
 
 
-def _matched_subscriptions(writer: DataWriter) -> int:
-    status = dds_c_t.publication_matched_status()
-    if _ddsc.dds_get_publication_matched_status(writer._ref, ctypes.byref(status)) != 0:
-        return 0
-    return int(status.current_count)
-
-
-def _matched_publications(reader: DataReader) -> int:
-    status = dds_c_t.subscription_matched_status()
-    if _ddsc.dds_get_subscription_matched_status(reader._ref, ctypes.byref(status)) != 0:
-        return 0
-    return int(status.current_count)
+def _matched_count(entity: DataWriter | DataReader) -> int:
+    """How many remote endpoints ``entity`` (a writer or a reader) matches now; 0 if unknown."""
+    if isinstance(entity, DataWriter):
+        getter, status = _ddsc.dds_get_publication_matched_status, dds_c_t.publication_matched_status()
+    else:
+        getter, status = _ddsc.dds_get_subscription_matched_status, dds_c_t.subscription_matched_status()
+    return int(status.current_count) if getter(entity._ref, ctypes.byref(status)) == 0 else 0
 
 
 def wait_until(predicate, timeout_s: float, poll_s: float = 0.01) -> bool:
@@ -239,7 +199,7 @@ class Publication:
 
     @property
     def subscribers(self) -> int:
-        return _matched_subscriptions(self._writer)
+        return _matched_count(self._writer)
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
         return wait_until(lambda: self.subscribers > 0, timeout_s)
@@ -279,7 +239,7 @@ class Subscription:
 
     @property
     def publishers(self) -> int:
-        return _matched_publications(self._reader)
+        return _matched_count(self._reader)
 
     def take(self, max_samples: int = 64) -> list[Any]:
         """Every sample received since the last call (up to the history depth), oldest first."""

@@ -29,9 +29,9 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.topic import Topic
-from cyclonedds.util import duration
 
 from guidenav.errors import GuideNavError
+from guidenav.transport.qos import latched_qos
 
 DISCOVERY_TOPIC = "ros_discovery_info"
 NODE_NAME = "guidenav"
@@ -97,16 +97,6 @@ def gid_of(entity: Any, size: int) -> bytes:
     return guid + bytes(size - len(guid))
 
 
-def discovery_qos() -> Qos:
-    """What rmw_dds_common gives ``ros_discovery_info``: reliable, transient local, keep-last 1."""
-    return Qos(
-        Policy.Reliability.Reliable(duration(milliseconds=100)),
-        Policy.Durability.TransientLocal,
-        Policy.History.KeepLast(1),
-        Policy.WriterDataLifecycle(autodispose=False),
-    )
-
-
 def participant_qos() -> Qos:
     return Qos(Policy.Userdata(ENCLAVE_USER_DATA), Policy.EntityName(NODE_NAME))
 
@@ -119,7 +109,8 @@ class Ros2NodeEntry:
         self._types = discovery_types(self._size)
         self._participant_gid = gid_of(participant, self._size)
         topic = Topic(participant, DISCOVERY_TOPIC, self._types.participant)
-        self._writer = DataWriter(participant, topic, discovery_qos())
+        # what rmw_dds_common gives ros_discovery_info: reliable, transient local, keep-last 1
+        self._writer = DataWriter(participant, topic, latched_qos())
         self._readers: dict[str, bytes] = {}
         self._writers: dict[str, bytes] = {}
         self._lock = threading.Lock()
