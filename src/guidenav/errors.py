@@ -16,6 +16,10 @@ class MapFileError(GuideNavError):
     """The map file is damaged, too new, or built with another descriptor configuration."""
 
 
+class MapConflictError(MapFileError):
+    """An edit was made from a view of a route that another writer has changed since."""
+
+
 class SourceError(GuideNavError):
     """A frame source cannot be opened or yields frames we cannot use."""
 

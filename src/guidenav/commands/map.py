@@ -1,7 +1,8 @@
-"""``guidenav map ls|info|show|drop|export|annotate|check``: inspect and edit map files.
+"""``guidenav map ls|info|show|review|drop|annotate|rename|export|check``: inspect and edit map files.
 
-These are the trainer's tools: review the keyframes of a route on a contact sheet, drop the
-bad ones, mark landmarks, and export everything to plain JPEG + CSV.
+These are the trainer's tools: review the keyframes of a route on a web page or a contact
+sheet, drop the bad ones, mark landmarks, and export everything to plain JPEG + CSV. The review
+page edits through the same ``MapStore`` calls as these commands.
 """
 
 from __future__ import annotations
@@ -15,15 +16,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from guidenav.arguments import add_parser
+from guidenav.arguments import add_parser, settings_epilog
 from guidenav.commands.teach import model_files
-from guidenav.config import parse_overrides
+from guidenav.config import dataclass_from_dict, parse_overrides
 from guidenav.errors import GuideNavError, MapFileError
 from guidenav.mapping.map_store import LANDMARKS, MapStore
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.perception.descriptors.base import fingerprint
 from guidenav.provenance import write_json
+from guidenav.review.findings import ReviewConfig
+from guidenav.review.server import DEFAULT_HOST, DEFAULT_PORT, ReviewServerConfig, serve
 
 
 def register(sub) -> None:
@@ -49,6 +52,25 @@ def register(sub) -> None:
     p.add_argument("--thumb-width", type=int, default=200, help="thumbnail width in pixels")
     p.set_defaults(func=run_show)
 
+    p = add_parser(
+        msub,
+        "review",
+        "serve a local web page to see, clean and annotate the file's routes",
+        epilog=settings_epilog(ReviewConfig),
+    )
+    p.add_argument("file")
+    p.add_argument("--route", default=None, help="route to open first; without it the page opens on the list of routes")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help="port to serve on (0: any free port)")
+    p.add_argument(
+        "--host",
+        default=DEFAULT_HOST,
+        help="address to serve on; anything but this computer's own (127.0.0.1) is warned about",
+    )
+    p.add_argument("--read-only", action="store_true", help="open the map read-only: look, edit nothing")
+    p.add_argument("--no-browser", action="store_true", help="only print the page's URL")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="review setting override")
+    p.set_defaults(func=run_review)
+
     p = add_parser(msub, "drop", "remove keyframes (the rest are renumbered 0..N-1)")
     p.add_argument("file")
     p.add_argument("route")
@@ -64,13 +86,23 @@ def register(sub) -> None:
     )
     p.set_defaults(func=run_export)
 
-    p = add_parser(msub, "annotate", "mark a landmark on a keyframe")
+    p = add_parser(msub, "annotate", "mark a landmark on a keyframe, or remove one")
     p.add_argument("file")
     p.add_argument("route")
     p.add_argument("index", type=int, metavar="IDX")
-    p.add_argument("--landmark", required=True, choices=LANDMARKS)
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--landmark", choices=LANDMARKS, help="landmark to add")
+    what.add_argument(
+        "--remove", type=int, metavar="N", help="remove the keyframe's N-th landmark (0: the first listed)"
+    )
     p.add_argument("--note", default="", help="free text for the trainer, e.g. 'curb drops 15 cm'")
     p.set_defaults(func=run_annotate)
+
+    p = add_parser(msub, "rename", "give a route another name")
+    p.add_argument("file")
+    p.add_argument("route")
+    p.add_argument("new_name", metavar="NEW_NAME")
+    p.set_defaults(func=run_rename)
 
     p = add_parser(
         msub,
@@ -359,9 +391,36 @@ def run_export(args) -> int:
 
 def run_annotate(args) -> int:
     with MapStore(args.file) as store:
+        if args.remove is not None:
+            removed = store.remove_landmark(args.route, args.index, args.remove)
+            print(f"route {args.route!r} keyframe {args.index}: removed {removed.get('type', '?')}")
+            return 0
         annotations = store.annotate(args.route, args.index, args.landmark, args.note)
     marks = ", ".join(m["type"] for m in annotations["landmarks"])
     print(f"route {args.route!r} keyframe {args.index}: {marks}")
+    return 0
+
+
+def run_rename(args) -> int:
+    with MapStore(args.file) as store:
+        store.rename_route(args.route, args.new_name)
+    print(f"route {args.route!r} is now {args.new_name!r}")
+    return 0
+
+
+def run_review(args) -> int:
+    config = dataclass_from_dict(ReviewConfig, parse_overrides(args.set), "review")
+    serve(
+        ReviewServerConfig(
+            path=args.file,
+            route=args.route,
+            host=args.host,
+            port=args.port,
+            read_only=args.read_only,
+            open_browser=not args.no_browser,
+            review=config,
+        )
+    )
     return 0
 
 

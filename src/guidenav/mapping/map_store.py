@@ -28,6 +28,7 @@ hidden from listings and is removed by the next teach of the same name.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import platform
@@ -41,7 +42,7 @@ import numpy as np
 
 from guidenav import __version__
 from guidenav.config import check_ranges, setting
-from guidenav.errors import MapFileError
+from guidenav.errors import MapConflictError, MapFileError
 from guidenav.mapping.map_blobs import (
     DESCRIPTOR_ENCODINGS,
     _annotations_problem,
@@ -154,6 +155,24 @@ class KeyframeImageConfig:
         check_ranges(self, "keyframe_images")
 
 
+_KEYFRAME_COLUMNS = (
+    "idx, timestamp, source_index, jpeg, descriptor, x, y, yaw, distance_m, quality, annotations"
+)
+_STRUCTURE_COLUMNS = "path_x, path_y, path_yaw, point_count, descriptor_dim, xyz, keypoints, descriptors"
+
+
+@dataclass(frozen=True)
+class RemovedKeyframes:
+    """The stored rows of keyframes about to be dropped, so that the drop can be undone."""
+
+    route: str
+    rows: tuple[tuple[tuple, tuple | None], ...]  # (keyframe columns, structure columns or None)
+
+    @property
+    def indices(self) -> list[int]:
+        return [values[0] for values, _ in self.rows]
+
+
 @dataclass(frozen=True)
 class RouteInfo:
     name: str
@@ -209,13 +228,16 @@ def _now() -> str:
 
 
 class MapStore:
-    """A map file. ``MapStore(path)`` opens an existing one; ``create=True`` also makes a new one."""
+    """A map file. ``MapStore(path)`` opens an existing one; ``create=True`` also makes a new one;
+    ``read_only=True`` refuses every write (``map review --read-only``)."""
 
-    def __init__(self, path: str | Path, create: bool = False) -> None:
+    def __init__(self, path: str | Path, create: bool = False, read_only: bool = False) -> None:
         self.path = Path(path)
+        self.read_only = read_only and not create
         exists = check_exists(self.path, create)
         wal_header = read_header(self.path) if exists else False
         self._db: sqlite3.Connection | None = None
+        self.revision_after_write: str | None = None  # of the route the last guarded edit changed
         self._writable = False  # readers stay read-only until their first write
         try:
             if exists and not create:
@@ -272,6 +294,8 @@ class MapStore:
         read-only, see map_file); an old WAL-mode file is converted here."""
         if self._writable:
             return
+        if self.read_only:
+            raise MapFileError(f"{self.path} was opened read-only: edits are refused")
         check_may_write(self.path)
         try:
             writer = open_writer(self.path)
@@ -287,9 +311,14 @@ class MapStore:
             with contextlib.suppress(sqlite3.Error):
                 self._db.execute("ROLLBACK")
 
-    def _write(self, statements: list[tuple[str, tuple]]) -> None:
+    def _write(
+        self, statements: list[tuple[str, tuple]], guard: tuple[int, str, str | None] | None = None
+    ) -> None:
         """Run ``statements`` as one transaction: all of them land, or none.
 
+        ``guard`` is (route id, route name, expected revision): inside the transaction, before any
+        statement, the route must still be at that revision (see ``route_revision``), so an edit
+        made from a stale view of the route is refused rather than applied to another keyframe.
         The first write to a schema-1 file upgrades it to schema 2 in the same transaction."""
         self._become_writer()
         migrate = self.version < SCHEMA_VERSION
@@ -297,8 +326,15 @@ class MapStore:
             statements = _MIGRATE_1_TO_2 + statements
         try:
             self._db.execute("BEGIN IMMEDIATE")
+            if guard is not None and guard[2] is not None and self._revision(guard[0]) != guard[2]:
+                raise MapConflictError(
+                    f"{self.path}: route {guard[1]!r} was changed by someone else since this view of it "
+                    "was read; reload it and make the edit again"
+                )
             for sql, params in statements:
                 self._db.execute(sql, params)
+            if guard is not None:  # read inside the transaction: no other writer can come between
+                self.revision_after_write = self._revision(guard[0])
             self._db.execute("COMMIT")
         except BaseException as exc:
             self._rollback()
@@ -846,7 +882,24 @@ class MapStore:
             r[0] for r in self._query("SELECT idx FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,))
         ]
 
-    def drop_keyframes(self, route: str, indices: list[int]) -> int:
+    # -- edits ------------------------------------------------------------------------------
+    # Each edit is one transaction. ``expect_revision`` (from ``route_revision``) makes it refuse,
+    # with MapConflictError, a route that changed since the caller looked at it: the review page
+    # names keyframes by index, and after another writer's drop an index means another place.
+    def _revision(self, route_id: int) -> str:
+        name, complete = self._query("SELECT name, complete FROM routes WHERE id=?", (route_id,))[0]
+        rows = self._query(
+            "SELECT id, idx, annotations FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,)
+        )
+        digest = hashlib.sha1(json.dumps([name, complete, rows]).encode())
+        return digest.hexdigest()[:16]
+
+    def route_revision(self, route: str) -> str:
+        """A token that changes with every edit of the route: its name, and which keyframes it has,
+        in what order, with what landmarks. Reading it touches no image."""
+        return self._revision(self._route_row(route)[0])
+
+    def drop_keyframes(self, route: str, indices: list[int], expect_revision: str | None = None) -> int:
         """Remove keyframes and renumber the rest 0..N-1 in one transaction; returns how many remain.
 
         Distances along the route, odometry and annotations stay with their keyframes: they are
@@ -873,14 +926,65 @@ class MapStore:
             for new, old in enumerate(keep)
             if new != old
         ]
-        self._write(statements)
+        self._write(statements, guard=(route_id, route, expect_revision))
         return len(keep)
 
-    def annotate(self, route: str, index: int, landmark: str, note: str = "") -> dict[str, Any]:
-        """Mark a landmark (curb, crossing, turn, door, destination) on keyframe ``index``."""
-        if landmark not in LANDMARKS:
-            raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
+    def removed_keyframes(self, route: str, indices: list[int]) -> RemovedKeyframes:
+        """Everything stored for these keyframes, to put back with ``restore_keyframes`` after a
+        ``drop_keyframes`` of the same indices (the review page's undo)."""
         route_id = self._route_row(route)[0]
+        self._check_numbering(route_id, route)
+        rows = []
+        for index in sorted(set(indices)):
+            found = self._query(
+                f"SELECT id, {_KEYFRAME_COLUMNS} FROM keyframes WHERE route_id=? AND idx=?", (route_id, index)
+            )
+            if not found:
+                raise MapFileError(f"route {route!r} has no keyframe {index}")
+            structure = None
+            if self.has_structure_tables:
+                stored = self._query(
+                    f"SELECT {_STRUCTURE_COLUMNS} FROM keyframe_structure WHERE keyframe_id=?", (found[0][0],)
+                )
+                structure = stored[0] if stored else None
+            rows.append((found[0][1:], structure))
+        return RemovedKeyframes(route, tuple(rows))
+
+    def restore_keyframes(
+        self, route: str, removed: RemovedKeyframes, expect_revision: str | None = None
+    ) -> int:
+        """Put dropped keyframes back at their old indices, moving the others up to make room, in one
+        transaction; returns how many keyframes the route then has."""
+        route_id = self._route_row(route)[0]
+        current = self.keyframe_indices(route)
+        back = [row[0][0] for row in removed.rows]
+        total = len(current) + len(back)
+        if any(not 0 <= i < total for i in back):
+            raise MapFileError(f"route {route!r}: the keyframes to restore do not fit its {len(current)}")
+        final = [i for i in range(total) if i not in set(back)]
+        # Descending order never collides with the UNIQUE (route_id, idx): new >= old for every row.
+        statements = [
+            ("UPDATE keyframes SET idx=? WHERE route_id=? AND idx=?", (new, route_id, old))
+            for old, new in reversed(list(enumerate(final)))
+            if new != old
+        ]
+        marks = ", ".join("?" * len(_KEYFRAME_COLUMNS.split(", ")))
+        for values, structure in removed.rows:
+            insert = f"INSERT INTO keyframes (route_id, {_KEYFRAME_COLUMNS}) VALUES (?, {marks})"
+            statements.append((insert, (route_id, *values)))
+            if structure is not None:
+                statements.append(
+                    (
+                        f"INSERT INTO keyframe_structure (keyframe_id, {_STRUCTURE_COLUMNS}) "
+                        f"SELECT id, {', '.join('?' * len(structure))} FROM keyframes "
+                        "WHERE route_id=? AND idx=?",
+                        (*structure, route_id, values[0]),
+                    )
+                )
+        self._write(statements, guard=(route_id, route, expect_revision))
+        return total
+
+    def _annotations(self, route_id: int, route: str, index: int) -> dict[str, Any]:
         self._check_numbering(route_id, route)
         rows = self._query("SELECT annotations FROM keyframes WHERE route_id=? AND idx=?", (route_id, index))
         if not rows:
@@ -889,17 +993,99 @@ class MapStore:
             annotations = json.loads(rows[0][0])
         except json.JSONDecodeError as exc:
             raise MapFileError(f"route {route!r} keyframe {index}: annotations are damaged") from exc
-        entry = {"type": landmark, **({"note": note} if note else {})}
-        annotations.setdefault("landmarks", []).append(entry)
+        if not isinstance(annotations, dict) or not isinstance(annotations.get("landmarks", []), list):
+            raise MapFileError(f"route {route!r} keyframe {index}: annotations are damaged")
+        return annotations
+
+    def _set_annotations(
+        self, route_id: int, route: str, index: int, annotations: dict, expect_revision: str | None
+    ) -> None:
         self._write(
             [
                 (
                     "UPDATE keyframes SET annotations=? WHERE route_id=? AND idx=?",
                     (json.dumps(annotations, sort_keys=True), route_id, index),
                 )
-            ]
+            ],
+            guard=(route_id, route, expect_revision),
         )
+
+    def annotate(
+        self,
+        route: str,
+        index: int,
+        landmark: str,
+        note: str = "",
+        expect_revision: str | None = None,
+        position: int | None = None,
+    ) -> dict[str, Any]:
+        """Mark a landmark (curb, crossing, turn, door, destination) on keyframe ``index``, after the
+        ones it has (or at ``position`` in its list)."""
+        if landmark not in LANDMARKS:
+            raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
+        route_id = self._route_row(route)[0]
+        annotations = self._annotations(route_id, route, index)
+        entry = {"type": landmark, **({"note": note} if note else {})}
+        landmarks = annotations.setdefault("landmarks", [])
+        landmarks.insert(len(landmarks) if position is None else position, entry)
+        self._set_annotations(route_id, route, index, annotations, expect_revision)
         return annotations
+
+    def remove_landmark(
+        self, route: str, index: int, position: int, expect_revision: str | None = None
+    ) -> dict[str, Any]:
+        """Remove the ``position``-th landmark (0-based, as ``map info``/``map show`` list them) of
+        keyframe ``index``; returns the removed entry."""
+        route_id = self._route_row(route)[0]
+        annotations = self._annotations(route_id, route, index)
+        landmarks = annotations.get("landmarks", [])
+        if not 0 <= position < len(landmarks):
+            raise MapFileError(
+                f"route {route!r} keyframe {index} has {len(landmarks)} landmark(s), no number {position}"
+            )
+        removed = landmarks.pop(position)
+        self._set_annotations(route_id, route, index, annotations, expect_revision)
+        return removed
+
+    def rename_route(self, route: str, new_name: str, expect_revision: str | None = None) -> None:
+        """Give a route another name (its keyframes, structure and teach record stay as they are)."""
+        route_id = self._route_row(route)[0]
+        if not new_name.strip() or new_name.startswith(STAGING_PREFIX) or new_name != new_name.strip():
+            raise MapFileError(
+                f"a route name must be non-empty, without surrounding spaces, and not start with "
+                f"{STAGING_PREFIX!r}; got {new_name!r}"
+            )
+        if new_name != route and self._query("SELECT 1 FROM routes WHERE name=?", (new_name,)):
+            raise MapFileError(f"{self.path} already has a route {new_name!r}; choose another name")
+        self._write(
+            [("UPDATE routes SET name=? WHERE id=?", (new_name, route_id))],
+            guard=(route_id, route, expect_revision),
+        )
+
+    def keyframe_jpeg(self, route: str, index: int) -> bytes:
+        """One keyframe's stored JPEG, as taught (no re-encode)."""
+        route_id = self._route_row(route)[0]
+        rows = self._query("SELECT jpeg FROM keyframes WHERE route_id=? AND idx=?", (route_id, index))
+        if not rows:
+            raise MapFileError(f"route {route!r} has no keyframe {index}")
+        return rows[0][0]
+
+    def keyframe_bytes(self, route: str) -> list[int]:
+        """Stored bytes of each keyframe (image, descriptor and 3D points), in index order: what
+        dropping it saves."""
+        route_id = self._route_row(route)[0]
+        points = (
+            "COALESCE((SELECT LENGTH(s.xyz) + LENGTH(s.keypoints) + LENGTH(s.descriptors) "
+            "FROM keyframe_structure s WHERE s.keyframe_id = k.id), 0)"
+            if self.has_structure_tables
+            else "0"
+        )
+        rows = self._query(
+            f"SELECT LENGTH(k.jpeg) + LENGTH(k.descriptor) + {points} FROM keyframes k "
+            "WHERE k.route_id=? ORDER BY k.idx",
+            (route_id,),
+        )
+        return [int(r[0]) for r in rows]
 
     def keyframe_jpegs(self, route: str) -> list[bytes]:
         """The stored JPEG bytes of every keyframe, in order (for export without re-encoding)."""

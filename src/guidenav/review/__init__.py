@@ -1,0 +1,1 @@
+"""The trainer's route review page (``guidenav map review``): see, clean and annotate a route."""

@@ -1,0 +1,289 @@
+"""``guidenav map review``: a local web page to see, clean and annotate the routes of a map file.
+
+A Starlette app with server-rendered Jinja templates and one small plain-JavaScript file, all
+inside the package: the page fetches nothing from the internet. What it serves comes from the
+one map file it was opened on, through ``MapStore``; no part of a request is ever used as a
+path, so nothing else on the disk can be reached.
+
+Why each safety rule:
+- edits are POSTs that carry the session's random token in a header. Another web page open in
+  the same browser can send a POST to localhost, but cannot read ours to learn the token;
+- the Host header must name the address we serve on, so a DNS-rebinding page cannot read ours
+  under its own name;
+- every edit names the route revision the page showed, so two pages (or the page and the CLI)
+  editing one route cannot apply an edit to a keyframe that has moved (see review.edits).
+
+All handlers are ``async`` and run on the server's one event loop, so the one SQLite
+connection is never used from two threads; an edit takes milliseconds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import secrets
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+from urllib.parse import quote
+
+import cv2
+import numpy as np
+from starlette.applications import Starlette
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.requests import Request
+from starlette.responses import JSONResponse, Response
+from starlette.routing import Route
+from starlette.templating import Jinja2Templates
+
+from guidenav.errors import GuideNavError, MapConflictError
+from guidenav.mapping.map_store import LANDMARKS, MapStore
+from guidenav.review.edits import EditSession
+from guidenav.review.findings import ReviewConfig
+from guidenav.review.route_view import VIEW_HEIGHT, VIEW_WIDTH, RouteView, route_rows, route_view
+
+_HERE = Path(__file__).parent
+# Read once at start: the static files are fixed, never looked up by a request's path.
+_STATIC = {
+    "review.js": ("text/javascript", (_HERE / "static" / "review.js").read_bytes()),
+    "review.css": ("text/css", (_HERE / "static" / "review.css").read_bytes()),
+}
+_SECURITY_HEADERS = {
+    "Content-Security-Policy": "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
+    "connect-src 'self'; form-action 'none'; frame-ancestors 'none'",
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "no-referrer",
+}
+THUMB_WIDTH = 160
+_THUMB_CACHE = 4096  # thumbnails kept in memory (about 5 kB each)
+_VIEW_CACHE = 4  # route views kept (figures only, no images)
+
+
+@dataclass
+class ReviewState:
+    path: Path
+    token: str
+    read_only: bool
+    config: ReviewConfig = field(default_factory=ReviewConfig)
+    store: MapStore | None = None
+    session: EditSession | None = None
+    views: OrderedDict = field(default_factory=OrderedDict)
+    thumbs: OrderedDict = field(default_factory=OrderedDict)
+
+    def view(self, route: str) -> RouteView:
+        """The route's view at its current revision (measured once per revision)."""
+        key = (route, self.store.route_revision(route))
+        if key not in self.views:
+            self.views[key] = route_view(self.store, route, self.config)
+            while len(self.views) > _VIEW_CACHE:
+                self.views.popitem(last=False)
+        return self.views[key]
+
+
+class _HttpError(Exception):
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def _route_name(state: ReviewState, value: Any) -> str:
+    if not isinstance(value, str) or value not in state.store.route_names():
+        raise _HttpError(404, f"{state.path} has no route {value!r}")
+    return value
+
+
+def _index(view: RouteView, value: Any) -> int:
+    if isinstance(value, str) and value.lstrip("-").isdigit():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < len(view.dots):
+        last = len(view.dots) - 1
+        raise _HttpError(404, f"route {view.info.name!r} has no keyframe {value!r} (it has 0..{last})")
+    return value
+
+
+def _text(body: dict, key: str, limit: int = 200) -> str:
+    value = body.get(key, "")
+    if not isinstance(value, str) or len(value) > limit:
+        raise _HttpError(400, f"{key} must be text of at most {limit} characters")
+    return value
+
+
+def create_app(
+    path: str | Path,
+    *,
+    token: str | None = None,
+    read_only: bool = False,
+    allowed_hosts: list[str] | None = None,
+    config: ReviewConfig | None = None,
+) -> Starlette:
+    """The review app for the map file at ``path`` (opened when the app starts)."""
+    state = ReviewState(Path(path), token or secrets.token_urlsafe(24), read_only, config or ReviewConfig())
+    templates = Jinja2Templates(directory=str(_HERE / "templates"))
+
+    def page(request: Request, name: str, **context: Any) -> Response:
+        context.update(token=state.token, read_only=state.read_only, path=state.path, quote=quote)
+        return _secured(templates.TemplateResponse(request, name, context))
+
+    async def index(request: Request) -> Response:
+        return page(request, "routes.html", rows=route_rows(state.store))
+
+    async def route_page(request: Request) -> Response:
+        name = _route_name(state, request.query_params.get("name"))
+        view = state.view(name)
+        selected = _index(view, request.query_params.get("kf", "0"))
+        return page(
+            request,
+            "route.html",
+            view=view,
+            dot=view.dots[selected],
+            landmarks=LANDMARKS,
+            undo_label=state.session.undo_label,
+            width=VIEW_WIDTH,
+            height=VIEW_HEIGHT,
+        )
+
+    async def keyframe_panel(request: Request) -> Response:
+        view = state.view(_route_name(state, request.query_params.get("name")))
+        dot = view.dots[_index(view, request.query_params.get("kf"))]
+        return page(request, "keyframe.html", view=view, dot=dot, landmarks=LANDMARKS)
+
+    def _keyframe_of(request: Request) -> tuple[str, int, str]:
+        name = _route_name(state, request.query_params.get("name"))
+        view = state.view(name)
+        return name, _index(view, request.query_params.get("kf")), view.revision
+
+    async def image(request: Request) -> Response:
+        name, index, _ = _keyframe_of(request)
+        return _image_response(state.store.keyframe_jpeg(name, index))
+
+    async def thumb(request: Request) -> Response:
+        name, index, revision = _keyframe_of(request)
+        key = (name, revision, index)
+        if key not in state.thumbs:
+            state.thumbs[key] = _thumbnail(state.store.keyframe_jpeg(name, index))
+            while len(state.thumbs) > _THUMB_CACHE:
+                state.thumbs.popitem(last=False)
+        return _image_response(state.thumbs[key])
+
+    async def favicon(request: Request) -> Response:
+        return _secured(Response(status_code=204))  # none: browsers ask anyway
+
+    async def static(request: Request) -> Response:
+        if request.path_params["name"] not in _STATIC:
+            raise _HttpError(404, "no such file")
+        media_type, content = _STATIC[request.path_params["name"]]
+        return _secured(Response(content, media_type=media_type))
+
+    def edit(handler):
+        async def endpoint(request: Request) -> Response:
+            if not secrets.compare_digest(request.headers.get("x-guidenav-token", ""), state.token):
+                raise _HttpError(403, "this page's session token is missing or wrong: reload the page")
+            if state.read_only:
+                raise _HttpError(403, f"{state.path} is open read-only (--read-only): edits are refused")
+            try:
+                body = await request.json()
+            except ValueError as exc:
+                raise _HttpError(400, "the request body must be a JSON object") from exc
+            if not isinstance(body, dict):
+                raise _HttpError(400, "the request body must be a JSON object")
+            done = handler(body)
+            return JSONResponse({"route": done.route, "revision": done.revision, "message": done.message})
+
+        return endpoint
+
+    def revision_of(body: dict) -> str:
+        revision = body.get("revision")
+        if not isinstance(revision, str):
+            raise _HttpError(400, "an edit must name the route revision it was made on")
+        return revision
+
+    def drop(body: dict):
+        view = state.view(_route_name(state, body.get("route")))
+        indices = body.get("indices")
+        if not isinstance(indices, list) or not indices:
+            raise _HttpError(400, "indices must be a non-empty list of keyframe indices")
+        return state.session.drop(view.info.name, [_index(view, i) for i in indices], revision_of(body))
+
+    def mark(body: dict):
+        view = state.view(_route_name(state, body.get("route")))
+        landmark = _text(body, "landmark")
+        if landmark not in LANDMARKS:
+            raise _HttpError(400, f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
+        index = _index(view, body.get("index"))
+        note = _text(body, "note")
+        return state.session.add_landmark(view.info.name, index, landmark, note, revision_of(body))
+
+    def unmark(body: dict):
+        view = state.view(_route_name(state, body.get("route")))
+        index = _index(view, body.get("index"))
+        position = body.get("position")
+        if not isinstance(position, int) or not 0 <= position < len(view.dots[index].landmarks):
+            raise _HttpError(404, f"keyframe {index} has no landmark number {position!r}")
+        return state.session.remove_landmark(view.info.name, index, position, revision_of(body))
+
+    def rename(body: dict):
+        name = _route_name(state, body.get("route"))
+        return state.session.rename(name, _text(body, "new_name"), revision_of(body))
+
+    def undo(body: dict):
+        return state.session.undo()
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette):
+        state.store = MapStore(state.path, read_only=state.read_only)  # opened on the loop's thread
+        state.session = EditSession(state.store)
+        try:
+            yield
+        finally:
+            state.store.close()
+
+    async def http_error(request: Request, exc: _HttpError) -> Response:
+        return _secured(JSONResponse({"error": str(exc)}, status_code=exc.status))
+
+    async def conflict(request: Request, exc: MapConflictError) -> Response:
+        return _secured(JSONResponse({"error": str(exc)}, status_code=409))
+
+    async def refused(request: Request, exc: GuideNavError) -> Response:
+        return _secured(JSONResponse({"error": str(exc)}, status_code=400))
+
+    routes = [
+        Route("/", index),
+        Route("/route", route_page),
+        Route("/keyframe", keyframe_panel),
+        Route("/image", image),
+        Route("/thumb", thumb),
+        Route("/static/{name:str}", static),
+        Route("/favicon.ico", favicon),
+        Route("/edit/drop", edit(drop), methods=["POST"]),
+        Route("/edit/mark", edit(mark), methods=["POST"]),
+        Route("/edit/unmark", edit(unmark), methods=["POST"]),
+        Route("/edit/rename", edit(rename), methods=["POST"]),
+        Route("/edit/undo", edit(undo), methods=["POST"]),
+    ]
+    middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else []
+    app = Starlette(
+        routes=routes,
+        middleware=middleware,
+        lifespan=lifespan,
+        exception_handlers={_HttpError: http_error, MapConflictError: conflict, GuideNavError: refused},
+    )
+    app.state.review = state
+    return app
+
+
+def _secured(response: Response) -> Response:
+    response.headers.update(_SECURITY_HEADERS)
+    return response
+
+
+def _image_response(jpeg: bytes) -> Response:
+    # An index names another image after a drop, so the browser must not keep it.
+    return _secured(Response(jpeg, media_type="image/jpeg", headers={"Cache-Control": "no-store"}))
+
+
+def _thumbnail(jpeg: bytes) -> bytes:
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    height = max(1, round(image.shape[0] * THUMB_WIDTH / image.shape[1]))
+    small = cv2.resize(image, (THUMB_WIDTH, height), interpolation=cv2.INTER_AREA)
+    return cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])[1].tobytes()

@@ -1,0 +1,132 @@
+"""The review page's edits, each one ``MapStore`` transaction, with undo for the session.
+
+The page and the CLI share the same ``MapStore`` calls (``drop_keyframes``, ``annotate``,
+``remove_landmark``, ``rename_route``), so they cannot disagree on what an edit does. What the
+page adds is undo: before a drop, the dropped keyframes' stored rows are kept in memory, and
+undo puts them back at their old indices. Every edit carries the route revision the page saw,
+and every undo the revision its edit left: where anyone else changed the route in between,
+the edit or undo is refused with a clear message instead of hitting the wrong keyframe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from guidenav.errors import MapConflictError
+from guidenav.mapping.map_store import MapStore, RemovedKeyframes
+
+
+@dataclass(frozen=True)
+class Dropped:
+    removed: RemovedKeyframes
+
+
+@dataclass(frozen=True)
+class LandmarkAdded:
+    index: int
+    position: int
+
+
+@dataclass(frozen=True)
+class LandmarkRemoved:
+    index: int
+    position: int
+    entry: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Renamed:
+    old_name: str
+
+
+@dataclass(frozen=True)
+class EditDone:
+    """What an edit or undo left: the route's name and revision, and one line for the page."""
+
+    route: str
+    revision: str
+    message: str
+
+
+@dataclass(frozen=True)
+class _UndoEntry:
+    route: str  # the route's name after the edit
+    revision: str  # the route's revision right after the edit
+    edit: Dropped | LandmarkAdded | LandmarkRemoved | Renamed
+    message: str
+
+
+class EditSession:
+    """Edits of one map file by one review server, and their undo stack (newest last)."""
+
+    def __init__(self, store: MapStore) -> None:
+        self.store = store
+        self._undo: list[_UndoEntry] = []
+
+    @property
+    def undo_label(self) -> str | None:
+        """What undo would revert, or None when there is nothing to undo."""
+        return self._undo[-1].message if self._undo else None
+
+    def _done(self, route: str, edit, message: str) -> EditDone:
+        revision = self.store.revision_after_write
+        self._undo.append(_UndoEntry(route, revision, edit, message))
+        return EditDone(route, revision, message)
+
+    def drop(self, route: str, indices: list[int], revision: str) -> EditDone:
+        # Read before the drop; the drop's revision check then proves nothing changed in between.
+        removed = self.store.removed_keyframes(route, indices)
+        remaining = self.store.drop_keyframes(route, indices, expect_revision=revision)
+        listed = ", ".join(str(i) for i in removed.indices)
+        return self._done(
+            route, Dropped(removed), f"dropped keyframe(s) {listed}; {remaining} keyframes remain"
+        )
+
+    def add_landmark(self, route: str, index: int, landmark: str, note: str, revision: str) -> EditDone:
+        annotations = self.store.annotate(route, index, landmark, note, expect_revision=revision)
+        position = len(annotations["landmarks"]) - 1
+        return self._done(route, LandmarkAdded(index, position), f"marked a {landmark} on keyframe {index}")
+
+    def remove_landmark(self, route: str, index: int, position: int, revision: str) -> EditDone:
+        entry = self.store.remove_landmark(route, index, position, expect_revision=revision)
+        return self._done(
+            route,
+            LandmarkRemoved(index, position, entry),
+            f"removed the {entry.get('type', '?')} mark of keyframe {index}",
+        )
+
+    def rename(self, route: str, new_name: str, revision: str) -> EditDone:
+        self.store.rename_route(route, new_name, expect_revision=revision)
+        return self._done(new_name, Renamed(route), f"renamed route {route!r} to {new_name!r}")
+
+    def undo(self) -> EditDone:
+        """Revert the newest edit. An edit whose route changed since cannot be undone: it leaves
+        the stack with a MapConflictError that says so."""
+        if not self._undo:
+            raise MapConflictError("nothing to undo in this session")
+        entry = self._undo.pop()
+        store, route, revision = self.store, entry.route, entry.revision
+        try:
+            edit = entry.edit
+            if isinstance(edit, Dropped):
+                store.restore_keyframes(route, edit.removed, expect_revision=revision)
+            elif isinstance(edit, LandmarkAdded):
+                store.remove_landmark(route, edit.index, edit.position, expect_revision=revision)
+            elif isinstance(edit, LandmarkRemoved):
+                store.annotate(
+                    route,
+                    edit.index,
+                    edit.entry.get("type", ""),
+                    edit.entry.get("note", ""),
+                    expect_revision=revision,
+                    position=edit.position,
+                )
+            else:
+                store.rename_route(route, edit.old_name, expect_revision=revision)
+                route = edit.old_name
+        except MapConflictError as exc:
+            raise MapConflictError(
+                f"cannot undo ({entry.message}): route {route!r} was changed elsewhere since"
+            ) from exc
+        return EditDone(route, store.revision_after_write, f"undid: {entry.message}")
