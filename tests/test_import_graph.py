@@ -3,7 +3,8 @@
 Why: a frame source that imports the runtime drags the control loop into teach; an evaluation
 that imports the CLI measures argument parsing instead of the pipeline; a runtime that imports
 the simulator or an evaluation ships test scaffolding onto the robot; a simulated world that
-imports the evaluation or the runtime cannot be reused by another evaluation. Imports inside
+imports the evaluation or the runtime cannot be reused by another evaluation; the trainer's
+review page edits maps and must not pull in the robot's runtime, nor the map file the page. Imports inside
 functions count too, because they are arrows all the same.
 """
 
@@ -27,6 +28,10 @@ FORBIDDEN = [
     ("transport", "sources"),
     ("sim", "eval"),
     ("sim", "runtime"),
+    ("review", "commands"),
+    ("review", "runtime"),
+    ("mapping", "review"),
+    ("runtime", "review"),
 ]
 
 

@@ -87,6 +87,23 @@ def test_ls_info_annotate_show_drop_export(bag_map, tmp_path, capsys):
     assert cv2.imread(str(export / rows[-1]["file"])) is not None
 
 
+def test_rename_and_remove_a_landmark(bag_map, capsys):
+    assert main(["map", "annotate", str(bag_map), "walk", "2", "--landmark", "curb"]) == 0
+    assert main(["map", "annotate", str(bag_map), "walk", "2", "--landmark", "door"]) == 0
+    assert main(["map", "annotate", str(bag_map), "walk", "2", "--remove", "0"]) == 0
+    assert "removed curb" in capsys.readouterr().out
+    assert main(["map", "annotate", str(bag_map), "walk", "2", "--remove", "1"]) == 2
+    assert "has 1 landmark(s), no number 1" in capsys.readouterr().err
+    assert main(["map", "rename", str(bag_map), "walk", "walk home"]) == 0
+    assert capsys.readouterr().out == "route 'walk' is now 'walk home'\n"
+    assert main(["map", "ls", str(bag_map)]) == 0
+    assert capsys.readouterr().out.startswith("walk home ")
+    assert main(["map", "info", str(bag_map), "walk home"]) == 0
+    assert "landmarks    1\n" in capsys.readouterr().out
+    assert main(["map", "rename", str(bag_map), "walk", "x"]) == 2
+    assert "no route 'walk' (routes: walk home)" in capsys.readouterr().err
+
+
 def test_edit_errors_are_user_errors(bag_map, capsys):
     assert main(["map", "drop", str(bag_map), "walk", "99"]) == 2
     assert "no keyframe 99" in capsys.readouterr().err

@@ -78,7 +78,7 @@ def test_trainer_cleans_and_marks_a_route(tmp_path, browser_page):
 
         _open_blurred_suggestion(page)
         preview = page.locator("#after").inner_text()
-        assert preview.startswith(f"After dropping keyframe {BLURRED}: {FRAMES - 1} keyframes")
+        assert preview.startswith(f"Dropping keyframe {BLURRED} would leave {FRAMES - 1} keyframes")
         with page.expect_navigation():
             page.click("#drop")
         assert page.locator("#message").inner_text().startswith(f"dropped keyframe(s) {BLURRED};")

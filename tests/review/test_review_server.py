@@ -49,6 +49,8 @@ def test_pages_images_and_refusals(review_map):
             f"/image?name={ROUTE}&kf=-1",
             f"/image?name={ROUTE}&kf={FRAMES}",
             f"/thumb?name={ROUTE}&kf=x",
+            f"/keyframe?name={ROUTE}&kf=--1",
+            f"/keyframe?name={ROUTE}&kf=%C2%B2",
             f"/route?name={ROUTE}&kf={FRAMES}",
             "/route?name=nowhere",
             "/etc/passwd",
@@ -64,6 +66,10 @@ def test_pages_images_and_refusals(review_map):
         assert post(base, "drop", drop, token + "x")[0] == 403
         assert post(base, "drop", {**drop, "indices": [FRAMES]}, token)[0] == 404
         assert post(base, "drop", {**drop, "indices": [True]}, token)[0] == 404
+        assert post(base, "drop", {**drop, "indices": ["--1"]}, token)[0] == 404
+        assert post(base, "mark", {**drop, "index": "\u00b2", "landmark": "curb"}, token)[0] == 404
+        assert post(base, "unmark", {**drop, "index": 2, "position": True}, token)[0] == 404
+        assert post(base, "drop", b"[" * 100000, token)[0] == 400
         assert post(base, "drop", {**drop, "route": "nowhere"}, token)[0] == 404
         assert post(base, "drop", {**drop, "indices": list(range(FRAMES))}, token)[0] == 400
         assert post(base, "drop", {**drop, "revision": None}, token)[0] == 400

@@ -65,7 +65,7 @@ def test_findings_flag_the_blurred_keyframe_only(review_map):
         findings = review_route(store.load_route(ROUTE))
     assert [k.index for k in findings.suggestions] == [BLURRED]
     assert findings.suggestions[0].flags == ("blurred",)
-    assert "the route's median" in findings.suggestions[0].reasons[0]
+    assert "that of its neighbours" in findings.suggestions[0].reasons[0]
 
 
 def test_drop_and_undo_bring_back_every_stored_byte(review_map):
@@ -101,9 +101,49 @@ def test_landmarks_and_rename_undo_in_reverse_order(review_map):
         assert marks == [{"type": "crossing", "note": "zebra"}, {"type": "curb"}]
         session.undo()
         session.undo()
-        assert store.load_route(ROUTE).keyframes[2].annotations == {"landmarks": []}
+        assert store.load_route(ROUTE).keyframes[2].annotations == {}  # as taught, not an empty list
         with pytest.raises(MapConflictError, match="nothing to undo"):
             session.undo()
+
+
+def test_a_whole_session_of_mixed_edits_undoes_to_the_route_as_taught(review_map):
+    _with_points(review_map)
+    before = _snapshot(review_map)
+    with MapStore(review_map) as store:
+        session = EditSession(store)
+        taught = store.route_revision(ROUTE)
+        rev = session.drop(ROUTE, [3], taught).revision
+        rev = session.add_landmark(ROUTE, 4, "door", "glass", rev).revision
+        rev = session.drop(ROUTE, [5, 6, 7], rev).revision
+        rev = session.rename(ROUTE, "east", rev).revision
+        rev = session.add_landmark("east", 0, "curb", "", rev).revision
+        rev = session.drop("east", [0, FRAMES - 5], rev).revision
+        assert len(store.keyframe_indices("east")) == FRAMES - 6
+        landings = []
+        while session.undo_label is not None:
+            done = session.undo()
+            landings.append(done.index)
+            assert 0 <= done.index < len(store.keyframe_indices(done.route))
+        assert store.route_names() == [ROUTE] and store.route_revision(ROUTE) == taught
+        assert landings == [0, 0, 0, 5, 4, 3]  # the keyframe each undo brought back
+    assert _snapshot(review_map) == before
+
+
+def test_a_cli_edit_guards_the_route_it_read(review_map, monkeypatch):
+    """A command's checks and its write must see the same route: a page's drop landing between
+    them is refused, not applied to keyframes renumbered under it."""
+    with MapStore(review_map) as cli, MapStore(review_map) as page:
+        read = cli.keyframe_indices
+
+        def page_drops_first(route):
+            found = read(route)
+            page.drop_keyframes(ROUTE, [0])  # the page's drop, between the command's read and write
+            return found
+
+        monkeypatch.setattr(cli, "keyframe_indices", page_drops_first)
+        with pytest.raises(MapConflictError, match="changed by someone else"):
+            cli.drop_keyframes(ROUTE, [FRAMES - 1])
+        assert len(page.keyframe_indices(ROUTE)) == FRAMES - 1
 
 
 def test_an_edit_from_a_stale_view_changes_nothing(review_map):

@@ -59,7 +59,7 @@ def register(sub) -> None:
         epilog=settings_epilog(ReviewConfig),
     )
     p.add_argument("file")
-    p.add_argument("--route", default=None, help="route to open first; without it the page opens on the list of routes")
+    p.add_argument("--route", default=None, help="route to open first (without it: the list of routes)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help="port to serve on (0: any free port)")
     p.add_argument(
         "--host",

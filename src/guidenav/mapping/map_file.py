@@ -137,11 +137,13 @@ def open_writer(path: Path) -> sqlite3.Connection:
     return db
 
 
-def open_reader(path: Path, wal_header: bool) -> sqlite3.Connection:
+def open_reader(path: Path, wal_header: bool, recover: bool = True) -> sqlite3.Connection:
     """A connection that creates no file and changes none, so a read by another user leaves
     nothing the owner cannot write. What a crash left beside the file (a ``-wal`` or a hot
-    ``-journal``) is first folded back into it, where this user may write it."""
-    if (_nonempty(_sidecar(path, "-wal")) or _nonempty(_sidecar(path, "-journal"))) and _may_write(path):
+    ``-journal``) is first folded back into it, where this user may write it, unless
+    ``recover`` is False (a store opened read-only writes nothing, not even that)."""
+    crashed = _nonempty(_sidecar(path, "-wal")) or _nonempty(_sidecar(path, "-journal"))
+    if crashed and recover and _may_write(path):
         _fold_in(path)
         wal_header = read_header(path)
     uri = f"{path.resolve().as_uri()}?{_reader_mode(path, wal_header)}"

@@ -223,6 +223,18 @@ class RouteInfo:
         return {part: n / 1e6 / (self.length_m / 1000.0) for part, n in self.bytes_by_part.items()}
 
 
+def _canonical_annotations(text: str) -> str:
+    """Annotations as the revision sees them: parsed, with empty lists left out ("{}" and
+    '{"landmarks": []}' say the same); text that does not parse is taken as it is."""
+    try:
+        parsed = json.loads(text)
+    except json.JSONDecodeError:
+        return text
+    if isinstance(parsed, dict):
+        parsed = {key: value for key, value in parsed.items() if value != []}
+    return json.dumps(parsed, sort_keys=True)
+
+
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
@@ -241,7 +253,7 @@ class MapStore:
         self._writable = False  # readers stay read-only until their first write
         try:
             if exists and not create:
-                self._db = open_reader(self.path, wal_header)
+                self._db = open_reader(self.path, wal_header, recover=not self.read_only)
             else:
                 check_may_write(self.path)
                 self._db = open_writer(self.path)
@@ -338,6 +350,11 @@ class MapStore:
             self._db.execute("COMMIT")
         except BaseException as exc:
             self._rollback()
+            if isinstance(exc, sqlite3.IntegrityError) and guard is not None:
+                raise MapConflictError(
+                    f"{self.path}: the edit of route {guard[1]!r} clashed with a change made elsewhere "
+                    f"at the same time ({exc}); nothing was changed, reload and try again"
+                ) from exc
             if isinstance(exc, sqlite3.DatabaseError):
                 raise sqlite_failure(self.path, exc, "write") from exc
             raise
@@ -887,11 +904,16 @@ class MapStore:
     # with MapConflictError, a route that changed since the caller looked at it: the review page
     # names keyframes by index, and after another writer's drop an index means another place.
     def _revision(self, route_id: int) -> str:
+        """Over what identifies each keyframe (its frame in the teach stream, its stamp) rather than
+        its row id, which a restored keyframe does not get back, and over its landmarks as
+        parsed, so that undoing an edit brings the route back to the revision it had."""
         name, complete = self._query("SELECT name, complete FROM routes WHERE id=?", (route_id,))[0]
         rows = self._query(
-            "SELECT id, idx, annotations FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,)
+            "SELECT idx, source_index, timestamp, annotations FROM keyframes WHERE route_id=? ORDER BY idx",
+            (route_id,),
         )
-        digest = hashlib.sha1(json.dumps([name, complete, rows]).encode())
+        content = [(idx, src, stamp, _canonical_annotations(notes)) for idx, src, stamp, notes in rows]
+        digest = hashlib.sha1(json.dumps([name, complete, content]).encode())
         return digest.hexdigest()[:16]
 
     def route_revision(self, route: str) -> str:
@@ -906,6 +928,7 @@ class MapStore:
         facts about the place, not about its position in the list.
         """
         route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)  # what the checks below read
         existing = self.keyframe_indices(route)
         missing = sorted(set(indices) - set(existing))
         if missing:
@@ -956,6 +979,7 @@ class MapStore:
         """Put dropped keyframes back at their old indices, moving the others up to make room, in one
         transaction; returns how many keyframes the route then has."""
         route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
         current = self.keyframe_indices(route)
         back = [row[0][0] for row in removed.rows]
         total = len(current) + len(back)
@@ -1000,6 +1024,8 @@ class MapStore:
     def _set_annotations(
         self, route_id: int, route: str, index: int, annotations: dict, expect_revision: str | None
     ) -> None:
+        if annotations.get("landmarks") == []:  # the last one removed: as before the first was added
+            annotations = {key: value for key, value in annotations.items() if key != "landmarks"}
         self._write(
             [
                 (
@@ -1024,6 +1050,7 @@ class MapStore:
         if landmark not in LANDMARKS:
             raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
         route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
         annotations = self._annotations(route_id, route, index)
         entry = {"type": landmark, **({"note": note} if note else {})}
         landmarks = annotations.setdefault("landmarks", [])
@@ -1037,6 +1064,7 @@ class MapStore:
         """Remove the ``position``-th landmark (0-based, as ``map info``/``map show`` list them) of
         keyframe ``index``; returns the removed entry."""
         route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
         annotations = self._annotations(route_id, route, index)
         landmarks = annotations.get("landmarks", [])
         if not 0 <= position < len(landmarks):
@@ -1050,6 +1078,7 @@ class MapStore:
     def rename_route(self, route: str, new_name: str, expect_revision: str | None = None) -> None:
         """Give a route another name (its keyframes, structure and teach record stay as they are)."""
         route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
         if not new_name.strip() or new_name.startswith(STAGING_PREFIX) or new_name != new_name.strip():
             raise MapFileError(
                 f"a route name must be non-empty, without surrounding spaces, and not start with "

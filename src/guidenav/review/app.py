@@ -20,6 +20,8 @@ connection is never used from two threads; an edit takes milliseconds.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import re
 import secrets
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -94,7 +96,7 @@ def _route_name(state: ReviewState, value: Any) -> str:
 
 
 def _index(view: RouteView, value: Any) -> int:
-    if isinstance(value, str) and value.lstrip("-").isdigit():
+    if isinstance(value, str) and re.fullmatch(r"-?[0-9]{1,9}", value, re.ASCII):
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < len(view.dots):
         last = len(view.dots) - 1
@@ -183,12 +185,12 @@ def create_app(
                 raise _HttpError(403, f"{state.path} is open read-only (--read-only): edits are refused")
             try:
                 body = await request.json()
-            except ValueError as exc:
+            except (ValueError, RecursionError) as exc:
                 raise _HttpError(400, "the request body must be a JSON object") from exc
             if not isinstance(body, dict):
                 raise _HttpError(400, "the request body must be a JSON object")
             done = handler(body)
-            return JSONResponse({"route": done.route, "revision": done.revision, "message": done.message})
+            return JSONResponse(dataclasses.asdict(done))
 
         return endpoint
 
@@ -218,7 +220,8 @@ def create_app(
         view = state.view(_route_name(state, body.get("route")))
         index = _index(view, body.get("index"))
         position = body.get("position")
-        if not isinstance(position, int) or not 0 <= position < len(view.dots[index].landmarks):
+        valid = isinstance(position, int) and not isinstance(position, bool)
+        if not valid or not 0 <= position < len(view.dots[index].landmarks):
             raise _HttpError(404, f"keyframe {index} has no landmark number {position!r}")
         return state.session.remove_landmark(view.info.name, index, position, revision_of(body))
 

@@ -42,11 +42,13 @@ class Renamed:
 
 @dataclass(frozen=True)
 class EditDone:
-    """What an edit or undo left: the route's name and revision, and one line for the page."""
+    """What an edit or undo left: the route's name and revision, one line for the page, and the
+    keyframe the page should show next (one that exists)."""
 
     route: str
     revision: str
     message: str
+    index: int = 0
 
 
 @dataclass(frozen=True)
@@ -69,24 +71,24 @@ class EditSession:
         """What undo would revert, or None when there is nothing to undo."""
         return self._undo[-1].message if self._undo else None
 
-    def _done(self, route: str, edit, message: str) -> EditDone:
+    def _done(self, route: str, edit, message: str, index: int) -> EditDone:
         revision = self.store.revision_after_write
         self._undo.append(_UndoEntry(route, revision, edit, message))
-        return EditDone(route, revision, message)
+        return EditDone(route, revision, message, index)
 
     def drop(self, route: str, indices: list[int], revision: str) -> EditDone:
         # Read before the drop; the drop's revision check then proves nothing changed in between.
         removed = self.store.removed_keyframes(route, indices)
         remaining = self.store.drop_keyframes(route, indices, expect_revision=revision)
         listed = ", ".join(str(i) for i in removed.indices)
-        return self._done(
-            route, Dropped(removed), f"dropped keyframe(s) {listed}; {remaining} keyframes remain"
-        )
+        message = f"dropped keyframe(s) {listed}; {remaining} keyframes remain"
+        return self._done(route, Dropped(removed), message, min(removed.indices[0], remaining - 1))
 
     def add_landmark(self, route: str, index: int, landmark: str, note: str, revision: str) -> EditDone:
         annotations = self.store.annotate(route, index, landmark, note, expect_revision=revision)
         position = len(annotations["landmarks"]) - 1
-        return self._done(route, LandmarkAdded(index, position), f"marked a {landmark} on keyframe {index}")
+        message = f"marked a {landmark} on keyframe {index}"
+        return self._done(route, LandmarkAdded(index, position), message, index)
 
     def remove_landmark(self, route: str, index: int, position: int, revision: str) -> EditDone:
         entry = self.store.remove_landmark(route, index, position, expect_revision=revision)
@@ -94,11 +96,12 @@ class EditSession:
             route,
             LandmarkRemoved(index, position, entry),
             f"removed the {entry.get('type', '?')} mark of keyframe {index}",
+            index,
         )
 
     def rename(self, route: str, new_name: str, revision: str) -> EditDone:
         self.store.rename_route(route, new_name, expect_revision=revision)
-        return self._done(new_name, Renamed(route), f"renamed route {route!r} to {new_name!r}")
+        return self._done(new_name, Renamed(route), f"renamed route {route!r} to {new_name!r}", 0)
 
     def undo(self) -> EditDone:
         """Revert the newest edit. An edit whose route changed since cannot be undone: it leaves
@@ -107,10 +110,12 @@ class EditSession:
             raise MapConflictError("nothing to undo in this session")
         entry = self._undo.pop()
         store, route, revision = self.store, entry.route, entry.revision
+        index = 0
         try:
             edit = entry.edit
             if isinstance(edit, Dropped):
                 store.restore_keyframes(route, edit.removed, expect_revision=revision)
+                index = edit.removed.indices[0]
             elif isinstance(edit, LandmarkAdded):
                 store.remove_landmark(route, edit.index, edit.position, expect_revision=revision)
             elif isinstance(edit, LandmarkRemoved):
@@ -125,8 +130,10 @@ class EditSession:
             else:
                 store.rename_route(route, edit.old_name, expect_revision=revision)
                 route = edit.old_name
+            if isinstance(edit, (LandmarkAdded, LandmarkRemoved)):
+                index = edit.index
         except MapConflictError as exc:
             raise MapConflictError(
                 f"cannot undo ({entry.message}): route {route!r} was changed elsewhere since"
             ) from exc
-        return EditDone(route, store.revision_after_write, f"undid: {entry.message}")
+        return EditDone(route, store.revision_after_write, f"undid: {entry.message}", index)

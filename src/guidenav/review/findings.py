@@ -8,9 +8,16 @@ the review measures each stored image again and flags it against two references:
 
 - the gate itself, with today's settings (a map taught with other settings may hold frames
   the gate now refuses);
-- the route's own median: sharpness well below it ("blurred"), or an image change from the
-  previous keyframe well below the route's typical change ("near-duplicate"). Relative
-  measures keep one default valid for a textured street and a bare corridor alike.
+- the route itself: sharpness well below that of the keyframe's neighbours ("blurred"), or an
+  image change from the previous keyframe well below the route's typical change
+  ("near-duplicate"). Relative measures keep one default valid for a textured street and a
+  bare corridor alike, and comparing with the neighbours, not the whole route, leaves alone a
+  stretch that is soft for a reason (a blank wall seen for several metres), which no trainer
+  could fix by dropping keyframes. On KITTI's street excerpts and the simulator's demo route
+  no frame falls under 0.73 of its neighbours' median, and 9 px of motion blur brings the
+  median frame to 0.22-0.37 (``bench/review_flags.py``). The flag sits at 0.6: a flag is
+  only a suggestion to look, so it leans towards catching blur (all of KITTI's blurred frames,
+  98 % of the simulator's, whose flat-shaded walls keep more of their sharpness).
 
 Exposure clipping is flagged from a share of clipped pixels well under the gate's limit,
 since a frame half black or white matches poorly long before the gate refuses it.
@@ -33,8 +40,10 @@ _CHANGE_SIZE = (32, 24)  # the image change is measured on grey thumbnails this 
 
 @dataclass(frozen=True)
 class ReviewConfig:
-    # sharpness below this share of the route's median sharpness is flagged "blurred"
-    relative_sharpness: float = setting(0.4, gt=0, lt=1)
+    # sharpness below this share of the median of its neighbours' is flagged "blurred"
+    # (bench/review_flags.py measures both sides of it)
+    relative_sharpness: float = setting(0.6, gt=0, lt=1)
+    neighbours: int = setting(4, ge=1)  # keyframes on each side that the sharpness is compared with
     # an image change from the previous keyframe below this share of the route's median change
     # is flagged "near-duplicate"
     relative_change: float = setting(0.15, gt=0, lt=1)
@@ -51,6 +60,7 @@ class KeyframeFindings:
     index: int
     score: float  # the quality score stored at teach time, in [0, 1]
     sharpness: float  # variance of the Laplacian, as the gate measures it
+    neighbour_sharpness: float  # the median of the neighbours' (nan for a route of one keyframe)
     mean_intensity: float
     clipped_fraction: float
     change: float  # mean absolute grey change from the previous keyframe (nan for the first)
@@ -65,8 +75,7 @@ class KeyframeFindings:
 @dataclass(frozen=True)
 class RouteFindings:
     keyframes: tuple[KeyframeFindings, ...]
-    median_sharpness: float
-    median_change: float
+    median_change: float  # grey levels from one keyframe to the next, the route's median
 
     @property
     def suggestions(self) -> list[KeyframeFindings]:
@@ -85,6 +94,14 @@ def _change(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.mean(np.abs(small_a - small_b)))
 
 
+def neighbour_medians(values: list[float], span: int) -> list[float]:
+    """For each value, the median of up to ``span`` values on each side of it (itself left out)."""
+    if len(values) < 2:
+        return [math.nan] * len(values)
+    sides = [values[max(0, i - span) : i] + values[i + 1 : i + 1 + span] for i in range(len(values))]
+    return [float(np.median(side)) for side in sides]
+
+
 def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFindings:
     """Measure every keyframe of ``topo`` and flag the ones a trainer should look at."""
     config = config or ReviewConfig()
@@ -92,19 +109,19 @@ def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFind
     changes = [math.nan] + [
         _change(a.image, b.image) for a, b in zip(topo.keyframes[:-1], topo.keyframes[1:], strict=True)
     ]
-    median_sharpness = float(np.median([m.sharpness for m in measured])) if measured else 0.0
     median_change = float(np.nanmedian(changes)) if len(changes) > 1 else math.nan
+    around = neighbour_medians([m.sharpness for m in measured], config.neighbours)
     found = []
-    for kf, quality, change in zip(topo.keyframes, measured, changes, strict=True):
+    for kf, quality, change, local in zip(topo.keyframes, measured, changes, around, strict=True):
         flags, reasons = [], []
         if not quality.passed:
             flags.append(f"gate: {quality.reason}")
             reasons.append(f"the quality gate would refuse it today ({quality.reason})")
-        if quality.sharpness < config.relative_sharpness * median_sharpness:
+        if quality.sharpness < config.relative_sharpness * local:
             flags.append("blurred")
             reasons.append(
-                f"blurred: sharpness {quality.sharpness:.0f} is {quality.sharpness / median_sharpness:.2f}x "
-                f"the route's median {median_sharpness:.0f}"
+                f"blurred: sharpness {quality.sharpness:.0f} is {quality.sharpness / local:.2f}x "
+                f"that of its neighbours ({local:.0f})"
             )
         if quality.clipped_fraction > config.clipped_fraction:
             flags.append("exposure")
@@ -120,6 +137,7 @@ def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFind
                 index=kf.index,
                 score=float(kf.quality),
                 sharpness=quality.sharpness,
+                neighbour_sharpness=local,
                 mean_intensity=quality.mean_intensity,
                 clipped_fraction=quality.clipped_fraction,
                 change=change,
@@ -127,4 +145,4 @@ def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFind
                 reasons=tuple(reasons),
             )
         )
-    return RouteFindings(tuple(found), median_sharpness, median_change)
+    return RouteFindings(tuple(found), median_change)

@@ -52,13 +52,12 @@ class RouteView:
     revision: str
     layout: str  # "odometry" (top-down) or "strip" (no odometry)
     dots: tuple[KeyframeDot, ...]
-    median_sharpness: float
 
     @property
     def dot_radius(self) -> float:
-        """Half the typical spacing of neighbouring dots, within 2.5..7 px: dense routes stay readable."""
+        """Half the typical spacing of neighbouring dots, within 3.5..7 px: dense routes stay readable."""
         steps = [math.hypot(b.x - a.x, b.y - a.y) for a, b in zip(self.dots[:-1], self.dots[1:], strict=True)]
-        return float(min(max(0.5 * statistics.median(steps), 2.5), 7.0)) if steps else 7.0
+        return float(min(max(0.5 * statistics.median(steps), 3.5), 7.0)) if steps else 7.0
 
     @property
     def polyline(self) -> str:
@@ -120,4 +119,4 @@ def route_view(store: MapStore, route: str, config: ReviewConfig | None = None) 
             topo.keyframes, positions, store.keyframe_bytes(route), findings.keyframes, strict=True
         )
     )
-    return RouteView(info, revision, layout, dots, findings.median_sharpness)
+    return RouteView(info, revision, layout, dots)

@@ -27,6 +27,8 @@
   let current = parseInt(section.dataset.selected, 10);
   let anchor = current;
   let selection = [current];
+  let asked = 0; // the newest keyframe panel asked for: older answers are dropped
+  const shown = () => parseInt(panel.querySelector(".keyframe").dataset.kf, 10); // the panel's own
 
   const routeUrl = (name, kf) => `/route?name=${encodeURIComponent(name)}&kf=${kf}`;
 
@@ -56,8 +58,8 @@
     const bytes = keep.reduce((sum, k) => sum + k.bytes, 0);
     const distances = keep.map((k) => k.distance_m);
     const length = Math.max(...distances) - Math.min(...distances);
-    let text = `After dropping ${selection.length === 1 ? `keyframe ${current}` : `${selection.length} keyframes`}: `
-      + `${keep.length} keyframes, ${(bytes / 1e6).toFixed(2)} MB`;
+    let text = `Dropping ${selection.length === 1 ? `keyframe ${current}` : `${selection.length} keyframes`} `
+      + `would leave ${keep.length} keyframes, ${(bytes / 1e6).toFixed(2)} MB`;
     if (hasOdometry && length > 0) {
       text += `, ${length.toFixed(1)} m, ${((bytes / 1e6) / (length / 1000)).toFixed(2)} MB/km`;
     }
@@ -79,12 +81,15 @@
     const thumb = document.querySelector(`#strip img[data-kf="${kf}"]`);
     if (thumb) thumb.scrollIntoView({ block: "nearest", inline: "center" });
     history.replaceState(null, "", routeUrl(route, kf));
+    const ticket = ++asked;
     const response = await fetch(`/keyframe?name=${encodeURIComponent(route)}&kf=${kf}`);
     if (!response.ok) {
       showMessage((await response.json()).error, true);
       return;
     }
-    panel.innerHTML = await response.text(); // rendered and escaped by the server
+    const html = await response.text();
+    if (ticket !== asked) return; // the trainer has moved on
+    panel.innerHTML = html; // rendered and escaped by the server
     bindPanel();
     preview();
   }
@@ -107,7 +112,7 @@
       return;
     }
     sessionStorage.setItem("guidenav-message", data.message);
-    window.location.assign(routeUrl(data.route, landOn));
+    window.location.assign(routeUrl(data.route, landOn ?? data.index));
   }
 
   function bindPanel() {
@@ -115,22 +120,21 @@
       img.addEventListener("click", () => select(parseInt(img.dataset.kf, 10), false)));
     const dropButton = document.getElementById("drop");
     if (dropButton) {
-      dropButton.addEventListener("click", () => {
-        const remaining = count - selection.length;
-        post("drop", { indices: selection }, Math.max(0, Math.min(selection[0], remaining - 1)));
-      });
+      // the selection when it holds the keyframe shown, else the keyframe shown: never one unseen
+      dropButton.addEventListener("click", () =>
+        post("drop", { indices: selection.includes(shown()) ? selection : [shown()] }, null));
     }
     const markButton = document.getElementById("mark");
     if (markButton) {
       markButton.addEventListener("click", () => post("mark", {
-        index: current,
+        index: shown(),
         landmark: document.getElementById("landmark-type").value,
         note: document.getElementById("landmark-note").value,
-      }, current));
+      }, null));
     }
     panel.querySelectorAll("button.unmark").forEach((button) =>
       button.addEventListener("click", () =>
-        post("unmark", { index: current, position: parseInt(button.dataset.position, 10) }, current)));
+        post("unmark", { index: shown(), position: parseInt(button.dataset.position, 10) }, null)));
   }
 
   document.querySelectorAll("circle.kf, #strip img").forEach((el) =>
@@ -141,7 +145,7 @@
       select(parseInt(link.dataset.kf, 10), false);
     }));
   const undoButton = document.getElementById("undo");
-  if (undoButton) undoButton.addEventListener("click", () => post("undo", {}, current));
+  if (undoButton) undoButton.addEventListener("click", () => post("undo", {}, null));
   const renameButton = document.getElementById("rename");
   if (renameButton) {
     renameButton.addEventListener("click", () =>
