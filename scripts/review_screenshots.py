@@ -30,8 +30,15 @@ from guidenav.mapping.map_store import MapStore
 from guidenav.provenance import write_json
 
 GUIDENAV = str(Path(sys.executable).with_name("guidenav"))
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--disable-quic", "--no-first-run"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-quic",
+    "--no-first-run",
+]
 
 
 def blur_keyframe(path: Path, route: str, index: int) -> None:
@@ -61,7 +68,7 @@ def main() -> int:
     parser.add_argument("route")
     parser.add_argument("--out-dir", default="docs/img")
     parser.add_argument("--json", default="docs/results/review_screenshots.json")
-    parser.add_argument("--landmark-at", type=int, default=150, help="keyframe that gets a crossing on the copy")
+    parser.add_argument("--landmark-at", type=int, default=150, help="keyframe marked a crossing on the copy")
     parser.add_argument("--blur", type=int, default=212, help="keyframe blurred on the copy")
     args = parser.parse_args()
     out = Path(args.out_dir)
@@ -103,7 +110,8 @@ def main() -> int:
             "suggestions_shown": suggestions,
         },
     )
-    print(f"wrote {out / 'review_route.png'} and {out / 'review_keyframe.png'}; {len(suggestions)} suggestion(s)")
+    shots = f"{out / 'review_route.png'} and {out / 'review_keyframe.png'}"
+    print(f"wrote {shots}; {len(suggestions)} suggestion(s)")
     return 0
 
 
