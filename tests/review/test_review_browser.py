@@ -35,15 +35,16 @@ CHROMIUM_ARGS = [
 
 @pytest.fixture
 def browser_page():
+    """A page, and the script errors and refused resources it has met (to be checked while the
+    server still runs: afterwards, thumbnails still loading would be refused)."""
     with playwright.sync_playwright() as driver:
         browser = driver.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1300, "height": 950})
         errors: list[str] = []
         page.on("pageerror", lambda exc: errors.append(str(exc)))
         page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
-        yield page
+        yield page, errors
         browser.close()
-        assert errors == [], errors  # no script error and no refused resource on any page
 
 
 def _map_info(path) -> dict[str, str]:
@@ -70,7 +71,7 @@ def _open_blurred_suggestion(page) -> None:
 def test_trainer_cleans_and_marks_a_route(tmp_path, browser_page):
     review_map = teach_review_map(tmp_path)
     before = _exported(review_map, tmp_path / "before")
-    page = browser_page
+    page, errors = browser_page
     with review_server(review_map, "--route", ROUTE) as url:
         page.goto(url)
         assert page.locator("circle.kf").count() == FRAMES
@@ -106,6 +107,9 @@ def test_trainer_cleans_and_marks_a_route(tmp_path, browser_page):
             page.click("#mark")
         assert page.locator("#landmarks").inner_text().startswith("crossing · zebra, push button on the left")
         assert page.locator("text.landmark-label").text_content() == "crossing"
+        page.wait_for_load_state("networkidle")
+        page.goto("about:blank")  # leave before the server stops
+        assert errors == [], errors  # no script error and no refused resource on any page
 
     info = _map_info(review_map)
     assert info["keyframes"] == str(FRAMES - 1) and info["landmarks"] == "1"
