@@ -133,6 +133,8 @@ def create_app(
     async def route_page(request: Request) -> Response:
         name = _route_name(state, request.query_params.get("name"))
         view = state.view(name)
+        if not view.dots:
+            raise _HttpError(404, f"route {name!r} has no keyframes yet: nothing to review")
         selected = _index(view, request.query_params.get("kf", "0"))
         return page(
             request,
