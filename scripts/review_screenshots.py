@@ -26,28 +26,21 @@ import cv2
 import numpy as np
 from playwright.sync_api import sync_playwright
 
-from guidenav.mapping.map_store import MapStore
+from guidenav.mapping.map_blobs import encode_keyframe_image
+from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.provenance import write_json
+from guidenav.review.server import HEADLESS_CHROMIUM_ARGS
 
 GUIDENAV = str(Path(sys.executable).with_name("guidenav"))
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-quic",
-    "--no-first-run",
-]
 
 
 def blur_keyframe(path: Path, route: str, index: int) -> None:
     """Replace one stored keyframe image by a 9 px motion-blurred copy (for the screenshot only)."""
     with MapStore(path) as store:
         jpeg = store.keyframe_jpeg(route, index)
-    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    image = cv2.cvtColor(cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     blurred = cv2.filter2D(image, -1, np.full((1, 9), 1 / 9, np.float32))
-    data = cv2.imencode(".jpg", blurred, [cv2.IMWRITE_JPEG_QUALITY, 60])[1].tobytes()
+    data = encode_keyframe_image(blurred, KeyframeImageConfig())  # stored as teach stores it
     with sqlite3.connect(path) as db:
         db.execute(
             "UPDATE keyframes SET jpeg=? WHERE idx=? AND route_id=(SELECT id FROM routes WHERE name=?)",
@@ -85,7 +78,8 @@ def main() -> int:
             url = re.search(r"http://\S+", server.stdout.readline()).group(0)
             time.sleep(1.0)
             with sync_playwright() as driver:
-                browser = driver.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+                chromium = {"executable_path": "/usr/bin/chromium", "args": list(HEADLESS_CHROMIUM_ARGS)}
+                browser = driver.chromium.launch(**chromium)
                 page = browser.new_page(viewport={"width": 1400, "height": 1000})
                 page.goto(url)
                 wait_for_images(page)

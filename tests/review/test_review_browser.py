@@ -16,21 +16,12 @@ import pytest
 from review_maps import BLURRED, FRAMES, ROUTE, teach_review_map
 from review_server import GUIDENAV, review_server
 
+from guidenav.review.server import HEADLESS_CHROMIUM_ARGS
+
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 playwright = pytest.importorskip("playwright.sync_api", reason="playwright is installed by make install")
 if not os.access(CHROMIUM, os.X_OK):
     pytest.skip("Debian's chromium comes with make install (install_system.sh)", allow_module_level=True)
-
-# Chromium as root in a sandboxless container, with nothing reaching for the network.
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-quic",
-    "--no-first-run",
-]
 
 
 @pytest.fixture
@@ -38,7 +29,7 @@ def browser_page():
     """A page, and the script errors and refused resources it has met (to be checked while the
     server still runs: afterwards, thumbnails still loading would be refused)."""
     with playwright.sync_playwright() as driver:
-        browser = driver.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        browser = driver.chromium.launch(executable_path=CHROMIUM, args=list(HEADLESS_CHROMIUM_ARGS))
         page = browser.new_page(viewport={"width": 1300, "height": 950})
         errors: list[str] = []
         page.on("pageerror", lambda exc: errors.append(str(exc)))

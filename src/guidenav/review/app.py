@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import re
 import secrets
 from collections import OrderedDict
@@ -77,7 +78,7 @@ class ReviewState:
         """The route's view at its current revision (measured once per revision)."""
         key = (route, self.store.route_revision(route))
         if key not in self.views:
-            self.views[key] = route_view(self.store, route, self.config)
+            self.views[key] = route_view(self.store, route, key[1], self.config)
             while len(self.views) > _VIEW_CACHE:
                 self.views.popitem(last=False)
         return self.views[key]
@@ -152,20 +153,20 @@ def create_app(
         dot = view.dots[_index(view, request.query_params.get("kf"))]
         return page(request, "keyframe.html", view=view, dot=dot, landmarks=LANDMARKS)
 
-    def _keyframe_of(request: Request) -> tuple[str, int, str]:
+    def _keyframe_of(request: Request) -> tuple[str, int]:
         name = _route_name(state, request.query_params.get("name"))
-        view = state.view(name)
-        return name, _index(view, request.query_params.get("kf")), view.revision
+        return name, _index(state.view(name), request.query_params.get("kf"))
 
     async def image(request: Request) -> Response:
-        name, index, _ = _keyframe_of(request)
+        name, index = _keyframe_of(request)
         return _image_response(state.store.keyframe_jpeg(name, index))
 
     async def thumb(request: Request) -> Response:
-        name, index, revision = _keyframe_of(request)
-        key = (name, revision, index)
+        name, index = _keyframe_of(request)
+        jpeg = state.store.keyframe_jpeg(name, index)
+        key = hashlib.sha1(jpeg).digest()  # by the image, so an edit elsewhere in the route keeps it
         if key not in state.thumbs:
-            state.thumbs[key] = _thumbnail(state.store.keyframe_jpeg(name, index))
+            state.thumbs[key] = _thumbnail(jpeg)
             while len(state.thumbs) > _THUMB_CACHE:
                 state.thumbs.popitem(last=False)
         return _image_response(state.thumbs[key])

@@ -87,11 +87,9 @@ def _grey(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
-def _change(a: np.ndarray, b: np.ndarray) -> float:
-    """Mean absolute difference of two small grey thumbnails, in grey levels."""
-    small_a = cv2.resize(_grey(a), _CHANGE_SIZE, interpolation=cv2.INTER_AREA).astype(np.float32)
-    small_b = cv2.resize(_grey(b), _CHANGE_SIZE, interpolation=cv2.INTER_AREA).astype(np.float32)
-    return float(np.mean(np.abs(small_a - small_b)))
+def _small_grey(image: np.ndarray) -> np.ndarray:
+    """The grey thumbnail that image changes are measured on."""
+    return cv2.resize(_grey(image), _CHANGE_SIZE, interpolation=cv2.INTER_AREA).astype(np.float32)
 
 
 def neighbour_medians(values: list[float], span: int) -> list[float]:
@@ -106,9 +104,9 @@ def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFind
     """Measure every keyframe of ``topo`` and flag the ones a trainer should look at."""
     config = config or ReviewConfig()
     measured = [assess(kf.image, config.quality) for kf in topo.keyframes]
-    changes = [math.nan] + [
-        _change(a.image, b.image) for a, b in zip(topo.keyframes[:-1], topo.keyframes[1:], strict=True)
-    ]
+    small = [_small_grey(kf.image) for kf in topo.keyframes]
+    # mean absolute grey change from the previous keyframe
+    changes = [math.nan] + [float(np.mean(np.abs(b - a))) for a, b in zip(small[:-1], small[1:], strict=True)]
     median_change = float(np.nanmedian(changes)) if len(changes) > 1 else math.nan
     around = neighbour_medians([m.sharpness for m in measured], config.neighbours)
     found = []

@@ -98,10 +98,10 @@ def _layout(topo) -> tuple[str, list[tuple[float, float]]]:
     return "strip", positions
 
 
-def route_view(store: MapStore, route: str, config: ReviewConfig | None = None) -> RouteView:
-    """Load ``route`` once and measure it; the result holds figures and positions, no images."""
+def route_view(store: MapStore, route: str, revision: str, config: ReviewConfig | None = None) -> RouteView:
+    """Load ``route`` (at ``revision``, as the caller read it) once and measure it; the result holds
+    figures and positions, no images."""
     info = store.route_info(route)
-    revision = store.route_revision(route)
     topo = store.load_route(route)
     findings = review_route(topo, config)
     layout, positions = _layout(topo)

@@ -21,6 +21,17 @@ from guidenav.review.findings import ReviewConfig
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
+# How Debian's chromium is started headless to look at the page (the browser test, the docs'
+# screenshots): as root without a sandbox, and with nothing of its own reaching for the network.
+HEADLESS_CHROMIUM_ARGS = (
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-quic",
+    "--no-first-run",
+)
 
 
 @dataclass(frozen=True)

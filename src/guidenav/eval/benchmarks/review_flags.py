@@ -18,7 +18,8 @@ import numpy as np
 
 from guidenav.errors import GuideNavError
 from guidenav.eval.vpr_datasets import default_data_root
-from guidenav.mapping.map_store import MapStore
+from guidenav.mapping.map_blobs import encode_keyframe_image
+from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import QualityConfig, assess
 from guidenav.provenance import write_json
 from guidenav.review.findings import ReviewConfig, neighbour_medians
@@ -26,12 +27,10 @@ from guidenav.review.findings import ReviewConfig, neighbour_medians
 MOTION_BLUR_PX = 9
 
 
-def _stored(image: np.ndarray, width: int = 320, quality: int = 60) -> np.ndarray:
-    """The image as teach stores a keyframe: at most ``width`` wide, JPEG at ``quality``."""
-    if image.shape[1] > width:
-        height = round(image.shape[0] * width / image.shape[1])
-        image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
-    return cv2.imdecode(cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_COLOR)
+def _stored(rgb: np.ndarray) -> np.ndarray:
+    """The image as teach stores a keyframe (``encode_keyframe_image`` with the default settings)."""
+    jpeg = encode_keyframe_image(rgb, KeyframeImageConfig())
+    return cv2.cvtColor(cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def sequence_ratios(images: list[np.ndarray], config: ReviewConfig) -> dict:
@@ -68,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     kitti = (Path(args.data) if args.data else default_data_root()) / "kitti_odometry_excerpts"
     for folder in sorted(kitti.glob("KITTI_sequence_*/image_l")):
         files = sorted(folder.iterdir())
-        sequences[f"kitti/{folder.parent.name}"] = [_stored(cv2.imread(str(f))) for f in files]
+        rgb = [cv2.cvtColor(cv2.imread(str(f)), cv2.COLOR_BGR2RGB) for f in files]
+        sequences[f"kitti/{folder.parent.name}"] = [_stored(im) for im in rgb]
     if args.map:
         if not args.route:
             raise GuideNavError("review_flags: --map needs --route")

@@ -32,7 +32,7 @@
 
   const routeUrl = (name, kf) => `/route?name=${encodeURIComponent(name)}&kf=${kf}`;
 
-  function mark(elements) {
+  function highlight(elements) {
     elements.forEach((el) => {
       const kf = parseInt(el.dataset.kf, 10);
       el.classList.toggle("selected", selection.includes(kf));
@@ -77,7 +77,7 @@
       selection = [kf];
     }
     current = kf;
-    mark(document.querySelectorAll("circle.kf, #strip img"));
+    highlight(document.querySelectorAll("circle.kf, #strip img"));
     const thumb = document.querySelector(`#strip img[data-kf="${kf}"]`);
     if (thumb) thumb.scrollIntoView({ block: "nearest", inline: "center" });
     history.replaceState(null, "", routeUrl(route, kf));
@@ -162,6 +162,6 @@
     }
   });
   bindPanel();
-  mark(document.querySelectorAll("circle.kf, #strip img"));
+  highlight(document.querySelectorAll("circle.kf, #strip img"));
   preview();
 })();
