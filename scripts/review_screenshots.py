@@ -51,7 +51,8 @@ def blur_keyframe(path: Path, route: str, index: int) -> None:
 def wait_for_images(page) -> None:
     """Until every image of the keyframe panel has arrived (the page's CSP forbids string eval,
     so each image is asked through a function call)."""
-    for image in page.locator("#keyframe-panel img, #strip img").all()[:12]:
+    shown = page.locator("#keyframe-panel img").all() + page.locator("#strip img").all()[:10]
+    for image in shown:  # the panel's, then the strip's first (later ones load lazily, off screen)
         image.evaluate("img => img.decode()")
 
 
