@@ -324,7 +324,7 @@ class MapStore:
                 self._db.execute("ROLLBACK")
 
     def _write(
-        self, statements: list[tuple[str, tuple]], guard: tuple[int, str, str | None] | None = None
+        self, statements: list[tuple[str, tuple]], guard: tuple[int, str, str] | None = None
     ) -> None:
         """Run ``statements`` as one transaction: all of them land, or none.
 
@@ -338,7 +338,7 @@ class MapStore:
             statements = _MIGRATE_1_TO_2 + statements
         try:
             self._db.execute("BEGIN IMMEDIATE")
-            if guard is not None and guard[2] is not None and self._revision(guard[0]) != guard[2]:
+            if guard is not None and self._revision(guard[0]) != guard[2]:
                 raise MapConflictError(
                     f"{self.path}: route {guard[1]!r} was changed by someone else since this view of it "
                     "was read; reload it and make the edit again"
