@@ -106,7 +106,8 @@ def serve(config: ReviewServerConfig) -> None:
     allowed = None
     if is_loopback(config.host):
         bound = sock.getsockname()[0]
-        allowed = sorted({"localhost", "127.0.0.1", "::1", bound, f"[{bound}]" if ":" in bound else bound})
+        named = f"[{bound}]" if ":" in bound else bound  # as a Host header names it
+        allowed = sorted({"localhost", "127.0.0.1", "[::1]", named})
     app = create_app(config.path, read_only=config.read_only, allowed_hosts=allowed, config=config.review)
     url = page_url(sock, config.route)
     mode = " (read-only)" if config.read_only else ""
