@@ -32,6 +32,8 @@ FORBIDDEN = [
     ("review", "runtime"),
     ("mapping", "review"),
     ("runtime", "review"),
+    ("recording", "sources"),
+    ("recording", "runtime"),
 ]
 
 

@@ -24,8 +24,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from guidenav.commands.teach import build_teach_config
-from guidenav.config import bounds_of, check_ranges, dataclass_from_dict, parse_overrides, setting
+from guidenav.commands.teach import TeachBackends, build_teach_config
+from guidenav.config import (
+    Choice,
+    bounds_of,
+    check_ranges,
+    dataclass_from_dict,
+    parse_overrides,
+    registry_of,
+    setting,
+)
 from guidenav.control.controller import ControlContext, Controller
 from guidenav.errors import GuideNavError
 from guidenav.localization.bayes_filter import FILTERS
@@ -35,6 +43,7 @@ from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS, Candidate
 from guidenav.mapping.teach import RecordConfig, TeachConfig
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.perception.features import EXTRACTORS, MATCHERS
+from guidenav.perception.pose_solvers import POSE_SOLVERS, SCALE_SOURCES
 from guidenav.perception.relative_pose import PoseConfig
 from guidenav.registry import Registry
 from guidenav.runtime.announcer import ANNOUNCERS
@@ -62,7 +71,10 @@ def numeric_paths(cls: type, prefix: tuple[str, ...] = ()) -> list[tuple[str, ..
     out: list[tuple[str, ...]] = []
     for f in dataclasses.fields(cls):
         annotation = hints[f.name]
-        if dataclasses.is_dataclass(annotation):
+        registry = registry_of(f)
+        if registry is not None and annotation is Choice:  # the default backend's own settings
+            out += numeric_paths(registry.entry(f.default_factory().name).config_cls, (*prefix, f.name))
+        elif dataclasses.is_dataclass(annotation):
             out += numeric_paths(annotation, (*prefix, f.name))
         elif _is_number(annotation):
             out.append((*prefix, f.name))
@@ -179,26 +191,23 @@ def _registry_trees(registry: Registry, exercise: Callable[[str], Callable[[list
 
 
 def _teach_build(overrides: dict) -> list:
-    selector, descriptor, config = build_teach_config(overrides)
+    backends, config = build_teach_config(overrides)
     return [
         config,
-        SELECTORS.make_config(DEFAULT_SELECTOR, selector),
-        DESCRIPTORS.make_config(DEFAULT_DESCRIPTOR, descriptor),
+        SELECTORS.make_config(backends.selector.name, backends.selector.settings),
+        DESCRIPTORS.make_config(backends.descriptor.name, backends.descriptor.settings),
     ]
 
 
 TEACH = Tree(
     "teach",
-    numeric_paths(TeachConfig)
-    + [("selector", *p) for p in numeric_paths(SELECTORS.entry(DEFAULT_SELECTOR).config_cls)]
-    + [("descriptor", *p) for p in numeric_paths(DESCRIPTORS.entry(DEFAULT_DESCRIPTOR).config_cls)],
+    numeric_paths(TeachConfig) + numeric_paths(TeachBackends),
     _teach_build,
     _exercise_teach,
 )
 REPEAT = Tree(
     "repeat",
-    numeric_paths(RepeatSettings)
-    + [("localizer", "filter_settings", *p) for p in numeric_paths(FILTERS.entry("odometry").config_cls)],
+    numeric_paths(RepeatSettings),
     lambda o: [settings_from_dict(o)],
     _exercise_repeat,
 )
@@ -212,6 +221,8 @@ TREES = [
     *_registry_trees(FILTERS, _exercise_filter),
     *_registry_trees(ROBOTS, None),
     *_registry_trees(ANNOUNCERS, None),
+    *_registry_trees(POSE_SOLVERS, None),
+    *_registry_trees(SCALE_SOURCES, None),
 ]
 
 # Values every numeric setting is tried with, one setting at a time.
@@ -308,7 +319,7 @@ NAMED = [
     ("repeat", "mount.height_m=nan", "height_m"),
     ("repeat", "mount.height_m=-1", "height_m"),
     ("repeat", "pipeline.torch_threads=0", "torch_threads"),
-    ("repeat", "localizer.filter_settings.delta=nan", "delta"),
+    ("repeat", "localizer.filter.delta=nan", "delta"),
     ("repeat", "measurement.pnp.min_matches=0", "min_matches"),
 ]  # fmt: skip
 
@@ -323,12 +334,47 @@ def test_the_settings_that_slipped_through_are_one_line_errors(where, pair, key)
 
 
 def test_one_key_of_a_backends_settings_keeps_its_other_defaults():
-    """``--set pose.extractor_config.runtime=torch`` must not drop ``max_keypoints``: a map
+    """``--set pose.extractor.runtime=torch`` must not drop ``max_keypoints``: a map
     taught with 1024 points per keyframe would otherwise be refused at repeat."""
-    config = dataclass_from_dict(PoseConfig, {"extractor_config": {"runtime": "torch"}}, "pose")
-    assert config.extractor_config == {**PoseConfig().extractor_config, "runtime": "torch"}
-    config = dataclass_from_dict(PoseConfig, {"extractor_config": {"max_keypoints": 256}}, "pose")
-    assert config.extractor_config["max_keypoints"] == 256
+    default = PoseConfig().extractor
+    config = dataclass_from_dict(PoseConfig, parse_overrides(["extractor.runtime=torch"]), "pose")
+    assert config.extractor == Choice(default.name, {**default.settings, "runtime": "torch"})
+    config = dataclass_from_dict(PoseConfig, {"extractor": {"max_keypoints": 256}}, "pose")
+    assert config.extractor.settings["max_keypoints"] == 256
+    # the same name given again is the same backend; another name starts from its own defaults
+    config = dataclass_from_dict(PoseConfig, {"extractor": {"name": "xfeat", "runtime": "torch"}}, "pose")
+    assert config.extractor.settings == {**default.settings, "runtime": "torch"}
+    assert dataclass_from_dict(PoseConfig, {"extractor": "orb"}, "pose").extractor == Choice("orb")
+
+
+@pytest.mark.parametrize(
+    ("pairs", "message"),
+    [
+        (["pose.extractor=sift"], "pose.extractor: unknown feature extractor 'sift'"),
+        (["pose.extractor.max_keypoint=5"], "pose.extractor: unknown setting(s) max_keypoint"),
+        (["pose.extractor=orb", "pose.extractor.runtime=torch"], "unknown setting(s) runtime"),
+        (["pose.min_matches=3", "pose.min_matches.x=1"], "pose.min_matches was already set to 3"),
+        (["pose.solver=poselib", "pose.solver.yaw_window_deg=1"], "unknown setting(s) yaw_window_deg"),
+        (["pose.scale_sources=[odometry, gps]"], "unknown scale source 'gps'"),
+        (["localizer.filter.name="], "name the backend"),
+        (["robot=[1, 2]"], "expected a backend name or a mapping"),
+    ],
+)
+def test_a_bad_backend_choice_is_one_line_naming_it(pairs, message):
+    with pytest.raises(GuideNavError) as info:
+        settings_from_dict(parse_overrides(pairs))
+    assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def test_a_backend_named_after_its_settings_keeps_them():
+    """A backend's name and its settings given in either order make one choice: the name
+    never replaces the settings given before it."""
+    for pairs in (
+        ["pose.solver.ransac_iterations=50", "pose.solver=poselib"],
+        ["pose.solver=poselib", "pose.solver.ransac_iterations=50"],
+    ):
+        settings = settings_from_dict(parse_overrides(pairs))
+        assert settings.pose.solver == Choice("poselib", {"ransac_iterations": 50})
 
 
 def test_every_learned_descriptor_refuses_a_zero_width():

@@ -11,9 +11,7 @@ import argparse
 import dataclasses
 import typing
 
-from guidenav.config import describe_defaults
-
-MAPPING_NOTE = "the chosen backend's settings (see `guidenav backends`)"
+from guidenav.config import describe_defaults, describe_values, registry_of
 
 
 class SettingsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -36,15 +34,18 @@ def add_parser(
 def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = None) -> list[str]:
     """``  section.*: key=default, ...`` for ``cls`` and, one line each, every nested settings class.
 
-    ``notes`` describes, by dotted path, the mapping-valued settings (a backend's own settings),
-    whose keys depend on the backend chosen.
+    A backend choice (``config.Choice``) is one line: its default name and settings, and which
+    registry lists the other backends and their settings. ``notes`` describes, by dotted path,
+    the other mapping-valued settings.
     """
     notes = notes or {}
     hints = typing.get_type_hints(cls)
-    plain, nested, mappings = [], [], []
+    plain, nested, mappings, choices = [], [], [], []
     for f in dataclasses.fields(cls):
         kind = hints[f.name]
-        if dataclasses.is_dataclass(kind):
+        if registry_of(f) is not None:
+            choices.append(f)
+        elif dataclasses.is_dataclass(kind):
             nested.append((f.name, kind))
         elif typing.get_origin(kind) is dict:
             mappings.append(f.name)
@@ -54,9 +55,21 @@ def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = N
     if plain:
         defaults = describe_defaults(cls, only=plain)
         lines.append(f"  {prefix}*: {defaults}" if prefix else f"  (top level): {defaults}")
+    for f in choices:
+        registry = registry_of(f)
+        default = f.default_factory()
+        chosen = default if isinstance(default, tuple) else (default,)
+        shown = "[" + ", ".join(map(str, chosen)) + "]" if isinstance(default, tuple) else str(default)
+        others = "`guidenav backends` lists the others"
+        lines.append(f"  {prefix}{f.name}: {shown}  (a {registry.role}; {others})")
+        for backend in chosen:  # every setting of the default backend, as it resolves
+            resolved = registry.make_config(backend.name, backend.settings)
+            settings = describe_values(resolved)
+            if settings:
+                lines.append(f"  {prefix}{f.name}.* ({backend.name}): {settings}")
     for name in mappings:
         path = f"{prefix}{name}"
-        lines.append(f"  {path}.*: {notes.get(path, MAPPING_NOTE)}")
+        lines.append(f"  {path}.*: {notes.get(path, 'a mapping of settings')}")
     for name, kind in nested:
         lines.extend(settings_lines(kind, f"{prefix}{name}.", notes))
     return lines

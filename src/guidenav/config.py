@@ -9,6 +9,13 @@ Ranges live with the declaration: ``k_rho: float = setting(1.5, gt=0)``. ``check
 (run by ``dataclass_from_dict`` on everything it builds, and by a config's ``__post_init__``
 where code builds it directly) refuses a value outside its bounds, and any float that is not
 finite unless the field allows infinity, with a one-line ``GuideNavError``.
+
+A pluggable part is chosen with one mapping that carries its name, as hloc's confs are:
+``extractor: Choice = choice(EXTRACTORS, "xfeat", max_keypoints=1024)`` is written
+``pose.extractor: {name: xfeat, max_keypoints: 1024}`` in YAML, and on the command line
+``--set pose.extractor.max_keypoints=2048`` (one setting of the chosen backend) or
+``--set pose.extractor=orb`` (another backend, with that backend's own defaults). The backend's
+registry checks the name and every setting against the backend's dataclass, here too.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from guidenav.errors import GuideNavError
 C = TypeVar("C")
 
 _BOUNDS = "guidenav.bounds"
+_REGISTRY = "guidenav.registry"
 # Integers must fit the C APIs they reach (OpenCV's int, a deque's maxlen) whatever their bounds.
 INT_LIMIT = 2**31 - 1
 
@@ -91,6 +99,74 @@ def setting(
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class Choice:
+    """A backend by its registered name, and the settings given for it (the rest are the
+    backend's own defaults, which its registry fills in when it builds the backend)."""
+
+    name: str
+    settings: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def as_mapping(self) -> dict[str, Any]:
+        return {"name": self.name, **self.settings}
+
+    def __str__(self) -> str:
+        return "{" + ", ".join(f"{k}: {v}" for k, v in self.as_mapping().items()) + "}"
+
+
+def choice(registry: Any, name: str, **settings: Any) -> Any:
+    """A dataclass field choosing a backend of ``registry`` (a ``guidenav.registry.Registry``):
+    ``matcher: Choice = choice(MATCHERS, "mnn", min_similarity=0.82)``."""
+    return dataclasses.field(
+        default_factory=lambda: Choice(name, dict(settings)), metadata={_REGISTRY: registry}
+    )
+
+
+def choices(registry: Any, *names: str) -> Any:
+    """A dataclass field listing backends of ``registry`` in order, each with its defaults:
+    ``scale_sources: tuple[Choice, ...] = choices(SCALE_SOURCES, "ground_plane", "odometry")``."""
+    return dataclasses.field(
+        default_factory=lambda: tuple(Choice(n) for n in names), metadata={_REGISTRY: registry}
+    )
+
+
+def _choose(value: Any, default: Choice | None, where: str) -> Choice:
+    """``value`` (a name, a mapping with or without ``name``, or a Choice) over ``default``.
+
+    Settings given without a name, or with the default's name, change the default's settings;
+    another name starts from that backend's own defaults, because the old backend's settings
+    may not exist in the new one.
+    """
+    if isinstance(value, Choice):
+        return value
+    if isinstance(value, str):
+        value = {"name": value}
+    if not isinstance(value, dict):
+        raise GuideNavError(f"{where}: expected a backend name or a mapping with its name, got {value!r}")
+    name = value.get("name", default.name if default is not None else None)
+    if not isinstance(name, str) or not name:
+        raise GuideNavError(f"{where}: name the backend ({where}.name=...)")
+    given = {k: v for k, v in value.items() if k != "name"}
+    base = default.settings if default is not None and name == default.name else {}
+    return Choice(name, {**base, **given})
+
+
+def registry_of(field: dataclasses.Field) -> Any:
+    """The registry a ``choice`` field picks from (None for any other field)."""
+    return field.metadata.get(_REGISTRY)
+
+
+def with_settings(value: Any, extra: dict[str, Any]) -> Any:
+    """A backend's override (its name, or a mapping) with the ``extra`` keys that are not None
+    added: ``--robot go2`` on top of a config file's ``robot: {interface: eth0}``."""
+    extra = {k: v for k, v in extra.items() if v is not None}
+    if not extra:
+        return value
+    if isinstance(value, str):
+        value = {"name": value}
+    return {**value, **extra} if isinstance(value, dict) else value
+
+
 def bounds_of(field: dataclasses.Field) -> Bounds | None:
     return field.metadata.get(_BOUNDS)
 
@@ -125,11 +201,19 @@ def _check_value(value: Any, bounds: Bounds | None, name: str) -> None:
 def check_ranges(config: Any, where: str) -> None:
     """Refuse a value outside its declared ``setting`` bounds, or a float that is not finite.
 
-    Nested configs are checked too, under ``where.section``.
+    Nested configs are checked too, under ``where.section``, and a backend choice by its
+    registry: the name must be registered and its settings must build the backend's dataclass.
     """
-    for field_name, bounds in _declared_bounds(type(config)):
+    for field_name, bounds, registry in _declared(type(config)):
         value = getattr(config, field_name)
-        if hasattr(type(value), "__dataclass_fields__"):
+        if registry is not None:
+            for item in value if isinstance(value, tuple) else (value,):
+                if not isinstance(item, Choice):
+                    raise GuideNavError(
+                        f"{where}.{field_name} must be a Choice (a backend's name and settings), got {item!r}"
+                    )
+                registry.make_config(item.name, item.settings, where=f"{where}.{field_name}")
+        elif hasattr(type(value), "__dataclass_fields__"):
             check_ranges(value, f"{where}.{field_name}")
         elif isinstance(value, (tuple, list)):
             for item in value:
@@ -139,8 +223,8 @@ def check_ranges(config: Any, where: str) -> None:
 
 
 @functools.cache
-def _declared_bounds(cls: type) -> tuple[tuple[str, Bounds | None], ...]:
-    return tuple((f.name, bounds_of(f)) for f in dataclasses.fields(cls))
+def _declared(cls: type) -> tuple[tuple[str, Bounds | None, Any], ...]:
+    return tuple((f.name, bounds_of(f), f.metadata.get(_REGISTRY)) for f in dataclasses.fields(cls))
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:
@@ -148,6 +232,8 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
     args = typing.get_args(annotation)
     if annotation is Any:
         return value
+    if annotation is Choice:
+        return _choose(value, None, where)
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
@@ -210,15 +296,15 @@ def dataclass_from_dict(cls: type[C], data: dict[str, Any], where: str = "config
         raise GuideNavError(
             f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
         )
-    defaults = {f.name: f.default_factory for f in dataclasses.fields(cls)}
+    factories = {f.name: f.default_factory for f in dataclasses.fields(cls)}
     kwargs = {}
     for k, v in data.items():
-        factory = defaults[k]
-        if isinstance(v, dict) and factory is not dataclasses.MISSING:
-            default = factory()
-            if isinstance(default, dict):  # a backend's settings: what is given overrides its defaults
-                v = {**default, **v}
-        kwargs[k] = _coerce(v, hints[k], f"{where}.{k}")
+        if hints[k] is Choice:  # the field's default backend is what a name-less mapping edits
+            factory = factories[k]
+            default = factory() if factory is not dataclasses.MISSING else None
+            kwargs[k] = _choose(v, default, f"{where}.{k}")
+        else:
+            kwargs[k] = _coerce(v, hints[k], f"{where}.{k}")
     config = cls(**kwargs)
     check_ranges(config, where)
     return config
@@ -246,9 +332,18 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
         key, raw = pair.split("=", 1)
         node = out
         parts = key.strip().split(".")
-        for part in parts[:-1]:
+        for depth, part in enumerate(parts[:-1]):
+            if isinstance(node.get(part), str):  # "a.b=x" then "a.b.c=y": the backend x's setting c
+                node[part] = {"name": node[part]}
             node = node.setdefault(part, {})
-        node[parts[-1]] = yaml.safe_load(raw)
+            if not isinstance(node, dict):
+                section = ".".join(parts[: depth + 1])
+                raise GuideNavError(f"--set {key.strip()}: {section} was already set to {node!r}")
+        value = yaml.safe_load(raw)
+        if isinstance(node.get(parts[-1]), dict) and isinstance(value, str):
+            node[parts[-1]]["name"] = value  # "a.b.c=y" then "a.b=x": x is the backend b names
+        else:
+            node[parts[-1]] = value
     return out
 
 
@@ -257,6 +352,18 @@ def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     for k, v in extra.items():
         out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
+
+
+def describe_values(config: Any, prefix: str = "") -> str:
+    """One line ``name=value`` list of a built configuration, nested sections as ``section.name``."""
+    parts = []
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            parts.append(describe_values(value, f"{prefix}{f.name}."))
+        else:
+            parts.append(f"{prefix}{f.name}={value}")
+    return ", ".join(p for p in parts if p)
 
 
 def describe_defaults(cls: type, only: list[str] | None = None) -> str:

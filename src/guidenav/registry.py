@@ -27,11 +27,19 @@ import json
 import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from guidenav.errors import GuideNavError
 
+if TYPE_CHECKING:
+    from guidenav.config import Choice
+
 T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class NoSettings:
+    """The settings of a backend that has none."""
 
 
 @dataclass(frozen=True)
@@ -100,22 +108,31 @@ class Registry(Generic[T]):
         self.load_all()
         return [self._entries[name] for name in sorted(self._entries)]
 
-    def entry(self, name: str) -> Entry[T]:
+    def entry(self, name: str, where: str | None = None) -> Entry[T]:
         if name not in self._entries:
             self._import(name)
         if name in self._entries:
             return self._entries[name]
+        at = f"{where}: " if where else ""
         if name in self.unavailable:
-            raise GuideNavError(f"{self.role} {name!r} is not available: {self.unavailable[name]}")
-        raise GuideNavError(f"unknown {self.role} {name!r}; choose one of: {', '.join(self.names())}")
+            raise GuideNavError(f"{at}{self.role} {name!r} is not available: {self.unavailable[name]}")
+        raise GuideNavError(f"{at}unknown {self.role} {name!r}; choose one of: {', '.join(self.names())}")
 
-    def make_config(self, name: str, overrides: dict[str, Any] | None = None) -> Any:
+    def make_config(
+        self, name: str, overrides: dict[str, Any] | None = None, where: str | None = None
+    ) -> Any:
+        """The backend's dataclass of settings, from its defaults and ``overrides`` (checked)."""
         from guidenav.config import dataclass_from_dict
 
-        return dataclass_from_dict(self.entry(name).config_cls, overrides or {}, where=f"{self.role} {name}")
+        config_cls = self.entry(name, where).config_cls
+        return dataclass_from_dict(config_cls, overrides or {}, where=where or f"{self.role} {name}")
 
     def create(self, name: str, overrides: dict[str, Any] | None = None) -> T:
         return self.entry(name).factory(self.make_config(name, overrides))
+
+    def build(self, chosen: Choice) -> T:
+        """The backend a settings field chose (``config.Choice``: its name and settings)."""
+        return self.create(chosen.name, chosen.settings)
 
 
 def config_hash(name: str, config: Any) -> str:

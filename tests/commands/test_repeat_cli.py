@@ -24,7 +24,7 @@ GUIDENAV = [sys.executable, "-m", "guidenav.cli"]
 # ORB keeps the per-frame cost far below the 100 ms tick even on a loaded 2-core machine and
 # needs no torch import: these tests check the loop's pacing and exits, not how fast the
 # default XFeat runs (bench/repeat.py measures that).
-FAST_POSE = ("--set", "pose.extractor=orb", "--set", "pose.extractor_config.max_keypoints=500")
+FAST_POSE = ("--set", "pose.extractor=orb", "--set", "pose.extractor.max_keypoints=500")
 
 
 def _resized_copy(src: Path, dst: Path, count: int) -> Path:

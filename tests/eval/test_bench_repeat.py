@@ -19,7 +19,7 @@ def test_the_timing_bench_runs_the_pipeline_on_reloc3r(shared_data, tmp_path, ca
     args = ["--scene", "nordland", "--teach", str(nordland / "summer"), "--repeat", str(nordland / "winter")]
     assert main([*args, "--runtimes", "onnx", "--weights", str(hub), "--json", str(out)]) == 0
     report = json.loads(out.read_text())
-    assert report["settings"]["pose"]["solver"] == "reloc3r"
+    assert report["settings"]["pose"]["solver"]["name"] == "reloc3r"
     assert report["frames_timed"] > 0 and report["p95_ms"] > 0
     assert report["extraction_p95_ms"] is None  # no features in this pose stage, nothing timed alone
     assert (hub / "calls.txt").read_text().count("call") >= report["frames_timed"]

@@ -113,11 +113,11 @@ def test_the_pose_default_row_is_the_robots_pose_stage():
 
     settings = RepeatSettings().pose
     defaults = [m for m in pose_eval.METHODS if m.default]
-    assert len(defaults) == 1 and defaults[0].solver == settings.solver
+    assert len(defaults) == 1 and defaults[0].solver == settings.solver.name
     bank = pose_eval.FeatureBank(2048)
     extractor, matcher = bank.extractors[defaults[0].features], bank.matchers[defaults[0].matcher]
-    assert extractor.config.max_keypoints == settings.extractor_config["max_keypoints"]
-    assert matcher.config.min_similarity == settings.matcher_config["min_similarity"]
+    assert extractor.config.max_keypoints == settings.extractor.settings["max_keypoints"]
+    assert matcher.config.min_similarity == settings.matcher.settings["min_similarity"]
 
 
 def _small_pose_sets(shared_data, root):

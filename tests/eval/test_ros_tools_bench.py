@@ -7,7 +7,7 @@ import pytest
 
 from guidenav.errors import GuideNavError
 from guidenav.eval.benchmarks.ros_tools import decode_bag
-from guidenav.sources.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
+from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
 from guidenav.types import CameraIntrinsics, Frame, Odometry
 
 pytest.importorskip("mcap_ros2")

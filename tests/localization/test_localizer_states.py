@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from guidenav.config import Choice
 from guidenav.errors import GuideNavError
 from guidenav.eval.vpr_datasets import load_corridor, load_images, load_nordland_640x360
 from guidenav.localization.localizer import Localizer, LocalizerConfig
@@ -85,7 +86,7 @@ def test_reset_forgets_the_belief(route):
 
 
 def test_the_placenav_mode_runs_behind_the_same_interface(route):
-    loc = Localizer(route, LocalizerConfig(filter="placenav"))
+    loc = Localizer(route, LocalizerConfig(filter=Choice("placenav")))
     b = None
     for t in range(30):
         b = loc.update(route[t // 3])  # several frames per node, as PlaceNav assumes
@@ -103,7 +104,7 @@ def test_bad_inputs_are_one_line_errors(route):
     with pytest.raises(GuideNavError, match="descriptors"):
         Localizer(np.zeros((0, 4), np.float32))
     with pytest.raises(GuideNavError, match="filter mode"):
-        Localizer(route, LocalizerConfig(filter="kalman"))
+        Localizer(route, LocalizerConfig(filter=Choice("kalman")))
     with pytest.raises(GuideNavError, match="lost_frames"):
         Localizer(route, LocalizerConfig(lost_frames=0))
 

@@ -316,7 +316,7 @@ def _render(textures, pose) -> np.ndarray:
 
 
 def _corridor_bag(path, frames: int = 34, step: float = 0.25):
-    from guidenav.sources.bag_writer import BagWriter
+    from guidenav.recording.bag_writer import BagWriter
     from guidenav.types import Frame
 
     rng = np.random.default_rng(11)
@@ -399,7 +399,8 @@ def test_a_refined_step_the_odometry_contradicts_takes_the_odometry_step():
 
 
 def test_the_pose_graph_starts_from_the_visual_turns_not_the_drifted_odometry():
-    from guidenav.mapping.structure import _chained_start, _Pair
+    from guidenav.mapping.keyframe_pairs import KeyframePair
+    from guidenav.mapping.structure import _chained_start
 
     # A straight 80 m route, keyframes 0.8 m apart; the odometry's yaw drifts 0.6 deg/m, so it
     # believes the base curved (each step along half the step's drifted turn, as a base on an arc).
@@ -415,7 +416,7 @@ def test_the_pose_graph_starts_from_the_visual_turns_not_the_drifted_odometry():
         )
     assert math.degrees(odometry[-1, 2]) > 45  # the far end turned by tens of degrees
     empty = np.zeros(0, np.int64)
-    pairs = [_Pair(n, n + 1, empty, empty, 0.0, np.array([1.0, 0.0])) for n in range(count - 1)]
+    pairs = [KeyframePair(n, n + 1, empty, empty, 0.0, np.array([1.0, 0.0])) for n in range(count - 1)]
     start = _chained_start(odometry, pairs)
     assert np.allclose(start[:, 2], 0.0, atol=1e-12)  # vision saw no turn
     assert np.allclose(start[:, 1], 0.0, atol=1e-9)  # so the chain is straight ...

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from guidenav.config import Choice
 from guidenav.errors import GuideNavError
 from guidenav.eval.pose_datasets import load_grief, read_rgb
 from guidenav.perception.features import create_extractor
@@ -46,11 +47,11 @@ def test_votes_on_nothing_do_not_crash():
 
 
 def test_estimator_flags_too_few_matches_and_unknown_votes():
-    est = HeadingEstimator(HeadingConfig(extractor="orb", extractor_config={}))
+    est = HeadingEstimator(HeadingConfig(extractor=Choice("orb")))
     out = est.shift_from_points(np.zeros((3, 2)), np.ones((3, 2)), 320)
     assert not out.valid and out.reason
     with pytest.raises(GuideNavError):
-        HeadingEstimator(HeadingConfig(vote="mode", extractor="orb", extractor_config={}))
+        HeadingEstimator(HeadingConfig(vote="mode", extractor=Choice("orb")))
 
 
 def test_yaw_sign_content_right_means_keyframe_clockwise():
@@ -61,7 +62,7 @@ def test_yaw_sign_content_right_means_keyframe_clockwise():
 def test_grief_pairs_within_tolerance(shared_data):
     """Three sessions of place 1 (6 ordered pairs) against the hand-registered ground truth."""
     place = load_grief(shared_data("grief_stromovka"))[0]
-    est = HeadingEstimator(HeadingConfig(extractor_config={"max_keypoints": 2048}))
+    est = HeadingEstimator(HeadingConfig(extractor=Choice("xfeat", {"max_keypoints": 2048})))
     sessions = [0, 3, 6]
     features = {s: est.extractor.extract(read_rgb(place.image_paths[s])) for s in sessions}
     for a in sessions:
@@ -75,6 +76,7 @@ def test_grief_pairs_within_tolerance(shared_data):
 def test_shift_of_an_image_against_its_rolled_copy(shared_data):
     place = load_grief(shared_data("grief_stromovka"))[1]
     image = read_rgb(place.image_paths[0])
-    est = HeadingEstimator(HeadingConfig(extractor_config={"max_keypoints": 1024}), create_extractor("orb"))
+    config = HeadingConfig(extractor=Choice("xfeat", {"max_keypoints": 1024}))
+    est = HeadingEstimator(config, create_extractor("orb"))
     out = est.shift(image, np.roll(image, 40, axis=1))
     assert out.valid and out.shift_px == pytest.approx(40.0, abs=2.0)

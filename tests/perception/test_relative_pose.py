@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from guidenav.config import Choice
 from guidenav.errors import GuideNavError
 from guidenav.perception.features import KeyframeFeatureCache, create_extractor
 from guidenav.perception.relative_pose import ROTATION_ONLY, PoseConfig, RelativePoseEstimator
@@ -34,7 +35,7 @@ def test_planar_pose_with_ground_plane_scale(keyframe, pitch_deg):
     mount = CameraMount(height_m=0.4, pitch_deg=pitch_deg)
     pix_cur, pix_kf = two_views(keyframe, mount)
     # poselib: this near synthetic scene carries the planar vote's known parallax bias (twoview.planar)
-    est = _estimator(mount, solver="poselib").estimate_from_points(pix_cur, pix_kf)
+    est = _estimator(mount, solver=Choice("poselib")).estimate_from_points(pix_cur, pix_kf)
     assert est.valid and est.scale_source is ScaleSource.GROUND_PLANE
     x, y, yaw = keyframe
     assert est.pose.yaw == pytest.approx(yaw, abs=0.01)
@@ -44,7 +45,8 @@ def test_planar_pose_with_ground_plane_scale(keyframe, pitch_deg):
 
 def test_odometry_hint_sets_the_length_when_no_ground_plane_is_wanted():
     pix_cur, pix_kf = two_views((1.0, 0.2, 0.1))
-    est = _estimator(scale_sources=("odometry",)).estimate_from_points(pix_cur, pix_kf, scale_hint_m=2.5)
+    est = _estimator(scale_sources=(Choice("odometry"),))
+    est = est.estimate_from_points(pix_cur, pix_kf, scale_hint_m=2.5)
     assert est.scale_source is ScaleSource.ODOMETRY
     assert math.hypot(est.pose.x, est.pose.y) == pytest.approx(2.5, rel=0.03)
     assert est.pose.x > 0 and est.pose.y > 0  # direction kept: ahead and to the left
@@ -115,9 +117,11 @@ def test_image_size_must_match_intrinsics_and_noise_images_are_invalid():
 
 def test_unknown_solver_and_scale_source_are_user_errors():
     with pytest.raises(GuideNavError):
-        RelativePoseEstimator(PoseConfig(solver="magic"), INTRINSICS)
+        RelativePoseEstimator(PoseConfig(solver=Choice("magic")), INTRINSICS)
     with pytest.raises(GuideNavError):
-        RelativePoseEstimator(PoseConfig(scale_sources=("gps",)), INTRINSICS)
+        RelativePoseEstimator(PoseConfig(scale_sources=(Choice("gps"),)), INTRINSICS)
+    with pytest.raises(GuideNavError, match="must be a Choice"):
+        PoseConfig(solver="poselib")
 
 
 def _texture(seed: int = 0) -> np.ndarray:

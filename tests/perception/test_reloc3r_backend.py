@@ -14,6 +14,7 @@ import pytest
 
 from guidenav.cli import main
 from guidenav.errors import ModelWeightsError
+from guidenav.perception.pose_solvers import POSE_SOLVERS
 from guidenav.perception.relative_pose import RelativePoseEstimator, create_pose_stage
 from guidenav.perception.reloc3r import Reloc3rPoseEstimator
 from guidenav.runtime.pipeline import settings_from_dict
@@ -45,18 +46,19 @@ def _repeat(taught, *extra: str) -> int:
 
 
 def test_the_setting_selects_reloc3r_and_the_features_stay(hub):
-    settings = settings_from_dict({"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": str(hub)}}})
+    settings = settings_from_dict({"pose": {"solver": {"name": "reloc3r", "checkpoint": str(hub)}}})
     intrinsics = CameraIntrinsics.from_fov(64, 48)
     images = [np.zeros((48, 64, 3), np.uint8)] * 2
     features = RelativePoseEstimator(settings.pose, intrinsics, settings.mount, keyframes=images)
     stage = create_pose_stage(settings.pose, intrinsics, settings.mount, images, features)
-    assert isinstance(stage, Reloc3rPoseEstimator) and features.config.solver == "planar"
+    # the features stay for the route frame, and their own two-view estimates are planar's
+    assert isinstance(stage, Reloc3rPoseEstimator) and not features.solver.from_matches
     planar = settings_from_dict({}).pose
     assert create_pose_stage(planar, intrinsics, settings.mount, images, features) is features
 
 
 def test_repeat_runs_its_pose_stage_on_reloc3r(taught, hub, caplog):
-    cpu = ("--set", "pose.reloc3r.device=cpu")  # the warning is the CPU's, on any machine
+    cpu = ("--set", "pose.solver.device=cpu")  # the warning is the CPU's, on any machine
     assert _repeat(taught, "--set", "pose.solver=reloc3r", *cpu, "--weights", str(hub)) == 0
     assert (hub / "calls.txt").read_text().count("call") > 0
     assert "Reloc3r runs on the CPU" in caplog.text
@@ -85,6 +87,7 @@ def test_a_file_that_is_not_a_checkpoint_is_refused(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "reloc3r.reloc3r_relpose", code)
     junk = tmp_path / "reloc3r.pth"
     junk.write_bytes(b"not a checkpoint")
-    settings = settings_from_dict({"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": str(junk)}}})
+    settings = settings_from_dict({"pose": {"solver": {"name": "reloc3r", "checkpoint": str(junk)}}})
     with pytest.raises(ModelWeightsError, match="cannot read .* as a weights-only checkpoint"):
-        Reloc3rPoseEstimator(settings.pose.reloc3r, CameraIntrinsics.from_fov(64, 48))
+        reloc3r = POSE_SOLVERS.make_config("reloc3r", settings.pose.solver.settings)
+        Reloc3rPoseEstimator(reloc3r, CameraIntrinsics.from_fov(64, 48))

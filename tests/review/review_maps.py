@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from guidenav.cli import main
-from guidenav.sources.bag_writer import BagWriter
+from guidenav.recording.bag_writer import BagWriter
 from guidenav.types import Frame, Odometry
 
 FRAMES = 24

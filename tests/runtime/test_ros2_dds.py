@@ -27,11 +27,11 @@ from guidenav.runtime.announcer import TextAnnouncer  # noqa: E402
 from guidenav.runtime.robots import create_robot  # noqa: E402
 from guidenav.runtime.traveller import TravellerCommand, TravellerControl  # noqa: E402
 from guidenav.runtime.traveller_topic import DdsAnnouncer, DdsTravellerCommands, TravellerTopicConfig  # noqa: E402
+from guidenav.sources import open_source  # noqa: E402
 from guidenav.sources.ros2 import (  # noqa: E402
     camera_info_topic,
     decode_image,
     intrinsics_from_camera_info,
-    open_ros2_source,
 )
 from guidenav.transport import msgs  # noqa: E402
 from guidenav.transport.participant import ros2_topic_name, wait_until  # noqa: E402
@@ -330,8 +330,8 @@ def test_ros2_source_receives_images_and_odometry_from_a_separate_publisher(dds_
     peer = start_peer(IMAGE_PUBLISHER, dds_domain, 20.0)
     try:
         for topic in ("/guidenav_test/image", "/guidenav_test/image/compressed"):
-            opened = open_ros2_source(
-                topic, domain_id=dds_domain, first_frame_timeout_s=10.0, camera_info_timeout_s=10.0
+            opened = open_source(
+                f"ros2:{topic}", domain_id=dds_domain, first_frame_timeout_s=10.0, camera_info_timeout_s=10.0
             )
             with opened as source:
                 assert source.intrinsics == CALIBRATION  # from the sibling /guidenav_test/camera_info
@@ -347,8 +347,8 @@ def test_ros2_source_receives_images_and_odometry_from_a_separate_publisher(dds_
                 assert frame.timestamp >= 1000.5 and frame.timestamp % 1.0 == pytest.approx(0.5)
                 assert frame.odometry is None and frame.intrinsics == CALIBRATION
             assert frames[0].timestamp < frames[1].timestamp < frames[2].timestamp
-        source = open_ros2_source(
-            "/guidenav_test/image",
+        source = open_source(
+            "ros2:/guidenav_test/image",
             domain_id=dds_domain,
             odom_topic="/guidenav_test/odom",
             first_frame_timeout_s=10.0,
@@ -402,8 +402,11 @@ def test_traveller_commands_and_events_over_dds(dds_domain):
 @pytest.mark.timeout(30)
 def test_ros2_source_without_publisher_is_a_clear_error_not_a_hang(dds_domain):
     # A hang would trip the 30 s pytest-timeout; the source must give up after its own 0.3 s.
-    source = open_ros2_source(
-        "/guidenav_test/nobody", domain_id=dds_domain, first_frame_timeout_s=0.3, camera_info_timeout_s=0.2
+    source = open_source(
+        "ros2:/guidenav_test/nobody",
+        domain_id=dds_domain,
+        first_frame_timeout_s=0.3,
+        camera_info_timeout_s=0.2,
     )
     assert source.intrinsics is None
     with source, pytest.raises(SourceError, match="no publisher on DDS domain") as info:
@@ -448,7 +451,7 @@ def test_ros2_names_and_configs_are_checked():
     with pytest.raises(GuideNavError, match="domain id"):
         create_robot("ros2", {"domain_id": 400})
     with pytest.raises(SourceError, match="message must be one of"):
-        open_ros2_source("/cam", message="h264")
+        open_source("ros2:/cam", message="h264")
 
 
 def test_ros2_message_layout_matches_the_ros2_definitions():

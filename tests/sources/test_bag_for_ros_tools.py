@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from guidenav.geometry import CAM_TO_ROBOT, quaternion_xyzw, rotation_z
-from guidenav.sources.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
+from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
 from guidenav.types import CameraIntrinsics, Frame, Odometry
 
 reader = pytest.importorskip("mcap_ros2.reader")

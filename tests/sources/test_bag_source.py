@@ -13,9 +13,9 @@ from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import SELECTORS
 from guidenav.mapping.teach import teach
 from guidenav.perception.descriptors import create_descriptor
+from guidenav.recording.bag_writer import BagWriter
 from guidenav.sources import open_source
 from guidenav.sources.bag import OdometryTrack
-from guidenav.sources.bag_writer import BagWriter
 from guidenav.types import CameraIntrinsics, Frame, Odometry
 
 FPS = 10.0
@@ -117,7 +117,7 @@ def test_image_encodings_are_decoded_to_rgb(tmp_path, encoding):
 
 
 def test_unsupported_encoding_is_named(tmp_path):
-    from guidenav.sources.bag_writer import IMAGE, TYPESTORE, _header
+    from guidenav.recording.bag_writer import IMAGE, TYPESTORE, _header
 
     writer = BagWriter(tmp_path / "b", storage="mcap")
     msg = TYPESTORE.types[IMAGE](
@@ -184,7 +184,7 @@ def test_jpeg_quality_sets_the_size_of_compressed_images(tmp_path):
 
 
 def test_bag_directory_drops_an_mcap_suffix():
-    from guidenav.sources.recording import bag_directory
+    from guidenav.recording.topics import bag_directory
 
     assert str(bag_directory("runs/walk.mcap")) == "runs/walk"
     assert str(bag_directory("runs/walk")) == "runs/walk"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import cv2
 import numpy as np
 import pytest
@@ -100,11 +102,23 @@ def test_frame_list_source_is_a_context_manager():
 
 
 def test_scheme_served_by_an_absent_module_is_a_clear_error(monkeypatch):
-    import guidenav.sources as sources
+    from guidenav.sources import SOURCES
 
-    monkeypatch.setitem(sources._EXTERNAL_SCHEMES, "ros2", ("guidenav.sources.no_such_module", "open"))
+    monkeypatch.setattr(SOURCES, "_entries", {k: v for k, v in SOURCES._entries.items() if k != "ros2"})
+    monkeypatch.setitem(sys.modules, "guidenav.sources.ros2", None)  # its import fails, as without DDS
+    monkeypatch.setattr(SOURCES, "unavailable", {})
     with pytest.raises(SourceError, match="'ros2:' is not available in this installation"):
         open_source("ros2:/camera/image_raw")
+
+
+def test_every_public_module_of_the_package_is_a_registered_scheme():
+    """The help and the scheme check list modules without importing them; that holds only while
+    every public module of ``guidenav.sources`` registers the scheme it is named after."""
+    from guidenav.sources import SOURCES, scheme_names
+
+    assert scheme_names() == ["bag", "cam", "folder", "go2", "realsense", "ros2", "video"]
+    SOURCES.load_all()
+    assert sorted(set(SOURCES._entries) | set(SOURCES.unavailable)) == scheme_names()
 
 
 def test_builtin_sources_refuse_settings_they_do_not_have(tmp_path):

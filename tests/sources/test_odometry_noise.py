@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from guidenav.errors import GuideNavError
-from guidenav.sources.odometry_noise import UNOBSERVED_VARIANCE, DeadReckoningCovariance, DeadReckoningNoise
+from guidenav.recording.odometry_noise import UNOBSERVED_VARIANCE, DeadReckoningCovariance, DeadReckoningNoise
 from guidenav.types import Odometry
 
 NOISE = DeadReckoningNoise(

@@ -7,25 +7,36 @@ exist, which one is the default, and every setting ``--set`` can change, without
 from __future__ import annotations
 
 from guidenav.arguments import add_parser
-from guidenav.config import describe_defaults
+from guidenav.config import describe_values
 from guidenav.localization.bayes_filter import FILTERS
 from guidenav.localization.localizer import DEFAULT_FILTER
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.perception.features import DEFAULT_EXTRACTOR, DEFAULT_MATCHER, EXTRACTORS, MATCHERS
+from guidenav.perception.pose_solvers import DEFAULT_SOLVER, POSE_SOLVERS, SCALE_SOURCES
+from guidenav.perception.relative_pose import PoseConfig
 from guidenav.registry import Registry
 from guidenav.runtime.announcer import ANNOUNCERS
 from guidenav.runtime.robots import ROBOTS
+from guidenav.sources import SOURCES
 
-# family -> (heading, registry, its default, where a user chooses it)
-FAMILIES: dict[str, tuple[str, Registry, str, str]] = {
-    "descriptor": ("global descriptors", DESCRIPTORS, DEFAULT_DESCRIPTOR, "teach --descriptor"),
-    "extractor": ("local feature extractors", EXTRACTORS, DEFAULT_EXTRACTOR, "--set pose.extractor"),
-    "matcher": ("local feature matchers", MATCHERS, DEFAULT_MATCHER, "--set pose.matcher"),
-    "selector": ("keyframe selectors", SELECTORS, DEFAULT_SELECTOR, "teach --selector"),
-    "filter": ("filter modes", FILTERS, DEFAULT_FILTER, "--set localizer.filter"),
-    "robot": ("robots", ROBOTS, "null", "repeat --robot"),
-    "announcer": ("announcers", ANNOUNCERS, "auto", "repeat --announcer"),
+# family -> (heading, registry, its defaults, where a user chooses it)
+FAMILIES: dict[str, tuple[str, Registry, tuple[str, ...], str]] = {
+    "source": ("frame sources", SOURCES, (), "--source SCHEME:..., settings as open_source keywords"),
+    "descriptor": ("global descriptors", DESCRIPTORS, (DEFAULT_DESCRIPTOR,), "teach --descriptor"),
+    "selector": ("keyframe selectors", SELECTORS, (DEFAULT_SELECTOR,), "teach --selector"),
+    "extractor": ("local feature extractors", EXTRACTORS, (DEFAULT_EXTRACTOR,), "--set pose.extractor"),
+    "matcher": ("local feature matchers", MATCHERS, (DEFAULT_MATCHER,), "--set pose.matcher"),
+    "solver": ("pose solvers", POSE_SOLVERS, (DEFAULT_SOLVER,), "--set pose.solver"),
+    "scale": (
+        "scale sources, tried in order",
+        SCALE_SOURCES,
+        tuple(c.name for c in PoseConfig().scale_sources),
+        "--set pose.scale_sources",
+    ),
+    "filter": ("filter modes", FILTERS, (DEFAULT_FILTER,), "--set localizer.filter"),
+    "robot": ("robots", ROBOTS, ("null",), "repeat --robot"),
+    "announcer": ("announcers", ANNOUNCERS, ("auto",), "repeat --announcer"),
 }
 
 
@@ -43,16 +54,17 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    for family, (heading, registry, default, chosen_by) in FAMILIES.items():
+    for family, (heading, registry, defaults, chosen_by) in FAMILIES.items():
         if args.family not in (None, family):
             continue
         print(f"{heading} ({chosen_by}):")
         for name in registry.names():
-            mark = "  (default)" if name == default else ""
+            mark = "  (default)" if name in defaults else ""
             if name in registry.unavailable:
                 print(f"  {name}: unavailable here: {registry.unavailable[name]}")
                 continue
             entry = registry.entry(name)
             print(f"  {name}{mark}: {entry.summary}")
-            print(f"      {describe_defaults(entry.config_cls) or '(no settings)'}")
+            settings = describe_values(registry.make_config(name))
+            print(f"      {settings or '(no settings)'}")
     return 0

@@ -20,7 +20,8 @@ from guidenav.arguments import add_parser, settings_epilog
 from guidenav.commands.teach import model_files
 from guidenav.config import dataclass_from_dict, parse_overrides
 from guidenav.errors import GuideNavError, MapFileError
-from guidenav.mapping.map_store import LANDMARKS, MapStore
+from guidenav.mapping.map_schema import LANDMARKS
+from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.perception.descriptors.base import fingerprint

@@ -2,34 +2,23 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import signal
 import sys
 from contextlib import ExitStack
 
 from guidenav.arguments import add_parser, settings_epilog
-from guidenav.config import load_yaml, merge, parse_overrides
+from guidenav.config import load_yaml, merge, parse_overrides, with_settings
 from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import ANNOUNCERS, Announcer, create_announcer
 from guidenav.runtime.loop import LoopConfig, RepeatLoop, RowSink
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline, settings_from_dict
 from guidenav.runtime.traveller import KEY_HELP, CommandSource, KeyboardCommands, TravellerControl
 
-# Recordings are replayed at their own pace: a folder as fast as the disk allows would
-# pretend the pipeline keeps up with a camera it never had to keep up with.
-RECORDED_SCHEMES = ("folder", "video", "bag")
-
 
 def _epilog() -> str:
-    notes = {
-        "robot": "the chosen robot's settings (see `guidenav backends robot`)",
-        "pose.extractor_config": "the local feature extractor's settings (see `guidenav backends`)",
-        "pose.matcher_config": "the local feature matcher's settings (see `guidenav backends`)",
-        "localizer.filter_settings": "the filter mode's settings (see `guidenav backends filter`)",
-    }
-    return settings_epilog(
-        RepeatSettings, notes, [KEY_HELP + " (when stdin is a terminal)"], config_file=True
-    )
+    return settings_epilog(RepeatSettings, extra=[KEY_HELP + " (when stdin is a terminal)"], config_file=True)
 
 
 def register(sub) -> None:
@@ -42,7 +31,13 @@ def register(sub) -> None:
         "--source", required=True, help="frame source: cam:0, ros2:/image_raw, folder:DIR, ..."
     )
     # No choices= list: listing the robots imports their DDS modules, on every command's start.
-    parser.add_argument("--robot", default="null", help="robot interface (see `guidenav backends robot`)")
+    # No argparse default: a flag left out must not override a config file's robot.
+    parser.add_argument(
+        "--robot",
+        default=argparse.SUPPRESS,
+        help="robot interface, as --set robot.name=NAME; `guidenav backends robot` lists them "
+        "(default: null)",
+    )
     parser.add_argument("--rate", type=float, default=10.0, help="control rate in Hz")
     parser.add_argument("--fps", type=float, default=None, help="frame rate of a folder/video recording")
     parser.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic of a bag source")
@@ -105,11 +100,15 @@ def run(args) -> int:
     if args.max_seconds is not None and not args.max_seconds > 0:
         raise GuideNavError(f"--max-seconds must be positive, got {args.max_seconds}")
     raw = merge(load_yaml(args.config) if args.config else {}, parse_overrides(args.set))
+    raw["robot"] = with_settings(raw.get("robot", {}), {"name": getattr(args, "robot", None)})
     if args.weights is not None:
-        raw = merge(raw, {"pose": {"reloc3r": {"checkpoint": args.weights}}})
+        solver = raw.get("pose", {}).get("solver") if isinstance(raw.get("pose"), dict) else None
+        if (solver.get("name") if isinstance(solver, dict) else solver) != "reloc3r":
+            raise GuideNavError(
+                "--weights is the Reloc3r pose stage's checkpoint: add --set pose.solver=reloc3r"
+            )
+        raw["pose"]["solver"] = with_settings(solver, {"checkpoint": args.weights})
     settings = settings_from_dict(raw)
-    if args.weights is not None and settings.pose.solver != "reloc3r":
-        raise GuideNavError("--weights is the Reloc3r pose stage's checkpoint: add --set pose.solver=reloc3r")
     from guidenav.runtime.rerun_log import RerunLogger
     from guidenav.runtime.robots import create_robot
     from guidenav.runtime.telemetry import TelemetryWriter
@@ -118,7 +117,7 @@ def run(args) -> int:
     previous = {s: signal.signal(s, _terminate_as_interrupt) for s in (signal.SIGTERM, signal.SIGHUP)}
     try:
         with ExitStack() as stack:
-            robot = create_robot(args.robot, settings.robot)
+            robot = create_robot(settings.robot.name, settings.robot.settings)
             try:
                 pipeline = build_pipeline(
                     args.map, args.route, settings, robot=robot, allow_incomplete=args.allow_incomplete
@@ -133,9 +132,11 @@ def run(args) -> int:
                     file=sys.stderr,
                 )
             stack.callback(pipeline.driver.close)  # also on errors before the loop starts
-            recorded = args.source.partition(":")[0] in RECORDED_SCHEMES
+            # A recording is replayed at its own pace (a folder as fast as the disk allows would
+            # pretend the pipeline keeps up with a camera it never had to); a live source is
+            # paced by the world, and has no pace to keep.
             source = stack.enter_context(
-                open_source(args.source, fps=args.fps, odom_topic=args.odom_topic, realtime=recorded)
+                open_source(args.source, fps=args.fps, odom_topic=args.odom_topic, realtime=True)
             )
             telemetry = TelemetryWriter(args.telemetry) if args.telemetry else None
             if telemetry is not None:

@@ -2,28 +2,35 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from guidenav.arguments import add_parser, settings_epilog
-from guidenav.config import dataclass_from_dict, describe_defaults, parse_overrides
+from guidenav.arguments import add_parser, settings_epilog, settings_lines
+from guidenav.config import Choice, choice, dataclass_from_dict, parse_overrides, with_settings
 from guidenav.errors import GuideNavError
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import TeachConfig, teach
-from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
-from guidenav.sources import SCHEMES, open_source
-from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC, bag_directory
+from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
+from guidenav.recording.topics import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC, bag_directory
+from guidenav.sources import open_source, scheme_names
+
+
+@dataclass(frozen=True)
+class TeachBackends:
+    """The two backends a teach runs with; ``--descriptor NAME`` and ``--selector NAME`` are
+    ``--set descriptor.name=NAME`` and ``--set selector.name=NAME``."""
+
+    descriptor: Choice = choice(DESCRIPTORS, DEFAULT_DESCRIPTOR)
+    selector: Choice = choice(SELECTORS, DEFAULT_SELECTOR)
 
 
 def _epilog() -> str:
-    selectors = [
-        f"  selector.* ({entry.name}): {describe_defaults(entry.config_cls)}" for entry in SELECTORS.entries()
-    ]
-    sources = f"sources: {', '.join(s + ':' for s in SCHEMES)} e.g. folder:DIR, bag:DIR#/camera/image_raw"
-    return settings_epilog(
-        TeachConfig, extra=[*selectors, "  descriptor.*: see `guidenav backends descriptor`", sources]
-    )
+    schemes = ", ".join(s + ":" for s in scheme_names())
+    sources = f"sources: {schemes} e.g. folder:DIR, bag:DIR#/camera/image_raw"
+    return settings_epilog(TeachConfig, extra=[*settings_lines(TeachBackends), sources])
 
 
 def register(sub) -> None:
@@ -35,11 +42,18 @@ def register(sub) -> None:
     )
     parser.add_argument("--out", required=True, help="map file to create or add the route to")
     parser.add_argument("--route", required=True, help="name of the route in the map file")
+    # No argparse default: a flag left out must not override ``--set selector.name=...``.
     parser.add_argument(
-        "--selector", default=DEFAULT_SELECTOR, choices=SELECTORS.names(), help="keyframe selector"
+        "--selector",
+        default=argparse.SUPPRESS,
+        choices=SELECTORS.names(),
+        help=f"keyframe selector, as --set selector.name=NAME (default: {DEFAULT_SELECTOR})",
     )
     parser.add_argument(
-        "--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor (`guidenav backends descriptor`)"
+        "--descriptor",
+        default=argparse.SUPPRESS,
+        help="global descriptor, as --set descriptor.name=NAME; `guidenav backends descriptor` lists "
+        f"them (default: {DEFAULT_DESCRIPTOR})",
     )
     parser.add_argument(
         "--weights", default=None, help="local checkpoint of a learned descriptor (dinov3, cosplace)"
@@ -80,15 +94,12 @@ def register(sub) -> None:
     parser.set_defaults(func=run)
 
 
-def build_teach_config(overrides: dict) -> tuple[dict, dict, TeachConfig]:
-    """Split ``--set`` overrides into (selector, descriptor, TeachConfig) settings."""
-    selector_overrides = overrides.pop("selector", {})
-    descriptor_overrides = overrides.pop("descriptor", {})
-    if not isinstance(selector_overrides, dict) or not isinstance(descriptor_overrides, dict):
-        raise GuideNavError("--set selector.KEY=VALUE / descriptor.KEY=VALUE need a key after the section")
+def build_teach_config(overrides: dict) -> tuple[TeachBackends, TeachConfig]:
+    """``--set`` overrides as the teach's backends (``descriptor``, ``selector``) and its config."""
+    overrides = dict(overrides)
+    backends = {k: overrides.pop(k) for k in ("descriptor", "selector") if k in overrides}
     return (
-        selector_overrides,
-        descriptor_overrides,
+        dataclass_from_dict(TeachBackends, backends, where="teach"),
         dataclass_from_dict(TeachConfig, overrides, where="teach"),
     )
 
@@ -110,13 +121,19 @@ def _remove_if_empty(path: Path) -> None:
 
 
 def run(args) -> int:
-    selector_overrides, descriptor_overrides, config = build_teach_config(parse_overrides(args.set))
-    descriptor_overrides = {**descriptor_overrides, **model_files(args)}
-    selector = SELECTORS.create(args.selector, selector_overrides)
+    overrides = parse_overrides(args.set)
+    flags = {
+        "descriptor": {"name": getattr(args, "descriptor", None), **model_files(args)},
+        "selector": {"name": getattr(args, "selector", None)},
+    }
+    for key, given in flags.items():
+        overrides[key] = with_settings(overrides.get(key, {}), given)
+    backends, config = build_teach_config(overrides)
+    selector = SELECTORS.build(backends.selector)
     # Cheapest checks first: a missing camera or file fails before a model is read from disk,
     # and neither leaves an empty map file behind.
     with open_source(args.source, fps=args.fps, odom_topic=args.odom_topic, realtime=args.realtime) as source:
-        descriptor = create_descriptor(args.descriptor, descriptor_overrides)
+        descriptor = DESCRIPTORS.build(backends.descriptor)
         created = not Path(args.out).exists()
         try:
             with MapStore(args.out, create=True) as store:

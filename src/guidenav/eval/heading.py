@@ -92,7 +92,7 @@ def run(data_root: Path, xfeat_keypoints: int = 4096, lighterglue_keypoints: int
     xfeat_torch = create_extractor("xfeat", {"max_keypoints": xfeat_keypoints, "runtime": "torch"})
     orb = create_extractor("orb", {"max_keypoints": xfeat_keypoints})
     matchers = {
-        "mnn": create_matcher("mnn", dict(default.matcher_config)),
+        "mnn": create_matcher("mnn", default.matcher.settings),
         "lighterglue": create_matcher("lighterglue"),
         "runtime": runtime.matcher,
         "pose": pose_matcher(RepeatSettings().pose),
@@ -189,8 +189,7 @@ def _main(args: argparse.Namespace) -> int:
     runtime = RepeatSettings()
     print(
         "\nfull resolution 1024x384; the default row is the robot's heading measurement "
-        f"({runtime.pose.extractor} {dict(runtime.pose.extractor_config)}, "
-        f"{runtime.measurement.heading.matcher} {dict(runtime.measurement.heading.matcher_config)}, "
+        f"({runtime.pose.extractor}, {runtime.measurement.heading.matcher}, "
         f"{runtime.measurement.heading.vote}); "
         f"XFeat {args.xfeat_keypoints} keypoints "
         f"(LighterGlue on the best {args.lighterglue_keypoints}, one match per unordered pair); "

@@ -27,14 +27,16 @@ import cv2
 import numpy as np
 
 from guidenav.arguments import add_parser
+from guidenav.config import Choice
 from guidenav.eval.pose_datasets import KITTI, SCANNET, load_kitti, load_scannet_pairs, read_rgb
 from guidenav.eval.pose_report import dataset_dir, default_data_dir, markdown_table
 from guidenav.geometry import angle_between_deg, rotation_angle_deg
 from guidenav.perception.features import LocalFeatures, create_extractor, create_matcher
+from guidenav.perception.pose_solvers import POSE_SOLVERS, MatchedPoints, essential_solvers
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator, pose_features
 from guidenav.perception.reloc3r import Reloc3rConfig, Reloc3rPoseEstimator, load_network
-from guidenav.perception.twoview.essential import SOLVERS
 from guidenav.perception.twoview.mounting import CameraMount
+from guidenav.perception.twoview.triangulation import bearings
 from guidenav.progress import progress_bar
 from guidenav.provenance import write_json
 from guidenav.runtime.pipeline import RepeatSettings
@@ -57,7 +59,8 @@ class PoseMethod:
     @property
     def name(self) -> str:
         if self.features == RUNTIME:
-            return f"runtime (pose stage: {ROBOT_POSE.extractor}+{ROBOT_POSE.matcher}+{self.solver})"
+            pose = ROBOT_POSE
+            return f"runtime (pose stage: {pose.extractor.name}+{pose.matcher.name}+{self.solver})"
         return f"{self.features}+{self.matcher}+{self.solver}"
 
     @property
@@ -71,12 +74,12 @@ RELOC3R = "reloc3r (local checkpoint)"
 NOT_MEASURED = "not measured (no --reloc3r-weights)"
 ROBOT_POSE = RepeatSettings().pose
 METHODS = (
-    PoseMethod(RUNTIME, RUNTIME, ROBOT_POSE.solver),
+    PoseMethod(RUNTIME, RUNTIME, ROBOT_POSE.solver.name),
     *(
         PoseMethod(f, m, s)
         # xfeat_torch: XFeat's network on torch instead of the default ONNX Runtime, same decoding
         for f, m in (("xfeat", "mnn"), ("xfeat_torch", "mnn"), ("xfeat", "lighterglue"), ("orb", "mnn"))
-        for s in SOLVERS
+        for s in essential_solvers()
     ),
 )
 
@@ -108,7 +111,7 @@ class FeatureBank:
         }
         config = PoseConfig()
         self.matchers = {
-            "mnn": create_matcher("mnn", dict(config.matcher_config)),
+            "mnn": create_matcher("mnn", config.matcher.settings),
             "lighterglue": create_matcher("lighterglue"),
             RUNTIME: runtime_matcher,
         }
@@ -167,10 +170,11 @@ def run_scannet(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
         points = _pair_points(bank, str(pair.path_a), images[0], str(pair.path_b), images[1])
         R_gt, t_gt = pair.T_ab[:3, :3], pair.T_ab[:3, 3]
         for m in METHODS:
-            if m.solver not in SOLVERS:
+            if m.solver not in essential_solvers():
                 continue  # planar: a ground robot's model, not a hand-held camera's
             pa, pb = points[(m.features, m.matcher)]
-            geometry = SOLVERS[m.solver](pa, pb, ka, kb, 1.0, PoseConfig().ransac_iterations)
+            matched = MatchedPoints(pa, pb, bearings(pa, ka), bearings(pb, kb), ka, CameraMount(), 1.0, kb)
+            geometry = POSE_SOLVERS.create(m.solver).solve(matched)
             if geometry is None:
                 errors[m.name].append(float("inf"))
                 continue
@@ -182,7 +186,7 @@ def run_scannet(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
     rows = []
     for m in METHODS:
         row = {"dataset": SCANNET, "method": m.name, "default": m.default, "pairs": len(pairs)}
-        if m.solver not in SOLVERS:
+        if m.solver not in essential_solvers():
             row.update({f"auc_at_{int(t)}": NOT_PLANAR for t in AUC_THRESHOLDS_DEG})
         else:
             aucs = pose_auc(np.array(errors[m.name]), AUC_THRESHOLDS_DEG)
@@ -224,7 +228,8 @@ def run_kitti(root: Path, bank: FeatureBank, reloc3r=None) -> list[dict]:
         for m in METHODS:
             # the robot's settings for its row (no odometry here: the ground plane is the scale source)
             base = ROBOT_POSE if m.default else PoseConfig()
-            config = dataclasses.replace(base, solver=m.solver, scale_sources=("ground_plane",))
+            solver = base.solver if m.solver == base.solver.name else Choice(m.solver)
+            config = dataclasses.replace(base, solver=solver, scale_sources=(Choice("ground_plane"),))
             estimator = RelativePoseEstimator(
                 config,
                 seq.intrinsics,

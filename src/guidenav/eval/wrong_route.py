@@ -39,9 +39,9 @@ from guidenav.mapping.teach import teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.progress import progress_bar
 from guidenav.provenance import write_json
+from guidenav.recording.topics import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
 from guidenav.sources import FrameListSource, open_source
-from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 from guidenav.types import Frame, LocalizerState
 
 RATE_HZ = 10.0  # frames are played at the loop's default rate

@@ -31,12 +31,11 @@ Per frame: one similarity scan ``map_descriptors @ q`` plus O(N) vector operatio
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from guidenav.config import check_ranges, setting
+from guidenav.config import Choice, check_ranges, choice, setting
 from guidenav.errors import GuideNavError
 from guidenav.localization.bayes_filter import (
     FILTERS,
@@ -52,8 +51,8 @@ START_MODES = ("auto", "route_start", "anywhere")
 
 @dataclass(frozen=True)
 class LocalizerConfig:
-    filter: str = DEFAULT_FILTER  # a registered filter mode: "odometry" (ours) or "placenav" (reference)
-    filter_settings: dict[str, Any] = field(default_factory=dict)  # overrides of that mode's defaults
+    # a registered filter mode and its settings: "odometry" (ours) or "placenav" (reference)
+    filter: Choice = choice(FILTERS, DEFAULT_FILTER)
     # nodes either side of the best node counted into the confidence
     confidence_window: int = setting(2, ge=0)
     # weight of the newest frame in the smoothed familiarity
@@ -95,11 +94,8 @@ class LocalizerConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self, "localizer")
-        if not isinstance(self.filter_settings, dict):
-            raise GuideNavError("localizer.filter_settings must be a mapping of the filter mode's settings")
         if not self.lost_familiarity <= self.track_familiarity:
             raise GuideNavError("localizer.lost_familiarity must be <= track_familiarity")
-        FILTERS.make_config(self.filter, self.filter_settings)  # the mode and its settings, checked now
 
 
 def familiarity_yardstick(descriptors: np.ndarray, sample: int) -> tuple[float, float]:
@@ -131,7 +127,7 @@ class Localizer:
         if not np.all(np.isfinite(descriptors)):
             raise GuideNavError("the map's keyframe descriptors hold NaN or infinite values")
         self.map_descriptors = descriptors
-        self.filter = FILTERS.create(self.config.filter, self.config.filter_settings)  # fails early
+        self.filter = FILTERS.build(self.config.filter)  # fails early
         spacing = float(getattr(self.filter.config, "fallback_spacing_m", 1.0))
         self.positions_m = node_positions(descriptors.shape[0], distances_m, spacing)
         self.metric_positions = has_route_distances(descriptors.shape[0], distances_m)
@@ -144,7 +140,7 @@ class Localizer:
 
     def reset(self) -> None:
         """Forget everything (a fresh filter too): the next frame localises over the whole map."""
-        self.filter = FILTERS.create(self.config.filter, self.config.filter_settings)
+        self.filter = FILTERS.build(self.config.filter)
         self.belief: np.ndarray | None = None
         self.state = LocalizerState.LOCALIZING
         self.familiarity: float | None = None  # smoothed; starts at the first frame's own value

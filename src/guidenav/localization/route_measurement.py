@@ -117,7 +117,7 @@ class MeasurementReport:
 def measurement_heading(config: MeasurementConfig, extractor: FeatureExtractor) -> HeadingEstimator:
     """The route frame's heading measurement: the shift vote over the pose stage's own features
     (no second extraction per frame), matched with the heading's own matcher
-    (``measurement.heading.matcher_config``). The vote rejects outliers itself, so it gains from
+    (``measurement.heading.matcher``). The vote rejects outliers itself, so it gains from
     the matches that the pose stage's similarity floor drops (``eval heading``'s rows show it);
     ``eval heading`` builds its default row with this function."""
     return HeadingEstimator(config.heading, extractor=extractor)

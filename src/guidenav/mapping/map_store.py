@@ -4,7 +4,8 @@ Why SQLite: transactional writes, so ``teach`` commits each keyframe as it goes 
 (even SIGKILL) leaves the last committed state readable; one portable file; inspectable
 with any SQLite tool; and no pickle anywhere (see map_blobs for how images, descriptors and
 3D points are stored). How the file is opened, journalled and recovered after a crash is
-map_file's; this module holds the schema and the ``MapStore`` that reads and edits routes.
+map_file's, the schema is map_schema's and the edits of a route are route_edits'; this module
+holds the ``MapStore`` that writes, reads and checks routes.
 
 Every way a file can be wrong (missing, truncated, garbage, a newer schema, an unknown
 route, keyframes built by another descriptor configuration, a gap in a route's keyframe
@@ -28,7 +29,6 @@ hidden from listings and is removed by the next teach of the same name.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import platform
@@ -64,73 +64,17 @@ from guidenav.mapping.map_file import (
     read_header,
     sqlite_failure,
 )
+from guidenav.mapping.map_schema import (
+    MIGRATE_1_TO_2,
+    SCHEMA,
+    SCHEMA_VERSION,
+    STAGING_PREFIX,
+    WRITERS_TABLE,
+)
+from guidenav.mapping.route_edits import RouteEdits
 from guidenav.mapping.topomap import TopoMap
 from guidenav.registry import config_hash
 from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry
-
-SCHEMA_VERSION = 2
-LANDMARKS = ("curb", "crossing", "turn", "door", "destination")
-# Staging routes of an overwrite are stored as STAGING_PREFIX + name; users cannot pick such names.
-STAGING_PREFIX = ".staging/"
-
-_SCHEMA = """
-CREATE TABLE schema_version (version INTEGER NOT NULL);
-CREATE TABLE creation_info (guidenav_version TEXT NOT NULL, created_at TEXT NOT NULL, host TEXT NOT NULL);
-CREATE TABLE routes (
-    id INTEGER PRIMARY KEY,
-    name TEXT NOT NULL UNIQUE,
-    created_at TEXT NOT NULL,
-    source TEXT NOT NULL,
-    complete INTEGER NOT NULL DEFAULT 0,
-    descriptor_name TEXT NOT NULL,
-    descriptor_config TEXT NOT NULL,
-    descriptor_fingerprint TEXT NOT NULL,
-    descriptor_dim INTEGER NOT NULL,
-    selector_name TEXT NOT NULL,
-    selector_config TEXT NOT NULL,
-    fx REAL, fy REAL, cx REAL, cy REAL, camera_width INTEGER, camera_height INTEGER,
-    scale_source TEXT NOT NULL DEFAULT 'none',
-    structure TEXT NOT NULL DEFAULT '{}'
-);
-CREATE TABLE keyframes (
-    id INTEGER PRIMARY KEY,
-    route_id INTEGER NOT NULL REFERENCES routes(id) ON DELETE CASCADE,
-    idx INTEGER NOT NULL,
-    timestamp REAL NOT NULL,
-    source_index INTEGER NOT NULL,
-    jpeg BLOB NOT NULL,
-    descriptor BLOB NOT NULL,
-    x REAL, y REAL, yaw REAL,
-    distance_m REAL NOT NULL,
-    quality REAL NOT NULL,
-    annotations TEXT NOT NULL DEFAULT '{}',
-    UNIQUE (route_id, idx)
-);
-CREATE TABLE keyframe_structure (
-    keyframe_id INTEGER PRIMARY KEY REFERENCES keyframes(id) ON DELETE CASCADE,
-    path_x REAL, path_y REAL, path_yaw REAL,
-    point_count INTEGER NOT NULL,
-    descriptor_dim INTEGER NOT NULL,
-    xyz BLOB NOT NULL,
-    keypoints BLOB NOT NULL,
-    descriptors BLOB NOT NULL
-);
-"""
-_STRUCTURE_TABLE = _SCHEMA[_SCHEMA.index("CREATE TABLE keyframe_structure") :].strip().rstrip(";")
-# schema 1 -> 2: the structure table and the two route columns; old routes have no structure
-_MIGRATE_1_TO_2 = [
-    (_STRUCTURE_TABLE, ()),
-    ("ALTER TABLE routes ADD COLUMN scale_source TEXT NOT NULL DEFAULT 'none'", ()),
-    ("ALTER TABLE routes ADD COLUMN structure TEXT NOT NULL DEFAULT '{}'", ()),
-    ("UPDATE schema_version SET version=2", ()),
-]
-# Who is teaching a route: one row from begin_route to finish_route (older files lack the table;
-# older GuideNav versions ignore it, and deleting the route deletes its row).
-_WRITERS_TABLE = (
-    "CREATE TABLE IF NOT EXISTS route_writers ("
-    "route_id INTEGER PRIMARY KEY REFERENCES routes(id) ON DELETE CASCADE, "
-    "host TEXT NOT NULL, pid INTEGER NOT NULL, process_start TEXT NOT NULL, started_at TEXT NOT NULL)"
-)
 
 
 @dataclass(frozen=True)
@@ -153,24 +97,6 @@ class KeyframeImageConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self, "keyframe_images")
-
-
-_KEYFRAME_COLUMNS = (
-    "idx, timestamp, source_index, jpeg, descriptor, x, y, yaw, distance_m, quality, annotations"
-)
-_STRUCTURE_COLUMNS = "path_x, path_y, path_yaw, point_count, descriptor_dim, xyz, keypoints, descriptors"
-
-
-@dataclass(frozen=True)
-class RemovedKeyframes:
-    """The stored rows of keyframes about to be dropped, so that the drop can be undone."""
-
-    route: str
-    rows: tuple[tuple[tuple, tuple | None], ...]  # (keyframe columns, structure columns or None)
-
-    @property
-    def indices(self) -> list[int]:
-        return [values[0] for values, _ in self.rows]
 
 
 @dataclass(frozen=True)
@@ -223,23 +149,11 @@ class RouteInfo:
         return {part: n / 1e6 / (self.length_m / 1000.0) for part, n in self.bytes_by_part.items()}
 
 
-def _canonical_annotations(text: str) -> str:
-    """Annotations as the revision sees them: parsed, with empty lists left out ("{}" and
-    '{"landmarks": []}' say the same); text that does not parse is taken as it is."""
-    try:
-        parsed = json.loads(text)
-    except json.JSONDecodeError:
-        return text
-    if isinstance(parsed, dict):
-        parsed = {key: value for key, value in parsed.items() if value != []}
-    return json.dumps(parsed, sort_keys=True)
-
-
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
-class MapStore:
+class MapStore(RouteEdits):
     """A map file. ``MapStore(path)`` opens an existing one; ``create=True`` also makes a new one;
     ``read_only=True`` refuses every write (``map review --read-only``)."""
 
@@ -271,7 +185,7 @@ class MapStore:
     # -- file level -----------------------------------------------------------------------
     def _create(self) -> None:
         self._db.execute("BEGIN")
-        for statement in _SCHEMA.split(";"):
+        for statement in SCHEMA.split(";"):
             if statement.strip():
                 self._db.execute(statement)
         self._db.execute("INSERT INTO schema_version VALUES (?)", (SCHEMA_VERSION,))
@@ -335,7 +249,7 @@ class MapStore:
         self._become_writer()
         migrate = self.version < SCHEMA_VERSION
         if migrate:
-            statements = _MIGRATE_1_TO_2 + statements
+            statements = MIGRATE_1_TO_2 + statements
         try:
             self._db.execute("BEGIN IMMEDIATE")
             if guard is not None and self._revision(guard[0]) != guard[2]:
@@ -471,7 +385,7 @@ class MapStore:
         """Statements that record this process as the teach of ``route``, for ``teach_state``."""
         pid = os.getpid()
         return [
-            (_WRITERS_TABLE, ()),
+            (WRITERS_TABLE, ()),
             (
                 "INSERT OR REPLACE INTO route_writers (route_id, host, pid, process_start, started_at) "
                 "SELECT id, ?, ?, ?, ? FROM routes WHERE name=?",
@@ -536,7 +450,7 @@ class MapStore:
         """Mark ``route`` (a name from ``begin_route``) complete; a staging route replaces the
         route it stands in for, in the same transaction. Returns the final name."""
         route_id = self._route_row(route)[0]
-        done = [(_WRITERS_TABLE, ()), ("DELETE FROM route_writers WHERE route_id=?", (route_id,))]
+        done = [(WRITERS_TABLE, ()), ("DELETE FROM route_writers WHERE route_id=?", (route_id,))]
         if not route.startswith(STAGING_PREFIX):
             self._write([("UPDATE routes SET complete=1 WHERE id=?", (route_id,)), *done])
             return route
@@ -840,7 +754,7 @@ class MapStore:
     ) -> None:
         """Store a route's structure (one entry per keyframe, in index order) in one transaction,
         replacing any it had."""
-        from guidenav.mapping.structure import SCALE_SOURCES
+        from guidenav.mapping.structure_config import SCALE_SOURCES
 
         if scale_source not in SCALE_SOURCES:
             raise MapFileError(
@@ -898,198 +812,6 @@ class MapStore:
         return [
             r[0] for r in self._query("SELECT idx FROM keyframes WHERE route_id=? ORDER BY idx", (route_id,))
         ]
-
-    # -- edits ------------------------------------------------------------------------------
-    # Each edit is one transaction. ``expect_revision`` (from ``route_revision``) makes it refuse,
-    # with MapConflictError, a route that changed since the caller looked at it: the review page
-    # names keyframes by index, and after another writer's drop an index means another place.
-    def _revision(self, route_id: int) -> str:
-        """Over what identifies each keyframe (its frame in the teach stream, its stamp) rather than
-        its row id, which a restored keyframe does not get back, and over its landmarks as
-        parsed, so that undoing an edit brings the route back to the revision it had."""
-        name, complete = self._query("SELECT name, complete FROM routes WHERE id=?", (route_id,))[0]
-        rows = self._query(
-            "SELECT idx, source_index, timestamp, annotations FROM keyframes WHERE route_id=? ORDER BY idx",
-            (route_id,),
-        )
-        content = [(idx, src, stamp, _canonical_annotations(notes)) for idx, src, stamp, notes in rows]
-        digest = hashlib.sha1(json.dumps([name, complete, content]).encode())
-        return digest.hexdigest()[:16]
-
-    def route_revision(self, route: str) -> str:
-        """A token that changes with every edit of the route: its name, and which keyframes it has,
-        in what order, with what landmarks. Reading it touches no image."""
-        return self._revision(self._route_row(route)[0])
-
-    def drop_keyframes(self, route: str, indices: list[int], expect_revision: str | None = None) -> int:
-        """Remove keyframes and renumber the rest 0..N-1 in one transaction; returns how many remain.
-
-        Distances along the route, odometry and annotations stay with their keyframes: they are
-        facts about the place, not about its position in the list.
-        """
-        route_id = self._route_row(route)[0]
-        expect_revision = expect_revision or self._revision(route_id)  # what the checks below read
-        existing = self.keyframe_indices(route)
-        missing = sorted(set(indices) - set(existing))
-        if missing:
-            raise MapFileError(
-                f"route {route!r} has no keyframe {missing[0]} (it has 0..{len(existing) - 1})"
-            )
-        keep = [i for i in existing if i not in set(indices)]
-        if not keep:
-            raise MapFileError(
-                f"dropping all keyframes would leave route {route!r} empty; use a new teach instead"
-            )
-        statements = [
-            ("DELETE FROM keyframes WHERE route_id=? AND idx=?", (route_id, i)) for i in sorted(set(indices))
-        ]
-        # Ascending order never collides with the UNIQUE (route_id, idx): new <= old for every row.
-        statements += [
-            ("UPDATE keyframes SET idx=? WHERE route_id=? AND idx=?", (new, route_id, old))
-            for new, old in enumerate(keep)
-            if new != old
-        ]
-        self._write(statements, guard=(route_id, route, expect_revision))
-        return len(keep)
-
-    def removed_keyframes(self, route: str, indices: list[int]) -> RemovedKeyframes:
-        """Everything stored for these keyframes, to put back with ``restore_keyframes`` after a
-        ``drop_keyframes`` of the same indices (the review page's undo)."""
-        route_id = self._route_row(route)[0]
-        self._check_numbering(route_id, route)
-        rows = []
-        for index in sorted(set(indices)):
-            found = self._query(
-                f"SELECT id, {_KEYFRAME_COLUMNS} FROM keyframes WHERE route_id=? AND idx=?", (route_id, index)
-            )
-            if not found:
-                raise MapFileError(f"route {route!r} has no keyframe {index}")
-            structure = None
-            if self.has_structure_tables:
-                stored = self._query(
-                    f"SELECT {_STRUCTURE_COLUMNS} FROM keyframe_structure WHERE keyframe_id=?", (found[0][0],)
-                )
-                structure = stored[0] if stored else None
-            rows.append((found[0][1:], structure))
-        return RemovedKeyframes(route, tuple(rows))
-
-    def restore_keyframes(
-        self, route: str, removed: RemovedKeyframes, expect_revision: str | None = None
-    ) -> int:
-        """Put dropped keyframes back at their old indices, moving the others up to make room, in one
-        transaction; returns how many keyframes the route then has."""
-        route_id = self._route_row(route)[0]
-        expect_revision = expect_revision or self._revision(route_id)
-        current = self.keyframe_indices(route)
-        back = [row[0][0] for row in removed.rows]
-        total = len(current) + len(back)
-        if any(not 0 <= i < total for i in back):
-            raise MapFileError(f"route {route!r}: the keyframes to restore do not fit its {len(current)}")
-        final = [i for i in range(total) if i not in set(back)]
-        # Descending order never collides with the UNIQUE (route_id, idx): new >= old for every row.
-        statements = [
-            ("UPDATE keyframes SET idx=? WHERE route_id=? AND idx=?", (new, route_id, old))
-            for old, new in reversed(list(enumerate(final)))
-            if new != old
-        ]
-        marks = ", ".join("?" * len(_KEYFRAME_COLUMNS.split(", ")))
-        for values, structure in removed.rows:
-            insert = f"INSERT INTO keyframes (route_id, {_KEYFRAME_COLUMNS}) VALUES (?, {marks})"
-            statements.append((insert, (route_id, *values)))
-            if structure is not None:
-                statements.append(
-                    (
-                        f"INSERT INTO keyframe_structure (keyframe_id, {_STRUCTURE_COLUMNS}) "
-                        f"SELECT id, {', '.join('?' * len(structure))} FROM keyframes "
-                        "WHERE route_id=? AND idx=?",
-                        (*structure, route_id, values[0]),
-                    )
-                )
-        self._write(statements, guard=(route_id, route, expect_revision))
-        return total
-
-    def _annotations(self, route_id: int, route: str, index: int) -> dict[str, Any]:
-        self._check_numbering(route_id, route)
-        rows = self._query("SELECT annotations FROM keyframes WHERE route_id=? AND idx=?", (route_id, index))
-        if not rows:
-            raise MapFileError(f"route {route!r} has no keyframe {index}")
-        try:
-            annotations = json.loads(rows[0][0])
-        except json.JSONDecodeError as exc:
-            raise MapFileError(f"route {route!r} keyframe {index}: annotations are damaged") from exc
-        if not isinstance(annotations, dict) or not isinstance(annotations.get("landmarks", []), list):
-            raise MapFileError(f"route {route!r} keyframe {index}: annotations are damaged")
-        return annotations
-
-    def _set_annotations(
-        self, route_id: int, route: str, index: int, annotations: dict, expect_revision: str | None
-    ) -> None:
-        if annotations.get("landmarks") == []:  # the last one removed: as before the first was added
-            annotations = {key: value for key, value in annotations.items() if key != "landmarks"}
-        self._write(
-            [
-                (
-                    "UPDATE keyframes SET annotations=? WHERE route_id=? AND idx=?",
-                    (json.dumps(annotations, sort_keys=True), route_id, index),
-                )
-            ],
-            guard=(route_id, route, expect_revision),
-        )
-
-    def annotate(
-        self,
-        route: str,
-        index: int,
-        landmark: str,
-        note: str = "",
-        expect_revision: str | None = None,
-        position: int | None = None,
-    ) -> dict[str, Any]:
-        """Mark a landmark (curb, crossing, turn, door, destination) on keyframe ``index``, after the
-        ones it has (or at ``position`` in its list)."""
-        if landmark not in LANDMARKS:
-            raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
-        route_id = self._route_row(route)[0]
-        expect_revision = expect_revision or self._revision(route_id)
-        annotations = self._annotations(route_id, route, index)
-        entry = {"type": landmark, **({"note": note} if note else {})}
-        landmarks = annotations.setdefault("landmarks", [])
-        landmarks.insert(len(landmarks) if position is None else position, entry)
-        self._set_annotations(route_id, route, index, annotations, expect_revision)
-        return annotations
-
-    def remove_landmark(
-        self, route: str, index: int, position: int, expect_revision: str | None = None
-    ) -> dict[str, Any]:
-        """Remove the ``position``-th landmark (0-based, as ``map info``/``map show`` list them) of
-        keyframe ``index``; returns the removed entry."""
-        route_id = self._route_row(route)[0]
-        expect_revision = expect_revision or self._revision(route_id)
-        annotations = self._annotations(route_id, route, index)
-        landmarks = annotations.get("landmarks", [])
-        if not 0 <= position < len(landmarks):
-            raise MapFileError(
-                f"route {route!r} keyframe {index} has {len(landmarks)} landmark(s), no number {position}"
-            )
-        removed = landmarks.pop(position)
-        self._set_annotations(route_id, route, index, annotations, expect_revision)
-        return removed
-
-    def rename_route(self, route: str, new_name: str, expect_revision: str | None = None) -> None:
-        """Give a route another name (its keyframes, structure and teach record stay as they are)."""
-        route_id = self._route_row(route)[0]
-        expect_revision = expect_revision or self._revision(route_id)
-        if not new_name.strip() or new_name.startswith(STAGING_PREFIX) or new_name != new_name.strip():
-            raise MapFileError(
-                f"a route name must be non-empty, without surrounding spaces, and not start with "
-                f"{STAGING_PREFIX!r}; got {new_name!r}"
-            )
-        if new_name != route and self._query("SELECT 1 FROM routes WHERE name=?", (new_name,)):
-            raise MapFileError(f"{self.path} already has a route {new_name!r}; choose another name")
-        self._write(
-            [("UPDATE routes SET name=? WHERE id=?", (new_name, route_id))],
-            guard=(route_id, route, expect_revision),
-        )
 
     def keyframe_jpeg(self, route: str, index: int) -> bytes:
         """One keyframe's stored JPEG, as taught (no re-encode)."""

@@ -37,8 +37,8 @@ from guidenav.mapping.selection import Candidate, KeyframeSelector
 from guidenav.mapping.structure import StructureConfig, build_structure
 from guidenav.perception.descriptors.base import GlobalDescriptor, fingerprint
 from guidenav.progress import progress_bar
+from guidenav.recording.topics import bag_directory
 from guidenav.sources import FrameSource
-from guidenav.sources.recording import bag_directory
 from guidenav.types import Frame, Keyframe, Odometry
 
 
@@ -111,7 +111,7 @@ class _Recorder:
 
     def __init__(self, path: Path, source: FrameSource, config: RecordConfig) -> None:
         # Imported here: the ROS type store costs a quarter second, and only recording needs it.
-        from guidenav.sources import bag_writer
+        from guidenav.recording import bag_writer
 
         self.jpeg_quality = config.jpeg_quality
         self.writer = bag_writer.BagWriter(bag_directory(path), storage="mcap")

@@ -15,25 +15,21 @@ Windows are fractions of the image width, so one configuration serves any resolu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from guidenav.config import check_ranges, setting
+from guidenav.config import Choice, check_ranges, choice, setting
 from guidenav.errors import GuideNavError
-from guidenav.perception.features import FeatureExtractor, FeatureMatcher, LocalFeatures, create_extractor
-from guidenav.perception.features import create_matcher as _create_matcher
+from guidenav.perception.features import EXTRACTORS, MATCHERS, FeatureExtractor, FeatureMatcher, LocalFeatures
 
 VOTES = ("shift2d", "histogram", "median")
 
 
 @dataclass(frozen=True)
 class HeadingConfig:
-    extractor: str = "xfeat"
-    extractor_config: dict[str, Any] = field(default_factory=lambda: {"max_keypoints": 4096})
-    matcher: str = "mnn"
-    matcher_config: dict[str, Any] = field(default_factory=lambda: {"min_similarity": 0.0})
+    extractor: Choice = choice(EXTRACTORS, "xfeat", max_keypoints=4096)
+    matcher: Choice = choice(MATCHERS, "mnn", min_similarity=0.0)
     # shift2d (our default) | histogram (BearNav/GRIEF) | median (plain)
     vote: str = setting("shift2d", choices=VOTES)
     # half-width of the dx inlier window, fraction of the image width
@@ -105,10 +101,8 @@ class HeadingEstimator:
         matcher: FeatureMatcher | None = None,
     ) -> None:
         self.config = config or HeadingConfig()
-        self.extractor = extractor or create_extractor(
-            self.config.extractor, dict(self.config.extractor_config)
-        )
-        self.matcher = matcher or _create_matcher(self.config.matcher, dict(self.config.matcher_config))
+        self.extractor = extractor or EXTRACTORS.build(self.config.extractor)
+        self.matcher = matcher or MATCHERS.build(self.config.matcher)
 
     def shift_from_features(self, features_a: LocalFeatures, features_b: LocalFeatures) -> ShiftEstimate:
         matches = self.matcher.match(features_a, features_b)

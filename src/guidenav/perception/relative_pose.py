@@ -13,54 +13,47 @@ controller can still turn onto the taught heading. Anything we cannot trust is
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from guidenav.config import check_ranges, setting
+from guidenav.config import Choice, check_ranges, choice, choices, setting
 from guidenav.errors import GuideNavError
 from guidenav.geometry import rotation_angle_deg
 from guidenav.perception.features import (
+    EXTRACTORS,
+    MATCHERS,
     FeatureExtractor,
     FeatureMatcher,
     KeyframeFeatureCache,
-    create_extractor,
 )
-from guidenav.perception.features import create_matcher as _create_matcher
-from guidenav.perception.reloc3r import Reloc3rConfig, Reloc3rPoseEstimator
-from guidenav.perception.twoview.essential import SOLVERS
+from guidenav.perception.pose_solvers import (
+    DEFAULT_SOLVER,
+    POSE_SOLVERS,
+    SCALE_SOURCES,
+    MatchedPoints,
+    PoseSolver,
+    ScaleFinder,
+)
+from guidenav.perception.reloc3r import Reloc3rPoseEstimator
+from guidenav.perception.twoview.essential import TwoViewPose
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
-from guidenav.perception.twoview.planar import PlanarConfig, planar_two_view
 from guidenav.perception.twoview.rotation import angular_residuals, fit_rotation, kabsch
-from guidenav.perception.twoview.triangulation import (
-    GroundPlaneConfig,
-    bearings,
-    ground_distance,
-    triangulate,
-)
+from guidenav.perception.twoview.triangulation import bearings
 from guidenav.types import CameraIntrinsics, Pose2D, PoseEstimate, ScaleSource
 
 ROTATION_ONLY = "rotation only: baseline too small for a translation"
-SCALE_SOURCES = ("ground_plane", "odometry")
-# reloc3r: the paper's learned pose, a pose stage of its own (``create_pose_stage``), no matching
-POSE_SOLVERS = ("planar", *SOLVERS, "reloc3r")
 
 
 @dataclass(frozen=True)
 class PoseConfig:
-    extractor: str = "xfeat"
-    extractor_config: dict[str, Any] = field(default_factory=lambda: {"max_keypoints": 1024})
-    matcher: str = "mnn"
-    matcher_config: dict[str, Any] = field(default_factory=lambda: {"min_similarity": 0.82})
-    # planar (ours: yaw vote, then the step direction; twoview.planar) | poselib | opencv (essential matrix)
-    solver: str = setting("planar", choices=POSE_SOLVERS)
-    planar: PlanarConfig = field(default_factory=PlanarConfig)
-    max_epipolar_error_px: float = setting(1.0, gt=0)
-    ransac_iterations: int = setting(1000, ge=1, le=1_000_000)  # cap per frame; see twoview.essential
+    extractor: Choice = choice(EXTRACTORS, "xfeat", max_keypoints=1024)
+    matcher: Choice = choice(MATCHERS, "mnn", min_similarity=0.82)
+    # planar (ours: yaw vote, then the step direction), poselib | opencv (essential matrix), reloc3r
+    solver: Choice = choice(POSE_SOLVERS, DEFAULT_SOLVER)
+    max_epipolar_error_px: float = setting(1.0, gt=0)  # the inlier threshold of every solver from matches
     min_matches: int = setting(20, ge=3)
     min_inliers: int = setting(15, ge=0)
     min_inlier_ratio: float = setting(0.2, ge=0, le=1)
@@ -70,13 +63,7 @@ class PoseConfig:
     # median inlier parallax below which translation is not observable
     min_parallax_deg: float = setting(0.3, ge=0)
     # tried in order; unit length when none applies
-    scale_sources: tuple[str, ...] = setting(SCALE_SOURCES, choices=SCALE_SOURCES)
-    # ground-plane scale this far (either way) from the teach gap: refused
-    max_scale_ratio: float = setting(2.0, ge=1)
-    ground: GroundPlaneConfig = field(default_factory=GroundPlaneConfig)
-    # ground candidates: rays at least this far below the horizon
-    ground_min_depression_deg: float = setting(3.0, ge=0, le=90)
-    reloc3r: Reloc3rConfig = field(default_factory=Reloc3rConfig)  # solver=reloc3r only
+    scale_sources: tuple[Choice, ...] = choices(SCALE_SOURCES, "ground_plane", "odometry")
 
     def __post_init__(self) -> None:
         check_ranges(self, "pose")
@@ -94,13 +81,13 @@ def check_intrinsics(k: CameraIntrinsics) -> None:
 
 def pose_matcher(config: PoseConfig) -> FeatureMatcher:
     """The pose stage's matcher alone (``eval heading`` puts it beside the heading's own)."""
-    return _create_matcher(config.matcher, dict(config.matcher_config))
+    return MATCHERS.build(config.matcher)
 
 
 def pose_features(config: PoseConfig) -> tuple[FeatureExtractor, FeatureMatcher]:
     """The local features the pose stage extracts and matches, which the route frame's PnP and
     heading measurements share; evaluations build the robot's configuration through this too."""
-    return create_extractor(config.extractor, dict(config.extractor_config)), pose_matcher(config)
+    return EXTRACTORS.build(config.extractor), pose_matcher(config)
 
 
 class RelativePoseEstimator:
@@ -121,7 +108,9 @@ class RelativePoseEstimator:
         matcher: FeatureMatcher | None = None,
     ) -> None:
         check_intrinsics(intrinsics)
-        self.config = dataclasses.replace(config, solver="planar") if config.solver == "reloc3r" else config
+        self.config = config
+        self.solver: PoseSolver = POSE_SOLVERS.build(config.solver)
+        self.scale_sources: list[ScaleFinder] = [SCALE_SOURCES.build(s) for s in config.scale_sources]
         self.intrinsics = intrinsics
         self.mount = mount or CameraMount()
         made = pose_features(config) if extractor is None or matcher is None else (extractor, matcher)
@@ -168,12 +157,10 @@ class RelativePoseEstimator:
             return _invalid("non-finite camera intrinsics", n)
         rays_cur, rays_kf = bearings(points_cur, k), bearings(points_kf, k)
         threshold_rad = c.max_epipolar_error_px / (0.5 * (k.fx + k.fy))
-        if c.solver == "planar":
-            geometry = planar_two_view(rays_cur, rays_kf, self.mount, threshold_rad, c.planar)
-        else:
-            geometry = SOLVERS[c.solver](
-                points_cur, points_kf, k, k, c.max_epipolar_error_px, c.ransac_iterations
-            )
+        matched = MatchedPoints(
+            points_cur, points_kf, rays_cur, rays_kf, k, self.mount, c.max_epipolar_error_px
+        )
+        geometry = self.solver.solve(matched)
         if geometry is not None and geometry.inliers.sum() >= 3:
             # A pure rotation explains a tiny-baseline pair as well as the essential matrix does;
             # how far the E-inliers stray from their best rotation is the parallax that makes
@@ -184,25 +171,21 @@ class RelativePoseEstimator:
                 np.degrees(np.median(angular_residuals(R_only, rays_cur[inliers], rays_kf[inliers])))
             )
             if parallax >= c.min_parallax_deg:
-                return self._verdict(geometry.R, geometry.t, inliers, n, rays_cur, rays_kf, scale_hint_m)
+                return self._verdict(geometry, n, matched, scale_hint_m)
         rotation = fit_rotation(rays_cur, rays_kf, 3.0 * threshold_rad)
         if rotation is None:
             return _invalid("no consistent two-view geometry", n)
         R, inliers = rotation
-        return self._verdict(R, None, inliers, n, rays_cur, rays_kf, scale_hint_m)
+        return self._verdict(TwoViewPose(R, None, inliers), n, matched, scale_hint_m)
 
     def _verdict(
-        self,
-        R: np.ndarray,
-        t: np.ndarray | None,
-        inliers: np.ndarray,
-        n: int,
-        rays_cur: np.ndarray,
-        rays_kf: np.ndarray,
-        scale_hint_m: float | None,
+        self, geometry: TwoViewPose, n: int, matched: MatchedPoints, scale_hint_m: float | None
     ) -> PoseEstimate:
+        """The estimate from a solved geometry (``t`` None: rotation only), checked for what a
+        neighbouring keyframe of a ground robot can be, and scaled by the first source that can."""
         c = self.config
-        count = int(inliers.sum())
+        R, t = geometry.R, geometry.t
+        count = int(geometry.inliers.sum())
         if count < c.min_inliers:
             return _invalid(f"only {count} inliers (need {c.min_inliers})", n, count)
         if count < c.min_inlier_ratio * n:
@@ -221,49 +204,19 @@ class RelativePoseEstimator:
             return PoseEstimate(
                 True, Pose2D(0.0, 0.0, pose.yaw), ScaleSource.UNIT, count, n, ROTATION_ONLY, R, np.zeros(3)
             )
-        scale, source = self._scale(R, t, inliers, rays_cur, rays_kf, scale_hint_m)
+        scale, source = self._scale(geometry, matched, scale_hint_m)
         planar = Pose2D(pose.x * scale, pose.y * scale, pose.yaw)
         if not all(math.isfinite(v) for v in (planar.x, planar.y, planar.yaw)):
             return _invalid("non-finite pose", n, count)
         return PoseEstimate(True, planar, source, count, n, "", R, t * scale)
 
-    def _agrees_with_hint(self, scale: float, scale_hint_m: float | None) -> bool:
-        """A ground-plane scale far from the teach-odometry gap is a failed floor fit, not a fact.
-
-        Triangulated floor points at grazing angles are fragile: in the simulator a few fits put a
-        keyframe 1.6 m ahead at 14-28 m. Where teach odometry says how far the subgoal is, a scale
-        more than ``max_scale_ratio`` away from it is rejected and the next source is tried.
-        """
-        if not math.isfinite(scale) or scale <= 0:
-            return False
-        if scale_hint_m is None or not math.isfinite(scale_hint_m) or scale_hint_m <= 0:
-            return True
-        ratio = scale / scale_hint_m
-        return 1.0 / self.config.max_scale_ratio <= ratio <= self.config.max_scale_ratio
-
     def _scale(
-        self,
-        R: np.ndarray,
-        t: np.ndarray,
-        inliers: np.ndarray,
-        rays_cur: np.ndarray,
-        rays_kf: np.ndarray,
-        scale_hint_m: float | None,
+        self, geometry: TwoViewPose, matched: MatchedPoints, scale_hint_m: float | None
     ) -> tuple[float, ScaleSource]:
-        for source in self.config.scale_sources:
-            if source == "ground_plane":
-                down = self.mount.down_in_camera()
-                below = inliers & (
-                    rays_cur @ down >= math.sin(math.radians(self.config.ground_min_depression_deg))
-                )
-                points, ok = triangulate(rays_cur[below], rays_kf[below], R, t)
-                distance = ground_distance(points[ok], down, self.config.ground)
-                if distance is not None and self.mount.height_m > 0:
-                    scale = self.mount.height_m / distance
-                    if self._agrees_with_hint(scale, scale_hint_m):
-                        return scale, ScaleSource.GROUND_PLANE
-            elif scale_hint_m is not None and math.isfinite(scale_hint_m) and scale_hint_m > 0:
-                return float(scale_hint_m), ScaleSource.ODOMETRY
+        for source in self.scale_sources:
+            found = source.scale(geometry, matched, scale_hint_m)
+            if found is not None:
+                return found
         return 1.0, ScaleSource.UNIT
 
 
@@ -276,9 +229,10 @@ def create_pose_stage(
 ) -> RelativePoseEstimator | Reloc3rPoseEstimator:
     """The pipeline's pose stage for ``config.solver``: ``features`` itself, or Reloc3r on the
     keyframe images (its checkpoint from ``config.reloc3r``; absent or wrong: ModelWeightsError)."""
-    if config.solver != "reloc3r":
+    if POSE_SOLVERS.build(config.solver).from_matches:
         return features
-    return Reloc3rPoseEstimator(config.reloc3r, intrinsics, mount, keyframes=keyframes)
+    reloc3r = POSE_SOLVERS.make_config(config.solver.name, config.solver.settings)
+    return Reloc3rPoseEstimator(reloc3r, intrinsics, mount, keyframes=keyframes)
 
 
 __all__ = [

@@ -33,7 +33,7 @@ from guidenav.types import CameraIntrinsics, Pose2D, PoseEstimate, ScaleSource
 log = logging.getLogger(__name__)
 
 WHAT_TO_SUPPLY = (
-    "give repeat --weights (pose.reloc3r.checkpoint) a local Reloc3r checkpoint (reloc3r-512.pth from "
+    "give repeat --weights (pose.solver.checkpoint) a local Reloc3r checkpoint (reloc3r-512.pth from "
     "the Reloc3r release, with the Reloc3r code on PYTHONPATH) or a local torch.hub directory with "
     "hubconf.py; nothing is downloaded"
 )
@@ -41,7 +41,7 @@ WHAT_TO_SUPPLY = (
 
 @dataclass(frozen=True)
 class Reloc3rConfig:
-    """``pose.reloc3r.*``, for ``pose.solver=reloc3r``; ``repeat --weights FILE`` sets the checkpoint."""
+    """``pose.solver.*``, for ``pose.solver=reloc3r``; ``repeat --weights FILE`` sets the checkpoint."""
 
     checkpoint: str = ""
     hub_entry: str = "reloc3r_relpose"  # used when checkpoint is a torch.hub directory
@@ -51,7 +51,7 @@ class Reloc3rConfig:
     device: str = setting("auto", choices=("auto", "cuda", "cpu"))  # auto: CUDA when present
 
     def __post_init__(self) -> None:
-        check_ranges(self, "pose.reloc3r")
+        check_ranges(self, "pose.solver")
 
 
 def _views_caller(model: Any, device: str) -> Callable:
@@ -74,7 +74,7 @@ def _device(config: Reloc3rConfig) -> str:
     import torch
 
     if config.device == "cuda" and not torch.cuda.is_available():
-        raise GuideNavError("pose.reloc3r.device=cuda, but torch sees no CUDA device here")
+        raise GuideNavError("pose.solver.device=cuda, but torch sees no CUDA device here")
     if config.device == "cpu" or not torch.cuda.is_available():
         log.warning("Reloc3r runs on the CPU: expect seconds per pose, not the 5 Hz the paper ran on a GPU")
         return "cpu"
@@ -141,7 +141,7 @@ class Reloc3rPoseEstimator:
         check_intrinsics(intrinsics)
         if config.image_size < 16 or config.image_size % 16:
             raise GuideNavError(
-                f"pose.reloc3r.image_size must be a positive multiple of 16, got {config.image_size}"
+                f"pose.solver.image_size must be a positive multiple of 16, got {config.image_size}"
             )
         self.config = config
         self.intrinsics = intrinsics

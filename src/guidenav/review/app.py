@@ -41,7 +41,8 @@ from starlette.routing import Route
 from starlette.templating import Jinja2Templates
 
 from guidenav.errors import GuideNavError, MapConflictError
-from guidenav.mapping.map_store import LANDMARKS, MapStore
+from guidenav.mapping.map_schema import LANDMARKS
+from guidenav.mapping.map_store import MapStore
 from guidenav.review.edits import EditSession
 from guidenav.review.findings import ReviewConfig
 from guidenav.review.route_view import VIEW_HEIGHT, VIEW_WIDTH, RouteView, route_rows, route_view

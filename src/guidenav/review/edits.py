@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from guidenav.errors import MapConflictError
-from guidenav.mapping.map_store import MapStore, RemovedKeyframes
+from guidenav.mapping.map_store import MapStore
+from guidenav.mapping.route_edits import RemovedKeyframes
 
 
 @dataclass(frozen=True)

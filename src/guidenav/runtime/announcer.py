@@ -18,7 +18,7 @@ from typing import IO, Protocol
 
 from guidenav.config import setting
 from guidenav.errors import GuideNavError
-from guidenav.registry import Registry
+from guidenav.registry import NoSettings, Registry
 
 MESSAGES = {
     "started": "Starting the route.",
@@ -128,14 +128,9 @@ class SpeechAnnouncer:
             self._speaking.wait()
 
 
-@dataclass(frozen=True)
-class NoConfig:
-    pass
-
-
-@ANNOUNCERS.register(NoConfig, "silent", name="none")
+@ANNOUNCERS.register(NoSettings, "silent", name="none")
 class SilentAnnouncer:
-    def __init__(self, config: NoConfig | None = None) -> None:
+    def __init__(self, config: NoSettings | None = None) -> None:
         """No settings: the config is taken for the registry's sake."""
 
     def announce(self, event: str) -> None:

@@ -27,7 +27,7 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from guidenav.config import check_ranges, dataclass_from_dict, setting
+from guidenav.config import Choice, check_ranges, choice, dataclass_from_dict, setting
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig
 from guidenav.control.path_follower import PathFollower, PathFollowerConfig
 from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, SafetyLayer
@@ -44,6 +44,7 @@ from guidenav.localization.route_frame import (
 from guidenav.localization.route_measurement import MeasurementConfig, MeasurementReport, RouteMeasurer
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.mapping.map_store import MapStore
+from guidenav.mapping.structure import described_by
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import GlobalDescriptor, create_descriptor
 from guidenav.perception.descriptors.base import fingerprint
@@ -51,7 +52,7 @@ from guidenav.perception.features.base import FeatureExtractor
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator, create_pose_stage
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
-from guidenav.runtime.robots import Robot, create_robot
+from guidenav.runtime.robots import ROBOTS, Robot
 from guidenav.types import (
     Belief,
     CameraIntrinsics,
@@ -535,7 +536,7 @@ class RepeatSettings:
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
     follower: PathFollowerConfig = field(default_factory=PathFollowerConfig)
     mount: CameraMount = field(default_factory=CameraMount)
-    robot: dict[str, Any] = field(default_factory=dict)  # the chosen robot's settings
+    robot: Choice = choice(ROBOTS, "null")  # ``repeat --robot NAME`` is robot.name=NAME
 
 
 def settings_from_dict(data: dict[str, Any]) -> RepeatSettings:
@@ -594,7 +595,7 @@ def build_pipeline(
         warming = progress_bar(range(len(images)), desc="keyframe features", unit="kf", disable=not progress)
         for index in warming:
             estimator.cache.get(index)
-    robot = robot if robot is not None else create_robot("null", settings.robot)
+    robot = robot if robot is not None else ROBOTS.build(settings.robot)
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
     context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), topo.complete)
     pipeline = RepeatPipeline(
@@ -631,12 +632,15 @@ def _route_navigation(
     points = [k.points for k in topo.keyframes]
     built_with = topo.structure.get("extractor")
     if built_with is not None and any(p is not None for p in points):
-        wanted = {"max_keypoints": settings.pose.extractor_config.get("max_keypoints")}
-        if built_with != settings.pose.extractor or topo.structure.get("extractor_config", wanted) != wanted:
+        wanted = described_by(settings.pose.extractor)
+        stored = {"extractor": built_with, "extractor_config": topo.structure.get("extractor_config")}
+        if stored["extractor_config"] is None:  # an older map recorded only the name
+            stored["extractor_config"] = wanted["extractor_config"]
+        if stored != wanted:
             raise GuideNavError(
                 f"route {topo.route!r} has 3D points described by {built_with} "
-                f"{topo.structure.get('extractor_config')}, but repeat is set to {settings.pose.extractor} "
-                f"{dict(settings.pose.extractor_config)}; use the same local features or re-teach the route"
+                f"{stored['extractor_config']}, but repeat is set to "
+                f"pose.extractor={settings.pose.extractor}; use the same local features or re-teach the route"
             )
     measurer = RouteMeasurer(
         settings.measurement,

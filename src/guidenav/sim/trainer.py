@@ -18,14 +18,14 @@ import numpy as np
 
 from guidenav.geometry import CAM_TO_ROBOT, pitch_rotation, wrap_angle
 from guidenav.progress import progress_bar
+from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
+from guidenav.recording.odometry_noise import DeadReckoningNoise
 from guidenav.sim.conditions import Conditions
 from guidenav.sim.paths import Polyline
 from guidenav.sim.pedestrians import Crowd
 from guidenav.sim.render import CameraConfig, TownRenderer
 from guidenav.sim.robot import RobotConfig, SimRobot
 from guidenav.sim.world import Route, Town
-from guidenav.sources.bag_writer import RECORD_IMAGE_TOPIC, RECORD_INFO_TOPIC, RECORD_ODOM_TOPIC, BagWriter
-from guidenav.sources.odometry_noise import DeadReckoningNoise
 from guidenav.types import Command, Frame
 
 

@@ -1,7 +1,8 @@
 """Where frames come from: one spec string picks the source everywhere.
 
 ``open_source("folder:PATH")``, ``"video:PATH"``, ``"cam:0"``, ``"realsense:"``,
-``"bag:PATH#/topic"``, ``"ros2:/topic"``, ``"go2:..."``. Every source is an
+``"bag:PATH#/topic"``, ``"ros2:/topic"``, ``"go2:..."``: the scheme is the name of the module
+of this package that serves it, registered in ``SOURCES``. Every source is an
 iterable of :class:`~guidenav.types.Frame` (RGB uint8), a context manager, and exposes
 ``intrinsics`` (or None) and ``frame_count`` (or None for live streams), so teach, repeat and
 the evaluations never care whether frames come from a robot or from a recording.
@@ -9,13 +10,15 @@ the evaluations never care whether frames come from a robot or from a recording.
 
 from __future__ import annotations
 
-import importlib
 import math
+import pkgutil
 import time
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-from guidenav.errors import SourceError
+from guidenav.errors import GuideNavError, SourceError
+from guidenav.registry import NoSettings, Registry
 from guidenav.types import CameraIntrinsics, Frame
 
 
@@ -77,14 +80,28 @@ def paced(frames: Iterator[Frame]) -> Iterator[Frame]:
         yield frame
 
 
-# Schemes served by modules other stages own; imported only when asked for, so a missing
-# optional dependency (DDS, the Unitree SDK) never breaks the offline sources.
-_EXTERNAL_SCHEMES = {
-    "ros2": ("guidenav.sources.ros2", "open_ros2_source"),
-    "go2": ("guidenav.sources.go2", "open_go2_source"),
-}
+@dataclass(frozen=True)
+class SourceOptions:
+    """What the command line says of any source: ``fps`` sets timestamps for sources without
+    their own clock (folders) or overrides a video's; ``odom_topic`` names the odometry topic
+    of a bag or a ROS 2 graph; ``realtime`` replays a recording at its own pace, as a live
+    camera would deliver it."""
 
-SCHEMES = ("folder", "video", "cam", "realsense", "bag", *_EXTERNAL_SCHEMES)
+    fps: float | None = None
+    odom_topic: str | None = None
+    realtime: bool = False
+
+
+# Each public module of this package is one scheme (``folder.py`` serves ``folder:``), whose
+# opener registers itself with its settings; only the scheme asked for is imported, so a
+# missing optional dependency (DDS, the Unitree SDK) never breaks the offline sources.
+SOURCES: Registry[FrameSource] = Registry("frame source", package="guidenav.sources")
+
+
+def scheme_names() -> list[str]:
+    """Every scheme, from this package's public modules, none imported (cheap enough for --help:
+    here every public module is a source, and its helpers start with ``_``)."""
+    return sorted(i.name for i in pkgutil.iter_modules(__path__) if not i.name.startswith("_"))
 
 
 def open_source(
@@ -93,52 +110,43 @@ def open_source(
     fps: float | None = None,
     odom_topic: str | None = None,
     realtime: bool = False,
-    **kwargs: Any,
+    **settings: Any,
 ) -> FrameSource:
     """Open the source named by ``spec`` (``scheme:rest``); bad specs raise SourceError.
 
-    ``fps`` sets timestamps for sources without their own clock (folders) or overrides a
-    video's; ``odom_topic`` names the odometry topic of a bag; ``realtime`` replays a
-    recording at its own pace, as a live camera would deliver it. ``kwargs`` are settings of
-    the sources other modules serve (``ros2:``, ``go2:``); the built-in ones take none.
+    ``settings`` are the scheme's own (``Ros2SourceConfig`` for ``ros2:``, for instance), checked
+    strictly; the sources without settings refuse any.
     """
     scheme, sep, rest = spec.partition(":")
-    if not sep or scheme not in SCHEMES:
+    if not sep or scheme not in scheme_names():
         raise SourceError(
-            f"source {spec!r} is not of the form SCHEME:..., with SCHEME one of {', '.join(SCHEMES)}"
+            f"source {spec!r} is not of the form SCHEME:..., with SCHEME one of {', '.join(scheme_names())}"
         )
-    if kwargs and scheme not in _EXTERNAL_SCHEMES:
-        raise SourceError(f"source '{scheme}:' takes no settings ({', '.join(sorted(kwargs))})")
     if fps is not None and not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
         raise SourceError(f"--fps must be a positive number, got {fps}")
-    if scheme == "folder":
-        from guidenav.sources.folder import FolderSource
-
-        return FolderSource(rest, fps=fps, realtime=realtime)
-    if scheme == "video":
-        from guidenav.sources.opencv import VideoFileSource
-
-        return VideoFileSource(rest, fps=fps, realtime=realtime)
-    if scheme == "cam":
-        from guidenav.sources.opencv import CameraSource
-
-        return CameraSource(rest, fps=fps)
-    if scheme == "realsense":
-        from guidenav.sources.realsense import RealSenseSource
-
-        return RealSenseSource(rest, fps=fps)
-    if scheme == "bag":
-        from guidenav.sources.bag import BagSource
-
-        return BagSource(rest, odom_topic=odom_topic, realtime=realtime)
-    module_name, func_name = _EXTERNAL_SCHEMES[scheme]
     try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
+        entry = SOURCES.entry(scheme)
+    except GuideNavError as exc:
         raise SourceError(
-            f"source scheme '{scheme}:' is not available in this installation ({exc.name} is missing)"
+            f"source scheme '{scheme}:' is not available in this installation "
+            f"({SOURCES.unavailable.get(scheme, exc)})"
         ) from exc
-    return getattr(module, func_name)(rest, fps=fps, odom_topic=odom_topic, **kwargs)
+    if settings and entry.config_cls is NoSettings:
+        raise SourceError(f"source '{scheme}:' takes no settings ({', '.join(sorted(settings))})")
+    try:
+        config = SOURCES.make_config(scheme, settings, where=f"{scheme} source")
+    except GuideNavError as exc:
+        raise SourceError(str(exc)) from exc
+    return entry.factory(rest, config, SourceOptions(fps, odom_topic, realtime))
 
 
-__all__ = ["FrameSource", "FrameListSource", "SCHEMES", "SourceBase", "open_source", "paced"]
+__all__ = [
+    "FrameSource",
+    "FrameListSource",
+    "SOURCES",
+    "SourceBase",
+    "SourceOptions",
+    "open_source",
+    "paced",
+    "scheme_names",
+]

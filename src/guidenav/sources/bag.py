@@ -23,9 +23,10 @@ from rosbags.rosbag2.errors import ReaderError
 
 from guidenav.errors import FrameDefect, SourceError
 from guidenav.geometry import wrap_angle
-from guidenav.sources import SourceBase, paced
-from guidenav.sources.bag_writer import CAMERA_INFO, COMPRESSED, IMAGE, ODOMETRY, TYPESTORE
-from guidenav.sources.image_bytes import decode_image_bytes
+from guidenav.recording.bag_writer import CAMERA_INFO, COMPRESSED, IMAGE, ODOMETRY, TYPESTORE
+from guidenav.registry import NoSettings
+from guidenav.sources import SOURCES, SourceBase, SourceOptions, paced
+from guidenav.sources._image_bytes import decode_image_bytes
 from guidenav.types import CameraIntrinsics, Frame, Odometry, defective_frame
 
 ODOM_EDGE_TOLERANCE_S = 0.1  # nearest sample used this far before the first / after the last
@@ -183,3 +184,8 @@ class BagSource(SourceBase):
 
     def close(self) -> None:
         self._reader.close()
+
+
+@SOURCES.register(NoSettings, "a ROS 2 bag (MCAP or sqlite3) image topic (bag:DIR#/camera/image_raw)")
+def open_bag(rest: str, config: NoSettings, options: SourceOptions) -> BagSource:
+    return BagSource(rest, odom_topic=options.odom_topic, realtime=options.realtime)

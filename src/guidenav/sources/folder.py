@@ -11,8 +11,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from guidenav.errors import FrameDefect, SourceError
-from guidenav.sources import SourceBase, paced
-from guidenav.sources.image_bytes import decode_image_bytes
+from guidenav.registry import NoSettings
+from guidenav.sources import SOURCES, SourceBase, SourceOptions, paced
+from guidenav.sources._image_bytes import decode_image_bytes
 from guidenav.types import Frame, defective_frame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
@@ -64,3 +65,8 @@ class FolderSource(SourceBase):
 
     def __iter__(self) -> Iterator[Frame]:
         return paced(self._frames()) if self.realtime else self._frames()
+
+
+@SOURCES.register(NoSettings, "a folder of images in natural order (folder:DIR)")
+def open_folder(path: str, config: NoSettings, options: SourceOptions) -> FolderSource:
+    return FolderSource(path, fps=options.fps, realtime=options.realtime)

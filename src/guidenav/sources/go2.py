@@ -34,9 +34,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from guidenav.config import dataclass_from_dict
 from guidenav.errors import GuideNavError, SourceError
-from guidenav.sources import SourceBase
+from guidenav.sources import SOURCES, SourceBase, SourceOptions
 from guidenav.types import Frame
 
 log = logging.getLogger(__name__)
@@ -210,14 +209,12 @@ class Go2CameraSource(SourceBase):
             self._odometry = None
 
 
-def open_go2_source(
-    interface: str, /, *, fps: float | None = None, odom_topic: str | None = None, **overrides: Any
-) -> Go2CameraSource:
-    """Open ``go2:`` / ``go2:IFACE``; ``overrides`` are :class:`Go2CameraConfig` fields (strictly checked)."""
-    if odom_topic:
+@SOURCES.register(Go2CameraConfig, "a Unitree Go2's front camera over its SDK (go2: or go2:IFACE)")
+def open_go2(interface: str, config: Go2CameraConfig, options: SourceOptions) -> Go2CameraSource:
+    if options.odom_topic:
         raise SourceError(
             "go2: takes its odometry from the Go2's own sport-mode state; "
             "--odom-topic is for bag and ros2: sources only"
         )
-    config = dataclass_from_dict(Go2CameraConfig, overrides, where="go2 source")
-    return Go2CameraSource(interface.strip(), config, fps=DEFAULT_FPS if fps is None else fps)
+    fps = DEFAULT_FPS if options.fps is None else options.fps
+    return Go2CameraSource(interface.strip(), config, fps=fps)

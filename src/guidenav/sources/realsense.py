@@ -13,7 +13,8 @@ from collections.abc import Iterator
 import numpy as np
 
 from guidenav.errors import SourceError
-from guidenav.sources import SourceBase
+from guidenav.registry import NoSettings
+from guidenav.sources import SOURCES, SourceBase, SourceOptions
 from guidenav.types import CameraIntrinsics, Frame
 
 COLOR_WIDTH, COLOR_HEIGHT, DEFAULT_FPS = 640, 480, 30
@@ -64,3 +65,8 @@ class RealSenseSource(SourceBase):
 
     def close(self) -> None:
         self._pipeline.stop()
+
+
+@SOURCES.register(NoSettings, "an Intel RealSense's colour stream (realsense: or realsense:SERIAL)")
+def open_realsense(serial: str, config: NoSettings, options: SourceOptions) -> RealSenseSource:
+    return RealSenseSource(serial, fps=options.fps)

@@ -32,10 +32,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from guidenav.config import dataclass_from_dict
 from guidenav.errors import FrameDefect, SourceError
-from guidenav.sources import SourceBase
-from guidenav.sources.image_bytes import decode_image_bytes
+from guidenav.sources import SOURCES, SourceBase, SourceOptions
+from guidenav.sources._image_bytes import decode_image_bytes
 from guidenav.types import CameraIntrinsics, Frame, Odometry, defective_frame
 
 log = logging.getLogger(__name__)
@@ -232,11 +231,8 @@ class Ros2ImageSource(SourceBase):
         self._participant = None
 
 
-def open_ros2_source(
-    topic: str, *, fps: float | None = None, odom_topic: str | None = None, **overrides: Any
-) -> Ros2ImageSource:
-    """Open ``ros2:TOPIC``; ``overrides`` are fields of :class:`Ros2SourceConfig` (strictly checked)."""
+@SOURCES.register(Ros2SourceConfig, "a live ROS 2 image topic over DDS (ros2:/camera/image_raw)")
+def open_ros2(topic: str, config: Ros2SourceConfig, options: SourceOptions) -> Ros2ImageSource:
     if not topic.strip():
         raise SourceError("ros2 source needs a topic: ros2:/camera/image_raw")
-    config = dataclass_from_dict(Ros2SourceConfig, overrides, where="ros2 source")
-    return Ros2ImageSource(topic, config, fps=fps, odom_topic=odom_topic)
+    return Ros2ImageSource(topic, config, fps=options.fps, odom_topic=options.odom_topic)

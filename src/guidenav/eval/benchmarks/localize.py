@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     except GuideNavError as exc:
         print(f"bench localize: error: {exc}", file=sys.stderr)
         return 2
-    mode = LocalizerConfig().filter
+    mode = LocalizerConfig().filter.name
     print(f"per-frame cost at {WIDTH}x{HEIGHT}: {args.descriptor} descriptor + {mode} filter "
           f"+ XFeat features + essential-matrix pose; torch threads {torch.get_num_threads()}")
     print("| map km | nodes | p50 ms | p95 ms | CPU p50 ms | CPU p95 ms | descriptor p50 | filter p50 | "

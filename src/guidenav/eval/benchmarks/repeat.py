@@ -131,7 +131,7 @@ def _time_runtimes(
 ) -> dict[str, _Timed]:
     timed = {}
     for runtime in runtimes:
-        settings = settings_from_dict(merge(base, {"pose": {"extractor_config": {"runtime": runtime}}}))
+        settings = settings_from_dict(merge(base, {"pose": {"extractor": {"runtime": runtime}}}))
         timed[runtime] = _Timed(build_pipeline(map_path, route, settings, robot=NullRobot(), progress=False))
     _time_ticks(timed, frames, passes, warmup)
     return timed
@@ -233,10 +233,10 @@ def run_sim(
 ) -> dict:
     """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
     from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
+    from guidenav.recording.topics import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
     from guidenav.sim.conditions import parse_conditions
     from guidenav.sim.trainer import record_teach
     from guidenav.sim.world import TownConfig
-    from guidenav.sources.recording import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 
     cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
     load_before = os.getloadavg()[0]
@@ -317,7 +317,7 @@ def _report(args: argparse.Namespace) -> int:
         raise GuideNavError("--passes >= 1, --warmup >= 0 and an image of at least 16x16 are needed")
     overrides = parse_overrides(args.set)
     if args.weights is not None:  # as repeat --weights: the paper's pose stage
-        overrides = merge(overrides, {"pose": {"solver": "reloc3r", "reloc3r": {"checkpoint": args.weights}}})
+        overrides = merge(overrides, {"pose": {"solver": {"name": "reloc3r", "checkpoint": args.weights}}})
     runtimes = tuple(r.strip() for r in args.runtimes.split(",") if r.strip())
     if not runtimes or any(r not in RUNTIMES for r in runtimes) or len(set(runtimes)) != len(runtimes):
         raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")

@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from guidenav.config import parse_overrides
+from guidenav.config import Choice, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.eval import wrong_route
 from guidenav.eval.closed_loop.evaluation import route_seed
@@ -50,7 +50,8 @@ def _row(count: int, result) -> dict:
 def trace(args: argparse.Namespace) -> dict:
     cfg = wrong_route.short_town_scenario()
     selector_settings = parse_overrides([f"{s}" for s in args.selector_set])
-    cfg = dataclasses.replace(cfg, selector_settings={**cfg.selector_settings, **selector_settings})
+    selector = Choice(cfg.selector.name, {**cfg.selector.settings, **selector_settings})
+    cfg = dataclasses.replace(cfg, selector=selector)
     taught = {}
     with tempfile.TemporaryDirectory(prefix="guidenav-trace-wrong-") as tmp:
         for number in dict.fromkeys((args.map_route, args.frames_route)):
@@ -68,7 +69,7 @@ def trace(args: argparse.Namespace) -> dict:
             pipeline.driver.close()
     return {
         "what": f"route{args.map_route:02d}'s map against route{args.frames_route:02d}'s frames, per frame",
-        "selector_settings": cfg.selector_settings,
+        "selector_settings": cfg.selector.settings,
         "frames": rows,
     }
 

@@ -61,7 +61,7 @@ def extra_variants(base_overrides: dict[str, Any]) -> list[Variant]:
     """The teach-side and filter ablations of the closed-loop issue before the route-frame work."""
     default_filter = dataclass_from_dict(LocalizerConfig, base_overrides.get("localizer", {})).filter
     variants = [Variant("selector=distance", selector="distance")]
-    if default_filter != "single":  # filter off: each frame's best match on its own
+    if default_filter.name != "single":  # filter off: each frame's best match on its own
         variants.append(Variant("filter=single", overrides={"localizer": {"filter": "single"}}))
     return variants
 

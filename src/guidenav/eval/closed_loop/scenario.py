@@ -14,13 +14,15 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from guidenav.config import Choice, choice
 from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.loop import ClosedLoopConfig, RepeatLog, SimRobotLink, run_closed_loop
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import TeachResult, teach
 from guidenav.mapping.topomap import TopoMap
-from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
+from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
+from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
 from guidenav.sim.conditions import Conditions, change_objects, parse_conditions
 from guidenav.sim.render import CameraConfig
@@ -28,7 +30,6 @@ from guidenav.sim.robot import RobotConfig
 from guidenav.sim.trainer import TeachRun, TrainerConfig, record_teach
 from guidenav.sim.world import Route, Town, TownConfig, generate_town, plan_route, without_props_near
 from guidenav.sources import open_source
-from guidenav.sources.bag_writer import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 
 CLEAR_KINDS = ("car", "bin", "bench", "pole", "tree")
 
@@ -45,9 +46,8 @@ class ScenarioConfig:
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
     teach_conditions: Conditions = field(default_factory=Conditions)
     repeat_conditions: Conditions = field(default_factory=Conditions)
-    selector: str = DEFAULT_SELECTOR
-    selector_settings: dict = field(default_factory=dict)
-    descriptor: str = DEFAULT_DESCRIPTOR
+    selector: Choice = choice(SELECTORS, DEFAULT_SELECTOR)
+    descriptor: Choice = choice(DESCRIPTORS, DEFAULT_DESCRIPTOR)
 
 
 @dataclass(frozen=True)
@@ -70,9 +70,8 @@ def teach_from_bag(
     bag: Path,
     map_path: Path,
     route_name: str,
-    selector: str,
-    selector_settings: dict,
-    descriptor: str,
+    selector: Choice,
+    descriptor: Choice,
     progress: bool,
 ) -> TeachResult:
     """``guidenav teach bag:BAG#/camera/image_raw --odom-topic /odom``, called as a library."""
@@ -80,8 +79,8 @@ def teach_from_bag(
     with open_source(spec, odom_topic=RECORD_ODOM_TOPIC) as source, MapStore(map_path, create=True) as store:
         return teach(
             source,
-            create_descriptor(descriptor),
-            SELECTORS.create(selector, selector_settings),
+            DESCRIPTORS.build(descriptor),
+            SELECTORS.build(selector),
             store,
             route_name,
             source_spec=spec,
@@ -116,14 +115,12 @@ def teach_route(
         progress=progress,
     )
     map_path = work_dir / "routes.gnav"
-    result = teach_from_bag(
-        bag, map_path, name, cfg.selector, cfg.selector_settings, cfg.descriptor, progress
-    )
+    result = teach_from_bag(bag, map_path, name, cfg.selector, cfg.descriptor, progress)
     main = TaughtRoute(town, route, run, map_path, name, result)
     extra = {}
     for sel in extra_selectors:
         rname = f"{name}-{sel}"
-        res = teach_from_bag(bag, map_path, rname, sel, {}, cfg.descriptor, progress)
+        res = teach_from_bag(bag, map_path, rname, Choice(sel), cfg.descriptor, progress)
         extra[sel] = TaughtRoute(town, route, run, map_path, rname, res)
     return main, extra
 

@@ -111,7 +111,7 @@ class OnnxNetwork:
         except ImportError as exc:
             raise ModelWeightsError(
                 "the onnx runtime for XFeat needs onnxruntime (pip install onnxruntime), "
-                "or choose torch with --set pose.extractor_config.runtime=torch"
+                "or choose torch with --set pose.extractor.runtime=torch"
             ) from exc
         self._ort = onnxruntime
         self._threads = threads
@@ -170,7 +170,7 @@ def export_onnx(shape: tuple[int, int, int]) -> bytes:
     except ImportError as exc:
         raise ModelWeightsError(
             "exporting XFeat for ONNX Runtime needs the onnx package (pip install onnx), "
-            "or choose torch with --set pose.extractor_config.runtime=torch"
+            "or choose torch with --set pose.extractor.runtime=torch"
         ) from exc
     wrapped = _with_preprocessing(_load_torch_model(), network_size(shape[1], shape[0]))
     example = torch.zeros(shape, dtype=torch.uint8)

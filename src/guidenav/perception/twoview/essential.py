@@ -20,7 +20,7 @@ from guidenav.types import CameraIntrinsics
 @dataclass(frozen=True)
 class TwoViewPose:
     R: np.ndarray  # 3x3
-    t: np.ndarray  # (3,), unit norm
+    t: np.ndarray | None  # (3,), unit norm; None: a rotation without an observable step
     inliers: np.ndarray  # (M,) bool
 
 

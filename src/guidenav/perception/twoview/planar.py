@@ -47,7 +47,7 @@ class PlanarConfig:
     min_informative_deg: float = setting(0.5, ge=0)
 
     def __post_init__(self) -> None:
-        check_ranges(self, "pose.planar")
+        check_ranges(self, "pose.solver")
 
 
 def _rot_z(theta: float) -> np.ndarray:

@@ -56,7 +56,7 @@ class GroundPlaneConfig:
     min_inlier_ratio: float = setting(0.4, ge=0, le=1)
 
     def __post_init__(self) -> None:
-        check_ranges(self, "pose.ground")
+        check_ranges(self, "pose.scale_sources.ground")
 
 
 def ground_distance(

@@ -24,8 +24,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from guidenav.errors import SourceError
 from guidenav.geometry import quaternion_xyzw, relative_odometry
-from guidenav.sources.odometry_noise import DeadReckoningCovariance, DeadReckoningNoise
-from guidenav.sources.recording import (  # noqa: F401  (re-exported: the simulator records with them)
+from guidenav.recording.odometry_noise import DeadReckoningCovariance, DeadReckoningNoise
+from guidenav.recording.topics import (  # noqa: F401  (re-exported: the simulator records with them)
     RECORD_IMAGE_TOPIC,
     RECORD_INFO_TOPIC,
     RECORD_ODOM_TOPIC,

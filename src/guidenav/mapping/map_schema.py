@@ -1,0 +1,74 @@
+"""The map file's SQLite schema, its migration from schema 1, and the column lists that the
+store and its edits read and write (see ``map_store`` for what the file holds and why)."""
+
+from __future__ import annotations
+
+SCHEMA_VERSION = 2
+LANDMARKS = ("curb", "crossing", "turn", "door", "destination")
+# Staging routes of an overwrite are stored as STAGING_PREFIX + name; users cannot pick such names.
+STAGING_PREFIX = ".staging/"
+
+SCHEMA = """
+CREATE TABLE schema_version (version INTEGER NOT NULL);
+CREATE TABLE creation_info (guidenav_version TEXT NOT NULL, created_at TEXT NOT NULL, host TEXT NOT NULL);
+CREATE TABLE routes (
+    id INTEGER PRIMARY KEY,
+    name TEXT NOT NULL UNIQUE,
+    created_at TEXT NOT NULL,
+    source TEXT NOT NULL,
+    complete INTEGER NOT NULL DEFAULT 0,
+    descriptor_name TEXT NOT NULL,
+    descriptor_config TEXT NOT NULL,
+    descriptor_fingerprint TEXT NOT NULL,
+    descriptor_dim INTEGER NOT NULL,
+    selector_name TEXT NOT NULL,
+    selector_config TEXT NOT NULL,
+    fx REAL, fy REAL, cx REAL, cy REAL, camera_width INTEGER, camera_height INTEGER,
+    scale_source TEXT NOT NULL DEFAULT 'none',
+    structure TEXT NOT NULL DEFAULT '{}'
+);
+CREATE TABLE keyframes (
+    id INTEGER PRIMARY KEY,
+    route_id INTEGER NOT NULL REFERENCES routes(id) ON DELETE CASCADE,
+    idx INTEGER NOT NULL,
+    timestamp REAL NOT NULL,
+    source_index INTEGER NOT NULL,
+    jpeg BLOB NOT NULL,
+    descriptor BLOB NOT NULL,
+    x REAL, y REAL, yaw REAL,
+    distance_m REAL NOT NULL,
+    quality REAL NOT NULL,
+    annotations TEXT NOT NULL DEFAULT '{}',
+    UNIQUE (route_id, idx)
+);
+CREATE TABLE keyframe_structure (
+    keyframe_id INTEGER PRIMARY KEY REFERENCES keyframes(id) ON DELETE CASCADE,
+    path_x REAL, path_y REAL, path_yaw REAL,
+    point_count INTEGER NOT NULL,
+    descriptor_dim INTEGER NOT NULL,
+    xyz BLOB NOT NULL,
+    keypoints BLOB NOT NULL,
+    descriptors BLOB NOT NULL
+);
+"""
+STRUCTURE_TABLE = SCHEMA[SCHEMA.index("CREATE TABLE keyframe_structure") :].strip().rstrip(";")
+# schema 1 -> 2: the structure table and the two route columns; old routes have no structure
+MIGRATE_1_TO_2 = [
+    (STRUCTURE_TABLE, ()),
+    ("ALTER TABLE routes ADD COLUMN scale_source TEXT NOT NULL DEFAULT 'none'", ()),
+    ("ALTER TABLE routes ADD COLUMN structure TEXT NOT NULL DEFAULT '{}'", ()),
+    ("UPDATE schema_version SET version=2", ()),
+]
+# Who is teaching a route: one row from begin_route to finish_route (older files lack the table;
+# older GuideNav versions ignore it, and deleting the route deletes its row).
+WRITERS_TABLE = (
+    "CREATE TABLE IF NOT EXISTS route_writers ("
+    "route_id INTEGER PRIMARY KEY REFERENCES routes(id) ON DELETE CASCADE, "
+    "host TEXT NOT NULL, pid INTEGER NOT NULL, process_start TEXT NOT NULL, started_at TEXT NOT NULL)"
+)
+
+
+KEYFRAME_COLUMNS = (
+    "idx, timestamp, source_index, jpeg, descriptor, x, y, yaw, distance_m, quality, annotations"
+)
+STRUCTURE_COLUMNS = "path_x, path_y, path_yaw, point_count, descriptor_dim, xyz, keypoints, descriptors"

@@ -1,0 +1,234 @@
+"""The edits of a taught route: drop keyframes (and put them back), mark and remove landmarks,
+rename. ``MapStore`` has them as methods (``class MapStore(RouteEdits)``); they use its reads and
+its guarded transaction (``_write``), so this module holds only what an edit decides.
+
+Each edit is one transaction. ``expect_revision`` (from ``route_revision``) makes it refuse,
+with MapConflictError, a route that changed since the caller looked at it: the review page names
+keyframes by index, and after another writer's drop an index means another place.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from guidenav.errors import MapFileError
+from guidenav.mapping.map_schema import KEYFRAME_COLUMNS, LANDMARKS, STAGING_PREFIX, STRUCTURE_COLUMNS
+
+
+@dataclass(frozen=True)
+class RemovedKeyframes:
+    """The stored rows of keyframes about to be dropped, so that the drop can be undone."""
+
+    route: str
+    rows: tuple[tuple[tuple, tuple | None], ...]  # (keyframe columns, structure columns or None)
+
+    @property
+    def indices(self) -> list[int]:
+        return [values[0] for values, _ in self.rows]
+
+
+def _canonical_annotations(text: str) -> str:
+    """Annotations as the revision sees them: parsed, with empty lists left out ("{}" and
+    '{"landmarks": []}' say the same); text that does not parse is taken as it is."""
+    try:
+        parsed = json.loads(text)
+    except json.JSONDecodeError:
+        return text
+    if isinstance(parsed, dict):
+        parsed = {key: value for key, value in parsed.items() if value != []}
+    return json.dumps(parsed, sort_keys=True)
+
+
+class RouteEdits:
+    """Route edits, as methods of ``MapStore`` (see the module docstring)."""
+
+    def _revision(self, route_id: int) -> str:
+        """Over what identifies each keyframe (its frame in the teach stream, its stamp) rather than
+        its row id, which a restored keyframe does not get back, and over its landmarks as
+        parsed, so that undoing an edit brings the route back to the revision it had."""
+        name, complete = self._query("SELECT name, complete FROM routes WHERE id=?", (route_id,))[0]
+        rows = self._query(
+            "SELECT idx, source_index, timestamp, annotations FROM keyframes WHERE route_id=? ORDER BY idx",
+            (route_id,),
+        )
+        content = [(idx, src, stamp, _canonical_annotations(notes)) for idx, src, stamp, notes in rows]
+        digest = hashlib.sha1(json.dumps([name, complete, content]).encode())
+        return digest.hexdigest()[:16]
+
+    def route_revision(self, route: str) -> str:
+        """A token that changes with every edit of the route: its name, and which keyframes it has,
+        in what order, with what landmarks. Reading it touches no image."""
+        return self._revision(self._route_row(route)[0])
+
+    def drop_keyframes(self, route: str, indices: list[int], expect_revision: str | None = None) -> int:
+        """Remove keyframes and renumber the rest 0..N-1 in one transaction; returns how many remain.
+
+        Distances along the route, odometry and annotations stay with their keyframes: they are
+        facts about the place, not about its position in the list.
+        """
+        route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)  # what the checks below read
+        existing = self.keyframe_indices(route)
+        missing = sorted(set(indices) - set(existing))
+        if missing:
+            raise MapFileError(
+                f"route {route!r} has no keyframe {missing[0]} (it has 0..{len(existing) - 1})"
+            )
+        keep = [i for i in existing if i not in set(indices)]
+        if not keep:
+            raise MapFileError(
+                f"dropping all keyframes would leave route {route!r} empty; use a new teach instead"
+            )
+        statements = [
+            ("DELETE FROM keyframes WHERE route_id=? AND idx=?", (route_id, i)) for i in sorted(set(indices))
+        ]
+        # Ascending order never collides with the UNIQUE (route_id, idx): new <= old for every row.
+        statements += [
+            ("UPDATE keyframes SET idx=? WHERE route_id=? AND idx=?", (new, route_id, old))
+            for new, old in enumerate(keep)
+            if new != old
+        ]
+        self._write(statements, guard=(route_id, route, expect_revision))
+        return len(keep)
+
+    def removed_keyframes(self, route: str, indices: list[int]) -> RemovedKeyframes:
+        """Everything stored for these keyframes, to put back with ``restore_keyframes`` after a
+        ``drop_keyframes`` of the same indices (the review page's undo)."""
+        route_id = self._route_row(route)[0]
+        self._check_numbering(route_id, route)
+        rows = []
+        for index in sorted(set(indices)):
+            found = self._query(
+                f"SELECT id, {KEYFRAME_COLUMNS} FROM keyframes WHERE route_id=? AND idx=?", (route_id, index)
+            )
+            if not found:
+                raise MapFileError(f"route {route!r} has no keyframe {index}")
+            structure = None
+            if self.has_structure_tables:
+                stored = self._query(
+                    f"SELECT {STRUCTURE_COLUMNS} FROM keyframe_structure WHERE keyframe_id=?", (found[0][0],)
+                )
+                structure = stored[0] if stored else None
+            rows.append((found[0][1:], structure))
+        return RemovedKeyframes(route, tuple(rows))
+
+    def restore_keyframes(
+        self, route: str, removed: RemovedKeyframes, expect_revision: str | None = None
+    ) -> int:
+        """Put dropped keyframes back at their old indices, moving the others up to make room, in one
+        transaction; returns how many keyframes the route then has."""
+        route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
+        current = self.keyframe_indices(route)
+        back = [row[0][0] for row in removed.rows]
+        total = len(current) + len(back)
+        if any(not 0 <= i < total for i in back):
+            raise MapFileError(f"route {route!r}: the keyframes to restore do not fit its {len(current)}")
+        final = [i for i in range(total) if i not in set(back)]
+        # Descending order never collides with the UNIQUE (route_id, idx): new >= old for every row.
+        statements = [
+            ("UPDATE keyframes SET idx=? WHERE route_id=? AND idx=?", (new, route_id, old))
+            for old, new in reversed(list(enumerate(final)))
+            if new != old
+        ]
+        marks = ", ".join("?" * len(KEYFRAME_COLUMNS.split(", ")))
+        for values, structure in removed.rows:
+            insert = f"INSERT INTO keyframes (route_id, {KEYFRAME_COLUMNS}) VALUES (?, {marks})"
+            statements.append((insert, (route_id, *values)))
+            if structure is not None:
+                statements.append(
+                    (
+                        f"INSERT INTO keyframe_structure (keyframe_id, {STRUCTURE_COLUMNS}) "
+                        f"SELECT id, {', '.join('?' * len(structure))} FROM keyframes "
+                        "WHERE route_id=? AND idx=?",
+                        (*structure, route_id, values[0]),
+                    )
+                )
+        self._write(statements, guard=(route_id, route, expect_revision))
+        return total
+
+    def _annotations(self, route_id: int, route: str, index: int) -> dict[str, Any]:
+        self._check_numbering(route_id, route)
+        rows = self._query("SELECT annotations FROM keyframes WHERE route_id=? AND idx=?", (route_id, index))
+        if not rows:
+            raise MapFileError(f"route {route!r} has no keyframe {index}")
+        try:
+            annotations = json.loads(rows[0][0])
+        except json.JSONDecodeError as exc:
+            raise MapFileError(f"route {route!r} keyframe {index}: annotations are damaged") from exc
+        if not isinstance(annotations, dict) or not isinstance(annotations.get("landmarks", []), list):
+            raise MapFileError(f"route {route!r} keyframe {index}: annotations are damaged")
+        return annotations
+
+    def _set_annotations(
+        self, route_id: int, route: str, index: int, annotations: dict, expect_revision: str | None
+    ) -> None:
+        if annotations.get("landmarks") == []:  # the last one removed: as before the first was added
+            annotations = {key: value for key, value in annotations.items() if key != "landmarks"}
+        self._write(
+            [
+                (
+                    "UPDATE keyframes SET annotations=? WHERE route_id=? AND idx=?",
+                    (json.dumps(annotations, sort_keys=True), route_id, index),
+                )
+            ],
+            guard=(route_id, route, expect_revision),
+        )
+
+    def annotate(
+        self,
+        route: str,
+        index: int,
+        landmark: str,
+        note: str = "",
+        expect_revision: str | None = None,
+        position: int | None = None,
+    ) -> dict[str, Any]:
+        """Mark a landmark (curb, crossing, turn, door, destination) on keyframe ``index``, after the
+        ones it has (or at ``position`` in its list)."""
+        if landmark not in LANDMARKS:
+            raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
+        route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
+        annotations = self._annotations(route_id, route, index)
+        entry = {"type": landmark, **({"note": note} if note else {})}
+        landmarks = annotations.setdefault("landmarks", [])
+        landmarks.insert(len(landmarks) if position is None else position, entry)
+        self._set_annotations(route_id, route, index, annotations, expect_revision)
+        return annotations
+
+    def remove_landmark(
+        self, route: str, index: int, position: int, expect_revision: str | None = None
+    ) -> dict[str, Any]:
+        """Remove the ``position``-th landmark (0-based, as ``map info``/``map show`` list them) of
+        keyframe ``index``; returns the removed entry."""
+        route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
+        annotations = self._annotations(route_id, route, index)
+        landmarks = annotations.get("landmarks", [])
+        if not 0 <= position < len(landmarks):
+            raise MapFileError(
+                f"route {route!r} keyframe {index} has {len(landmarks)} landmark(s), no number {position}"
+            )
+        removed = landmarks.pop(position)
+        self._set_annotations(route_id, route, index, annotations, expect_revision)
+        return removed
+
+    def rename_route(self, route: str, new_name: str, expect_revision: str | None = None) -> None:
+        """Give a route another name (its keyframes, structure and teach record stay as they are)."""
+        route_id = self._route_row(route)[0]
+        expect_revision = expect_revision or self._revision(route_id)
+        if not new_name.strip() or new_name.startswith(STAGING_PREFIX) or new_name != new_name.strip():
+            raise MapFileError(
+                f"a route name must be non-empty, without surrounding spaces, and not start with "
+                f"{STAGING_PREFIX!r}; got {new_name!r}"
+            )
+        if new_name != route and self._query("SELECT 1 FROM routes WHERE name=?", (new_name,)):
+            raise MapFileError(f"{self.path} already has a route {new_name!r}; choose another name")
+        self._write(
+            [("UPDATE routes SET name=? WHERE id=?", (new_name, route_id))],
+            guard=(route_id, route, expect_revision),
+        )
