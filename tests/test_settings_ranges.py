@@ -49,6 +49,7 @@ from guidenav.registry import Registry
 from guidenav.runtime.announcer import ANNOUNCERS
 from guidenav.runtime.pipeline import RepeatSettings, settings_from_dict
 from guidenav.runtime.robots import ROBOTS
+from guidenav.sources import SOURCES
 from guidenav.types import Pose2D, PoseEstimate, ScaleSource
 
 RNG = np.random.default_rng(0)
@@ -223,6 +224,7 @@ TREES = [
     *_registry_trees(ANNOUNCERS, None),
     *_registry_trees(POSE_SOLVERS, None),
     *_registry_trees(SCALE_SOURCES, None),
+    *_registry_trees(SOURCES, None),
 ]
 
 # Values every numeric setting is tried with, one setting at a time.

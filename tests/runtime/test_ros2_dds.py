@@ -450,8 +450,10 @@ def test_ros2_names_and_configs_are_checked():
         create_robot("ros2", {"topik": "cmd_vel"})
     with pytest.raises(GuideNavError, match="domain id"):
         create_robot("ros2", {"domain_id": 400})
-    with pytest.raises(SourceError, match="message must be one of"):
+    with pytest.raises(SourceError, match="ros2 source.message must be one of auto, image, compressed"):
         open_source("ros2:/cam", message="h264")
+    with pytest.raises(SourceError, match="ros2 source.stall_timeout_s must be > 0"):
+        open_source("ros2:/cam", stall_timeout_s=0)
 
 
 def test_ros2_message_layout_matches_the_ros2_definitions():

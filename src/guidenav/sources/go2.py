@@ -34,6 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError, SourceError
 from guidenav.sources import SOURCES, SourceBase, SourceOptions
 from guidenav.types import Frame
@@ -46,12 +47,16 @@ DEFAULT_FPS = 10.0
 @dataclass(frozen=True)
 class Go2CameraConfig:
     domain_id: int = 0  # the Go2 talks on DDS domain 0
-    connect_timeout_s: float = 3.0  # the first GetImageSample must be answered within this long
-    rpc_timeout_s: float = 1.0  # bound on every later GetImageSample (VideoClient.SetTimeout)
-    stall_timeout_s: float = 3.0  # no image for this long while streaming -> SourceError
-    max_bad_in_row: int = 10  # this many undecodable JPEGs in a row -> SourceError
+    connect_timeout_s: float = setting(3.0, gt=0)  # the first GetImageSample must be answered by then
+    rpc_timeout_s: float = setting(1.0, gt=0)  # bound on every later GetImageSample (VideoClient.SetTimeout)
+    stall_timeout_s: float = setting(3.0, gt=0)  # no image for this long while streaming -> SourceError
+    max_bad_in_row: int = setting(10, ge=1)  # this many undecodable JPEGs in a row -> SourceError
     odometry: bool = True  # attach the sport-mode state's odometry to every frame
-    first_state_timeout_s: float = 3.0  # odometry: no sport-mode state within this long -> SourceError
+    # odometry: no sport-mode state within this long -> SourceError
+    first_state_timeout_s: float = setting(3.0, gt=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "go2 source")
 
 
 def decode_jpeg(payload: Any) -> np.ndarray | None:
@@ -64,20 +69,11 @@ def decode_jpeg(payload: Any) -> np.ndarray | None:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def _check_settings(interface: str, config: Go2CameraConfig, fps: float) -> None:
-    """Refuse bad settings before any DDS traffic, so a typo never looks like an absent robot."""
+def _check_settings(interface: str, fps: float) -> None:
+    """Refuse a bad rate or interface before any DDS traffic, so a typo never looks like an absent
+    robot (the settings' own ranges are declared on ``Go2CameraConfig``)."""
     if not (math.isfinite(fps) and fps > 0):
         raise SourceError(f"--fps must be positive, got {fps}")
-    timeouts = (
-        config.connect_timeout_s,
-        config.rpc_timeout_s,
-        config.stall_timeout_s,
-        config.first_state_timeout_s,
-    )
-    if not all(math.isfinite(t) and t > 0 for t in timeouts):
-        raise SourceError("go2 source: the timeouts must be positive")
-    if config.max_bad_in_row < 1:
-        raise SourceError(f"go2 source: max_bad_in_row must be at least 1, got {config.max_bad_in_row}")
     if interface:
         try:
             socket.if_nametoindex(interface)
@@ -94,7 +90,7 @@ class Go2CameraSource(SourceBase):
     live = True
 
     def __init__(self, interface: str, config: Go2CameraConfig, fps: float = DEFAULT_FPS) -> None:
-        _check_settings(interface, config, fps)
+        _check_settings(interface, fps)
         # Imported here: the DDS package checks the binding on import, and decode_jpeg needs no DDS.
         from guidenav.transport.go2 import (
             Go2Odometry,

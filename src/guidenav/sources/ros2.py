@@ -32,6 +32,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from guidenav.config import check_ranges, setting
 from guidenav.errors import FrameDefect, SourceError
 from guidenav.sources import SOURCES, SourceBase, SourceOptions
 from guidenav.sources._image_bytes import decode_image_bytes
@@ -53,11 +54,16 @@ MESSAGE_KINDS = ("auto", "image", "compressed")
 @dataclass(frozen=True)
 class Ros2SourceConfig:
     domain_id: int | None = None  # None: $ROS_DOMAIN_ID, else 0 (as every ROS 2 tool does)
-    message: str = "auto"  # image | compressed | auto (compressed when the topic ends in /compressed)
-    first_frame_timeout_s: float = 5.0  # no image within this long after opening -> SourceError
-    stall_timeout_s: float = 3.0  # no new image for this long while streaming -> SourceError
+    # image | compressed | auto (compressed when the topic ends in /compressed)
+    message: str = setting("auto", choices=MESSAGE_KINDS)
+    # no image within this long after opening -> SourceError
+    first_frame_timeout_s: float = setting(5.0, gt=0)
+    stall_timeout_s: float = setting(3.0, gt=0)  # no new image for this long while streaming -> SourceError
     camera_info: str = "auto"  # CameraInfo topic; auto: the image topic's sibling camera_info; "": none
-    camera_info_timeout_s: float = 1.0  # how long opening waits for one CameraInfo
+    camera_info_timeout_s: float = setting(1.0, gt=0)  # how long opening waits for one CameraInfo
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "ros2 source")
 
 
 def camera_info_topic(image_topic: str) -> str:
@@ -126,14 +132,8 @@ class Ros2ImageSource(SourceBase):
         from guidenav.transport.msgs import Odometry as OdometryMsg
         from guidenav.transport.participant import Participant, sensor_data_qos
 
-        if config.message not in MESSAGE_KINDS:
-            raise SourceError(
-                f"ros2 source: message must be one of {', '.join(MESSAGE_KINDS)}, got {config.message!r}"
-            )
         if fps is not None and fps <= 0:
             raise SourceError(f"--fps must be positive, got {fps}")
-        if min(config.first_frame_timeout_s, config.stall_timeout_s, config.camera_info_timeout_s) <= 0:
-            raise SourceError("ros2 source: the timeouts must be positive")
         compressed = config.message == "compressed" or (
             config.message == "auto" and topic.rstrip("/").endswith("/compressed")
         )
