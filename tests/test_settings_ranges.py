@@ -30,6 +30,7 @@ from guidenav.config import (
     bounds_of,
     check_ranges,
     dataclass_from_dict,
+    merge,
     parse_overrides,
     registry_of,
     setting,
@@ -358,7 +359,8 @@ def test_one_key_of_a_backends_settings_keeps_its_other_defaults():
         (["pose.min_matches=3", "pose.min_matches.x=1"], "pose.min_matches was already set to 3"),
         (["pose.solver=poselib", "pose.solver.yaw_window_deg=1"], "unknown setting(s) yaw_window_deg"),
         (["pose.scale_sources=[odometry, gps]"], "unknown scale source 'gps'"),
-        (["localizer.filter.name="], "name the backend"),
+        (["localizer.filter.name="], "localizer.filter: the backend has no name"),
+        (["pose.extractor.name.x=1"], "pose.extractor.name must be a backend's name, got {'x': 1}"),
         (["robot=[1, 2]"], "expected a backend name or a mapping"),
     ],
 )
@@ -377,6 +379,23 @@ def test_a_backend_named_after_its_settings_keeps_them():
     ):
         settings = settings_from_dict(parse_overrides(pairs))
         assert settings.pose.solver == Choice("poselib", {"ransac_iterations": 50})
+
+
+KP500 = {"max_keypoints": 500}
+
+
+@pytest.mark.parametrize(
+    ("from_file", "pairs", "expected"),
+    [
+        ({"pose": {"extractor": "orb"}}, ["pose.extractor.max_keypoints=500"], Choice("orb", KP500)),
+        ({"pose": {"extractor": {"max_keypoints": 500}}}, ["pose.extractor=xfeat"], Choice("xfeat", KP500)),
+        ({"pose": {"extractor": {"name": "orb"}}}, ["pose.extractor=xfeat"], PoseConfig().extractor),
+    ],
+)
+def test_a_config_file_and_set_combine_into_one_choice(from_file, pairs, expected):
+    """A backend named in the config file and given a setting with ``--set`` (or the other way
+    round) is one backend with that setting, as within ``--set`` alone."""
+    assert settings_from_dict(merge(from_file, parse_overrides(pairs))).pose.extractor == expected
 
 
 def test_every_learned_descriptor_refuses_a_zero_width():

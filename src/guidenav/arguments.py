@@ -34,8 +34,8 @@ def add_parser(
 def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = None) -> list[str]:
     """``  section.*: key=default, ...`` for ``cls`` and, one line each, every nested settings class.
 
-    A backend choice (``config.Choice``) is one line: its default name and settings, and which
-    registry lists the other backends and their settings. ``notes`` describes, by dotted path,
+    A backend choice (``config.Choice``) is its default name and settings, then a line of
+    settings per backend (see the comment below). ``notes`` describes, by dotted path,
     the other mapping-valued settings.
     """
     notes = notes or {}
@@ -62,11 +62,15 @@ def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = N
         shown = "[" + ", ".join(map(str, chosen)) + "]" if isinstance(default, tuple) else str(default)
         others = "`guidenav backends` lists the others"
         lines.append(f"  {prefix}{f.name}: {shown}  (a {registry.role}; {others})")
-        for backend in chosen:  # every setting of the default backend, as it resolves
-            resolved = registry.make_config(backend.name, backend.settings)
-            settings = describe_values(resolved)
+        # Every setting of the default, as it resolves, and of the other backends that are loaded
+        # anyway (a family in one module); a backend package's others would have to be imported.
+        shown = {b.name: b.settings for b in chosen}
+        if registry.package is None:
+            shown |= {e.name: {} for e in registry.registered() if e.name not in shown}
+        for name, given in shown.items():
+            settings = describe_values(registry.make_config(name, given))
             if settings:
-                lines.append(f"  {prefix}{f.name}.* ({backend.name}): {settings}")
+                lines.append(f"  {prefix}{f.name}.* ({name}): {settings}")
     for name in mappings:
         path = f"{prefix}{name}"
         lines.append(f"  {path}.*: {notes.get(path, 'a mapping of settings')}")

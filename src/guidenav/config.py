@@ -144,8 +144,10 @@ def _choose(value: Any, default: Choice | None, where: str) -> Choice:
     if not isinstance(value, dict):
         raise GuideNavError(f"{where}: expected a backend name or a mapping with its name, got {value!r}")
     name = value.get("name", default.name if default is not None else None)
-    if not isinstance(name, str) or not name:
-        raise GuideNavError(f"{where}: name the backend ({where}.name=...)")
+    if name is None or name == "":
+        raise GuideNavError(f"{where}: the backend has no name (give name=NAME in this section)")
+    if not isinstance(name, str):
+        raise GuideNavError(f"{where}.name must be a backend's name, got {name!r}")
     given = {k: v for k, v in value.items() if k != "name"}
     base = default.settings if default is not None and name == default.name else {}
     return Choice(name, {**base, **given})
@@ -339,19 +341,29 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
             if not isinstance(node, dict):
                 section = ".".join(parts[: depth + 1])
                 raise GuideNavError(f"--set {key.strip()}: {section} was already set to {node!r}")
-        value = yaml.safe_load(raw)
-        if isinstance(node.get(parts[-1]), dict) and isinstance(value, str):
-            node[parts[-1]]["name"] = value  # "a.b.c=y" then "a.b=x": x is the backend b names
-        else:
-            node[parts[-1]] = value
+        node[parts[-1]] = overlay(node.get(parts[-1]), yaml.safe_load(raw))
     return out
+
+
+def overlay(base: Any, extra: Any) -> Any:
+    """``extra`` over ``base``, section by section. A backend named by a string on one side and
+    given settings on the other combine into one mapping (``orb`` and ``{max_keypoints: 500}``
+    are ``{name: orb, max_keypoints: 500}``), whichever came first."""
+    if isinstance(base, str) and isinstance(extra, dict):
+        base = {"name": base}
+    if isinstance(base, dict) and isinstance(extra, str):
+        extra = {"name": extra}
+    if isinstance(base, dict) and isinstance(extra, dict):
+        out = dict(base)
+        for k, v in extra.items():
+            out[k] = overlay(out[k], v) if k in out else v
+        return out
+    return extra
 
 
 def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+    """A config file's settings with ``--set`` overrides on top (see ``overlay``)."""
+    return overlay(base, extra)
 
 
 def describe_values(config: Any, prefix: str = "") -> str:

@@ -108,6 +108,10 @@ class Registry(Generic[T]):
         self.load_all()
         return [self._entries[name] for name in sorted(self._entries)]
 
+    def registered(self) -> list[Entry[T]]:
+        """The backends registered so far, in the order they registered (nothing is imported)."""
+        return list(self._entries.values())
+
     def entry(self, name: str, where: str | None = None) -> Entry[T]:
         if name not in self._entries:
             self._import(name)

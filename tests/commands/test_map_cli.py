@@ -115,7 +115,7 @@ def test_teach_help_shows_selector_thresholds():
     parser = build_parser()
     teach = parser._subparsers._group_actions[0].choices["teach"]
     text = teach.format_help()
-    assert "min_spacing_s=0.5" in text and "min_sharpness=20.0" in text  # the default selector's, the gate's
+    assert "min_spacing_s=0.5" in text and "every_n_frames=10" in text and "min_sharpness=20.0" in text
     assert "(default: adaptive)" in text
 
 

@@ -754,11 +754,11 @@ class MapStore(RouteEdits):
     ) -> None:
         """Store a route's structure (one entry per keyframe, in index order) in one transaction,
         replacing any it had."""
-        from guidenav.mapping.structure_config import SCALE_SOURCES
+        from guidenav.mapping.structure_config import ROUTE_SCALE_SOURCES
 
-        if scale_source not in SCALE_SOURCES:
+        if scale_source not in ROUTE_SCALE_SOURCES:
             raise MapFileError(
-                f"scale source must be one of {', '.join(SCALE_SOURCES)}, got {scale_source!r}"
+                f"scale source must be one of {', '.join(ROUTE_SCALE_SOURCES)}, got {scale_source!r}"
             )
         route_id = self._route_row(route)[0]
         ids = [

@@ -79,7 +79,7 @@ from guidenav.mapping.keyframe_pairs import (
     odometry_prior,
     route_distances,
 )
-from guidenav.mapping.structure_config import SCALE_SOURCES, StructureConfig, mount_of
+from guidenav.mapping.structure_config import ROUTE_SCALE_SOURCES, StructureConfig, mount_of
 from guidenav.perception.features import EXTRACTORS, FeatureExtractor
 from guidenav.progress import progress_bar
 from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Odometry, Pose2D
@@ -624,7 +624,7 @@ def _per_keyframe(
 
 
 __all__ = [
-    "SCALE_SOURCES",
+    "ROUTE_SCALE_SOURCES",
     "RouteStructure",
     "StructureConfig",
     "build_structure",

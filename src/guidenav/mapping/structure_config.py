@@ -10,7 +10,8 @@ from guidenav.errors import GuideNavError
 from guidenav.perception.features import EXTRACTORS
 from guidenav.perception.twoview.mounting import CameraMount
 
-SCALE_SOURCES = ("odometry", "ground_plane", "none")
+# Where a taught route's metres came from, as the map records it (not the repeat's pose_solvers.SCALE_SOURCES)
+ROUTE_SCALE_SOURCES = ("odometry", "ground_plane", "none")
 
 
 @dataclass(frozen=True)

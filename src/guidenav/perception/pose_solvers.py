@@ -115,8 +115,9 @@ class Reloc3rSolver:
 
 
 def essential_solvers() -> list[str]:
-    """The solvers of a general two-view geometry (for hand-held cameras as well as robots)."""
-    return [e.name for e in POSE_SOLVERS.entries() if e.config_cls is EssentialConfig]
+    """The solvers of a general two-view geometry (for hand-held cameras as well as robots), in
+    the order this module registers them: poselib first, the more accurate."""
+    return [e.name for e in POSE_SOLVERS.registered() if e.config_cls is EssentialConfig]
 
 
 class ScaleFinder(Protocol):

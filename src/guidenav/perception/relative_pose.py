@@ -228,7 +228,7 @@ def create_pose_stage(
     features: RelativePoseEstimator,
 ) -> RelativePoseEstimator | Reloc3rPoseEstimator:
     """The pipeline's pose stage for ``config.solver``: ``features`` itself, or Reloc3r on the
-    keyframe images (its checkpoint from ``config.reloc3r``; absent or wrong: ModelWeightsError)."""
+    keyframe images (its checkpoint from ``config.solver``'s settings; absent or wrong: ModelWeightsError)."""
     if POSE_SOLVERS.build(config.solver).from_matches:
         return features
     reloc3r = POSE_SOLVERS.make_config(config.solver.name, config.solver.settings)
