@@ -30,6 +30,7 @@ _PUBLIC = {
     "Command": "guidenav.types",
     "LocalizerState": "guidenav.types",
     "GuideNavError": "guidenav.errors",
+    "Choice": "guidenav.config",
 }
 __getattr__, __dir__, _names = lazy_exports(__name__, _PUBLIC)
 __all__ = ["__version__", *_names]
