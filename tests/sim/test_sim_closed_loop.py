@@ -7,6 +7,7 @@ from mcap_ros2.reader import read_ros2_messages
 
 from guidenav.eval.closed_loop.metrics import summarise
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, repeat_route, teach_route
+from guidenav.mapping.map_store import MapStore
 from guidenav.runtime.pipeline import RepeatSettings
 from guidenav.sim.conditions import parse_conditions
 from guidenav.sim.world import TownConfig
@@ -30,6 +31,13 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
     fixes = list(log.ticks["fix"])
     assert fixes.count("pnp") > 0.5 * len(fixes), {k: fixes.count(k) for k in set(fixes)}
     assert result.turns == 2
+    # teach proposed the same turns from its own motion, as turn landmarks
+    assert len(taught.teach_result.turns) == result.turns, taught.teach_result.turns
+    with MapStore(taught.map_path) as store:
+        keyframes = store.load_route(taught.route_name).keyframes
+    landmarks = [(k.index, mark["type"]) for k in keyframes for mark in k.annotations.get("landmarks", [])]
+    marked = [index for index, kind in landmarks if kind == "turn"]
+    assert marked == [t.index for t in taught.teach_result.turns]
     assert result.interventions == 0, log.interventions
     assert result.collisions == 0
     assert result.turns_ok == 2

@@ -171,6 +171,9 @@ def run(args) -> int:
         )
     if result.stopped_by_user:
         print("teach: the live source was stopped with Ctrl-C; the route ends there", file=sys.stderr)
+    if result.turns:
+        listed = ", ".join(f"{t.direction} at keyframe {t.index}" for t in result.turns)
+        print(f"turns proposed: {len(result.turns)} ({listed}); review them with `guidenav map review`")
     if result.scale_source == "none":
         print(f"3D points: none ({result.structure_reason or 'no scale source'})")
     else:

@@ -35,6 +35,7 @@ from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import FrameQuality, QualityConfig, assess
 from guidenav.mapping.selection import Candidate, KeyframeSelector
 from guidenav.mapping.structure import StructureConfig, build_structure
+from guidenav.mapping.turns import ProposedTurn, TurnConfig, proposed_turns
 from guidenav.perception.descriptors.base import GlobalDescriptor, fingerprint
 from guidenav.progress import progress_bar
 from guidenav.recording.topics import bag_directory
@@ -58,6 +59,7 @@ class TeachConfig:
     keyframe_images: KeyframeImageConfig = field(default_factory=KeyframeImageConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     structure: StructureConfig = field(default_factory=StructureConfig)
+    turns: TurnConfig = field(default_factory=TurnConfig)  # turn landmarks proposed from the motion
     batch_size: int = setting(16, ge=1)  # frames per descriptor call
     keep_last_frame: bool = True  # the route's end (the destination) is always a keyframe
 
@@ -83,6 +85,7 @@ class TeachResult:
     skipped: dict[str, int] = field(default_factory=dict)  # unusable frames left out, by reason
     first_skipped: str = ""  # the first of them, in words
     stopped_by_user: bool = False  # a live teach ended with Ctrl-C (its usual end)
+    turns: tuple[ProposedTurn, ...] = ()  # marked as turn landmarks (mapping.turns)
 
     @property
     def fps(self) -> float:
@@ -301,6 +304,7 @@ def teach(
                 raise SourceError(f"every one of the {run.frames} frames failed the quality gate ({reasons})")
             raise SourceError(f"none of the {run.frames} frames could be kept ({reasons})")
         structure = _build_structure(store, target, route, config, progress)
+        turns = _mark_turns(store, target, config.turns)
     except BaseException:
         # An overwrite that did not finish keeps the old route and no half of the new one; a
         # new route that did not finish is removed, so that teaching it again needs no
@@ -326,6 +330,7 @@ def teach(
         skipped=dict(run.skipped),
         first_skipped=run.first_skipped,
         stopped_by_user=stopped,
+        turns=tuple(turns),
     )
 
 
@@ -352,6 +357,14 @@ def _read_frames(source: FrameSource, run: _RouteBuilder, bar: tqdm, batch_size:
     run.process(batch)
     bar.update(len(batch))
     return False
+
+
+def _mark_turns(store: MapStore, target: str, config: TurnConfig) -> list[ProposedTurn]:
+    """Mark the route's turns as ``turn`` landmarks, from its refined poses (see mapping.turns)."""
+    turns = proposed_turns(store.load_route(target).keyframes, config)
+    for turn in turns:
+        store.annotate(target, turn.index, "turn", note=turn.note)
+    return turns
 
 
 def _build_structure(store: MapStore, target: str, route: str, config: TeachConfig, progress: bool):

@@ -80,6 +80,13 @@ class SpeechConfig:
     voice: str = "en"
 
 
+def espeak_command(binary: str, config: SpeechConfig, text: str, wav_path: str | None = None) -> list[str]:
+    """The espeak-ng call that says ``text`` (to the speakers, or into ``wav_path`` instead), so
+    that what a test records is what the traveller hears."""
+    command = [binary, "-v", config.voice, "-s", str(config.words_per_minute)]
+    return [*command, *(["-w", wav_path] if wav_path else []), text]
+
+
 @ANNOUNCERS.register(SpeechConfig, "espeak-ng speech (plus the text line)", name="speech")
 class SpeechAnnouncer:
     """Speaks through espeak-ng without blocking the control loop.
@@ -103,14 +110,7 @@ class SpeechAnnouncer:
         if self._speaking is not None and self._speaking.poll() is None:
             self._speaking.terminate()
         self._speaking = subprocess.Popen(
-            [
-                self._binary,
-                "-v",
-                self.config.voice,
-                "-s",
-                str(self.config.words_per_minute),
-                message_for(event),
-            ],
+            espeak_command(self._binary, self.config, message_for(event)),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
