@@ -38,6 +38,13 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
     landmarks = [(k.index, mark["type"]) for k in keyframes for mark in k.annotations.get("landmarks", [])]
     marked = [index for index, kind in landmarks if kind == "turn"]
     assert marked == [t.index for t in taught.teach_result.turns]
+    # and repeat announced each of them from its landmark, a few metres before the corner
+    said = zip(log.ticks["s"], log.ticks["events"], strict=True)
+    cues = [(s, event) for s, events in said for event in events.split("; ") if event]
+    for corner, turn in zip(log.corner_s, taught.teach_result.turns, strict=True):
+        cue = f"cue:turn:{turn.direction}:"
+        assert [e for s, e in cues if corner - 10.0 <= s < corner and e.startswith(cue)], (corner, turn, cues)
+    assert result.turn_cues == 2 and all(3.0 <= m <= 12.0 for m in result.turn_cue_m), result.turn_cue_m
     assert result.interventions == 0, log.interventions
     assert result.collisions == 0
     assert result.turns_ok == 2

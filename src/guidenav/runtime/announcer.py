@@ -19,6 +19,7 @@ from typing import IO, Protocol
 from guidenav.config import setting
 from guidenav.errors import GuideNavError
 from guidenav.registry import NoSettings, Registry
+from guidenav.runtime.cues import cue_text
 
 MESSAGES = {
     "started": "Starting the route.",
@@ -37,7 +38,9 @@ MESSAGES = {
 
 
 def message_for(event: str) -> str:
-    return MESSAGES.get(event, event.replace("_", " ").capitalize() + ".")
+    if event in MESSAGES:
+        return MESSAGES[event]
+    return cue_text(event) or event.replace("_", " ").capitalize() + "."
 
 
 class Announcer(Protocol):

@@ -52,6 +52,7 @@ from guidenav.perception.features.base import FeatureExtractor
 from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator, create_pose_stage
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
+from guidenav.runtime.cues import CueConfig, LandmarkCues, route_landmarks
 from guidenav.runtime.robots import ROBOTS, Robot
 from guidenav.types import (
     Belief,
@@ -215,6 +216,7 @@ class RepeatPipeline:
         route: RouteContext,
         config: PipelineConfig | None = None,
         navigation: RouteNavigation | None = None,
+        cues: LandmarkCues | None = None,
     ) -> None:
         self.descriptor = descriptor
         self.localizer = localizer
@@ -224,6 +226,7 @@ class RepeatPipeline:
         self.route = route
         self.config = config or PipelineConfig()
         self.navigation = navigation  # None: no metric path, the paper's subgoal steering
+        self.cues = cues  # spoken distance cues of the route's landmarks (metric path only)
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
 
@@ -318,6 +321,16 @@ class RepeatPipeline:
         start = max(0, belief.subgoal)
         total = float(np.sum(angles[start : start + self.config.turn_lookahead_keyframes]))
         return total if math.isfinite(total) else 0.0
+
+    def _announcements(self, yaw_ahead: float, belief: Belief | None) -> tuple[str, ...]:
+        """The landmark cues due, tracking on the path; and 'turn_ahead' from the taught headings
+        on a route whose turns are not landmarks (a map taught before teach proposed them)."""
+        route = self._memory.route
+        tracking = route is not None and route.status is EstimatorStatus.TRACKING
+        cues = self.cues.update(route.projection.along_m if tracking else None) if self.cues else ()
+        if self.cues is not None and self.cues.has_turns:
+            return cues
+        return cues + self._turn_events(yaw_ahead, belief)
 
     def _turn_events(self, yaw_ahead: float, belief: Belief | None) -> tuple[str, ...]:
         """'turn_ahead:left|right' once per turn, re-armed when the route ahead is straight again."""
@@ -503,7 +516,7 @@ class RepeatPipeline:
         timings["control"] += (t_end - t_safety) * 1e3  # controller + safety + send
         timings["total"] = (t_end - t_start) * 1e3
         yaw_ahead = memory.yaw_ahead
-        events = decision.events + (self._turn_events(yaw_ahead, belief) if frame is not None else ())
+        events = decision.events + (self._announcements(yaw_ahead, belief) if frame is not None else ())
         return StepResult(
             decision.command,
             belief,
@@ -536,6 +549,7 @@ class RepeatSettings:
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
     follower: PathFollowerConfig = field(default_factory=PathFollowerConfig)
     mount: CameraMount = field(default_factory=CameraMount)
+    cues: CueConfig = field(default_factory=CueConfig)
     robot: Choice = choice(ROBOTS, "null")  # ``repeat --robot NAME`` is robot.name=NAME
 
 
@@ -598,6 +612,10 @@ def build_pipeline(
     robot = robot if robot is not None else ROBOTS.build(settings.robot)
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
     context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), topo.complete)
+    navigation = _route_navigation(topo, settings, estimator, intrinsics)
+    cues = None
+    if navigation is not None:
+        cues = LandmarkCues(route_landmarks(topo.keyframes, navigation.path), settings.cues)
     pipeline = RepeatPipeline(
         descriptor,
         localizer,
@@ -606,7 +624,8 @@ def build_pipeline(
         driver,
         context,
         settings.pipeline,
-        _route_navigation(topo, settings, estimator, intrinsics),
+        navigation,
+        cues,
     )
     pipeline.keyframe_images = images
     return pipeline

@@ -122,6 +122,14 @@ class Route:
         cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
         return cum[list(self.corners)]
 
+    def corner_directions(self) -> list[str]:
+        """left | right for each corner (counter-clockwise is left)."""
+        out = []
+        for c in self.corners:
+            before, after = self.points[c] - self.points[c - 1], self.points[c + 1] - self.points[c]
+            out.append("left" if before[0] * after[1] - before[1] * after[0] > 0 else "right")
+        return out
+
     def sample(self, step_m: float) -> np.ndarray:
         """Points every ``step_m`` along the polyline."""
         seg = np.diff(self.points, axis=0)

@@ -26,19 +26,10 @@ from guidenav.mapping.turns import TurnConfig, proposed_turns
 from guidenav.provenance import write_json
 
 
-def corner_directions(points: np.ndarray, corners: list[int]) -> list[str]:
-    """left | right for each corner of a polyline (counter-clockwise is left)."""
-    out = []
-    for c in corners:
-        before, after = points[c] - points[c - 1], points[c + 1] - points[c]
-        out.append("left" if before[0] * after[1] - before[1] * after[0] > 0 else "right")
-    return out
-
-
 def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, within_m: float) -> dict:
     _, route = make_world(config, name, seed)
     truth_s = [float(s) for s in route.corner_distances_m()]
-    truth_dir = corner_directions(np.asarray(route.points), list(route.corners))
+    truth_dir = route.corner_directions()
     with MapStore(map_path, read_only=True) as store:
         keyframes = store.load_route(name).keyframes
     marked = [

@@ -56,6 +56,7 @@ class ClosedLoopConfig:
     stuck_progress_m: float = 0.5
     reset_ahead_m: float = 1.0  # where the observer puts the robot back, past the closest taught point
     turn_window_m: float = 6.0  # an intervention this close (along the route) to a corner fails that turn
+    cue_window_m: float = 12.0  # a turn cue said this far (or nearer) before its corner was in time
     goal_tolerance_m: float = 1.5
     pedestrian_radius_m: float = PEDESTRIAN_RADIUS_M  # a walker's footprint, checked against the robot's
     time_factor: float = 2.0  # the observer calls the run off after twice the teach run's duration
@@ -99,6 +100,7 @@ class RepeatLog:
     taught: np.ndarray  # (N, 2) taught trajectory
     corner_s: np.ndarray  # corner positions along the taught path
     keyframe_s: np.ndarray  # each keyframe's position along the taught path
+    corner_directions: list[str] = field(default_factory=list)  # left | right, per corner
     ticks: dict[str, np.ndarray] = field(default_factory=dict)
     interventions: list[Intervention] = field(default_factory=list)
     collisions: int = 0  # contacts with static obstacles and pedestrians
@@ -247,6 +249,7 @@ class TickRow:
     fix_along_err_m: float  # the raw fix against the truth (NaN: no fix)
     fix_lateral_err_m: float
     fix_sigma_along_m: float
+    events: str  # what the pipeline announced on this tick ("; "-separated; "" for nothing)
 
 
 def _fix_errors(result, kf_poses: np.ndarray, st) -> dict[str, float]:
@@ -303,6 +306,7 @@ def run_closed_loop(
         taught.points,
         corner_s,
         keyframe_positions(topomap, teach_run),
+        teach_run.route.corner_directions(),
     )
     robot = SimRobot(robot_config or RobotConfig(), *start_pose(taught, cfg), seed=seed + 11)
     pipeline = make_pipeline(SimRobotLink(robot))
@@ -371,6 +375,7 @@ def run_closed_loop(
                     fix_matches=result.measurement.matches if result.measurement is not None else 0,
                     fix_note=result.measurement.reason if result.measurement is not None else "",
                     **_fix_errors(result, kf_poses, st),
+                    events="; ".join(result.events),
                 ),
             )
             if belief is not None and belief.probabilities is not None and k % cfg.belief_every == 0:

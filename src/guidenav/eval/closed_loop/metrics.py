@@ -39,6 +39,10 @@ class RouteResult:
     lateral_err_m: tuple[float, float] = (0.0, 0.0)
     heading_err_deg: tuple[float, float] = (0.0, 0.0)
     localised_frac: float = 0.0  # ticks with a tracking fine estimate
+    # corners the traveller was told of in time: a turn cue of the corner's direction said
+    # within ``ClosedLoopConfig.cue_window_m`` before it; and how far before, per corner told
+    turn_cues: int = 0
+    turn_cue_m: list[float] = field(default_factory=list)
     # every intervention: t_s, s_m, kind, cause (the prop or pedestrian touched, the state, the offset)
     intervention_log: list[dict] = field(default_factory=list)
 
@@ -53,6 +57,24 @@ class RouteResult:
 
 def _p(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if values.size else 0.0
+
+
+def _turn_cues(log: RepeatLog, window_m: float) -> list[float]:
+    """For each corner told of in time, how far before it its first turn cue was said."""
+    if "events" not in log.ticks:
+        return []
+    said = [
+        (float(s), event)
+        for s, events in zip(log.ticks["s"], log.ticks["events"], strict=True)
+        for event in str(events).split("; ")
+        if event.startswith("cue:turn:")
+    ]
+    told = []
+    for corner, direction in zip(log.corner_s, log.corner_directions, strict=False):
+        before = [corner - s for s, e in said if e.split(":")[2] == direction and 0 < corner - s <= window_m]
+        if before:
+            told.append(max(before))
+    return told
 
 
 def summarise(
@@ -80,6 +102,7 @@ def summarise(
     bearing = ticks.get("bearing_err_deg", np.zeros(0))[valid] if valid.size else np.zeros(0)
     yaw = ticks.get("yaw_err_deg", np.zeros(0))[valid] if valid.size else np.zeros(0)
     samples = _route_frame_samples(ticks)
+    cue_m = _turn_cues(log, cfg.cue_window_m)
     return RouteResult(
         route=log.route,
         variant=variant,
@@ -108,6 +131,8 @@ def summarise(
         along_err_m=_p50_p95(samples[:, 0], 3),
         lateral_err_m=_p50_p95(samples[:, 1], 3),
         heading_err_deg=_p50_p95(samples[:, 2], 2),
+        turn_cues=len(cue_m),
+        turn_cue_m=[round(m, 1) for m in cue_m],
         localised_frac=round(len(samples) / max(1, len(ticks["t"])), 3),
         route_frame_samples=samples.astype(np.float32),
     )
