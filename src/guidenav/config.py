@@ -162,11 +162,7 @@ def with_settings(value: Any, extra: dict[str, Any]) -> Any:
     """A backend's override (its name, or a mapping) with the ``extra`` keys that are not None
     added: ``--robot go2`` on top of a config file's ``robot: {interface: eth0}``."""
     extra = {k: v for k, v in extra.items() if v is not None}
-    if not extra:
-        return value
-    if isinstance(value, str):
-        value = {"name": value}
-    return {**value, **extra} if isinstance(value, dict) else value
+    return overlay(value, extra) if extra and isinstance(value, str | dict) else value
 
 
 def bounds_of(field: dataclasses.Field) -> Bounds | None:

@@ -67,3 +67,19 @@ def test_the_threshold_and_window_are_the_settings():
 def test_a_route_without_poses_gets_no_proposals():
     assert route_headings([Odometry(0, 0, 0), None]) is None
     assert route_headings([Odometry(0, 0, 0)]) is None
+
+
+def test_a_noisy_corner_is_marked_once_and_one_wrong_heading_on_a_straight_is_no_turn():
+    corner = _walk([(20.0, 62.0), (20.0, 0)])
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        poses = [Odometry(p.x, p.y, p.yaw + 0.03 * rng.standard_normal()) for p in corner]
+        assert len(_turns(poses)) == 1, seed
+    straight = _walk([(40.0, 0.0)])
+    straight[25] = Odometry(straight[25].x, straight[25].y, math.radians(120.0))
+    assert _turns(straight) == []
+
+
+def test_a_jog_left_then_right_a_few_metres_on_is_two_turns():
+    poses = _walk([(20.0, 90.0), (5.0, -90.0), (20.0, 0.0)])
+    assert [t.direction for t in _turns(poses)] == ["left", "right"]

@@ -65,4 +65,76 @@ def test_landmarks_are_placed_along_the_path_in_route_order():
         RouteLandmark(4.0, "turn", "left"),
         RouteLandmark(7.0, "curb"),
     ]
-    assert LandmarkCues(route_landmarks(keyframes, path)).has_turns
+    cues = LandmarkCues(route_landmarks(keyframes, path))
+    assert cues.turn_near(2.5, 2.0) and not cues.turn_near(6.0, 5.0)
+
+
+def test_two_landmarks_due_at_once_come_one_per_tick_and_a_reset_makes_them_due_again():
+    cues = LandmarkCues([RouteLandmark(20.0, "turn", "left"), RouteLandmark(20.0, "crossing")])
+    first, second = cues.update(13.0), cues.update(13.1)
+    assert {first, second} == {("cue:turn:left:7",), ("cue:crossing::7",)}
+    assert cues.update(13.2) == ()
+    cues.reset()
+    assert cues.update(13.0) != ()
+
+
+def test_damaged_landmark_entries_are_passed_over_and_a_turn_gets_its_direction_from_the_path():
+    poses = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [4.0, 0.0, -np.pi / 2], [4.0, -3.0, -np.pi / 2]])
+    path = TaughtPath(poses)
+    blank = np.zeros((2, 2, 3), np.uint8)
+    damaged = [{"landmarks": [{"note": "no type"}, "curb", {"type": 3}]}, {"landmarks": None}, [], "text"]
+    keyframes = [
+        Keyframe(i, blank, np.zeros(4, np.float32), 0.0, 0.0, 1.0, annotations=notes)  # type: ignore[arg-type]
+        for i, notes in enumerate(damaged)
+    ]
+    assert route_landmarks(keyframes, path) == []
+    keyframes[2] = Keyframe(2, blank, np.zeros(4, np.float32), 0.0, 0.0, 1.0, annotations={"landmarks": [
+        {"type": "turn", "note": "at the bakery"}  # marked by hand: no direction in the note
+    ]})  # fmt: skip
+    assert route_landmarks(keyframes, path) == [RouteLandmark(4.0, "turn", "right")]
+
+
+def test_cue_distances_must_name_at_least_one():
+    import pytest
+
+    from guidenav.errors import GuideNavError
+
+    with pytest.raises(GuideNavError, match="at least one distance"):
+        CueConfig(distances_m=())
+
+
+def _tracking_at(along_m: float):
+    from guidenav.localization.route_frame import EstimatorStatus, RouteFrameState
+    from guidenav.localization.taught_path import PathProjection
+    from guidenav.types import Pose2D
+
+    pose = Pose2D(along_m, 0.0, 0.0)
+    projection = PathProjection(0, along_m, 0.0, 0.0)
+    return RouteFrameState(EstimatorStatus.TRACKING, pose, np.eye(3) * 0.01, projection, 0, pose, "pnp", 0.0)
+
+
+def test_the_pipeline_says_a_landmark_turn_by_its_cue_and_other_turns_by_turn_ahead():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from repeat_fakes import frame, make_pipeline
+
+    from guidenav.types import Belief, LocalizerState
+
+    tracking = Belief(node=2, confidence=0.9, state=LocalizerState.TRACKING, subgoal=4)
+    pipe, _ = make_pipeline()
+    pipe.cues = LandmarkCues([RouteLandmark(20.0, "turn", "left")])
+    pipe.step(frame(0, 0.0), 0.0)
+    # a turn 6 m ahead that a landmark names: its cue, once, and no turn_ahead for it
+    pipe._memory.route = _tracking_at(14.0)
+    assert pipe._announcements(1.5, tracking, ()) == ("cue:turn:left:6",)
+    assert pipe._announcements(1.5, tracking, ()) == ()
+    # a safety event on the same tick goes first; the cue stays due
+    pipe._memory.route = _tracking_at(17.5)
+    assert pipe._announcements(1.5, tracking, ("lost",)) == ()
+    assert pipe._announcements(1.5, tracking, ()) == ("cue:turn:left:2",)
+    # far from any landmark, a turn the taught headings show is said as before
+    pipe._memory.route = _tracking_at(40.0)
+    assert pipe._announcements(0.0, tracking, ()) == ()
+    assert pipe._announcements(-1.5, tracking, ()) == ("turn_ahead:right",)

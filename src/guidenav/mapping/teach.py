@@ -34,8 +34,8 @@ from guidenav.errors import GuideNavError, SourceError
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import FrameQuality, QualityConfig, assess
 from guidenav.mapping.selection import Candidate, KeyframeSelector
-from guidenav.mapping.structure import StructureConfig, build_structure
-from guidenav.mapping.turns import ProposedTurn, TurnConfig, proposed_turns
+from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
+from guidenav.mapping.turns import ProposedTurn, TurnConfig, keyframe_turns, proposed_turns
 from guidenav.perception.descriptors.base import GlobalDescriptor, fingerprint
 from guidenav.progress import progress_bar
 from guidenav.recording.topics import bag_directory
@@ -304,7 +304,7 @@ def teach(
                 raise SourceError(f"every one of the {run.frames} frames failed the quality gate ({reasons})")
             raise SourceError(f"none of the {run.frames} frames could be kept ({reasons})")
         structure = _build_structure(store, target, route, config, progress)
-        turns = _mark_turns(store, target, config.turns)
+        turns = _mark_turns(store, target, structure, config.turns)
     except BaseException:
         # An overwrite that did not finish keeps the old route and no half of the new one; a
         # new route that did not finish is removed, so that teaching it again needs no
@@ -359,9 +359,16 @@ def _read_frames(source: FrameSource, run: _RouteBuilder, bar: tqdm, batch_size:
     return False
 
 
-def _mark_turns(store: MapStore, target: str, config: TurnConfig) -> list[ProposedTurn]:
-    """Mark the route's turns as ``turn`` landmarks, from its refined poses (see mapping.turns)."""
-    turns = proposed_turns(store.load_route(target).keyframes, config)
+def _mark_turns(
+    store: MapStore, target: str, structure: RouteStructure, config: TurnConfig
+) -> list[ProposedTurn]:
+    """Mark the route's turns as ``turn`` landmarks, from its refined poses (see mapping.turns);
+    the route is read again only when it has none (its odometry is the fallback)."""
+    if not config.propose:
+        return []
+    turns = proposed_turns(structure.path_poses, [], config)
+    if not turns and any(p is None for p in structure.path_poses):
+        turns = keyframe_turns(store.load_route(target).keyframes, config)
     for turn in turns:
         store.annotate(target, turn.index, "turn", note=turn.note)
     return turns

@@ -62,29 +62,70 @@ def propose_turns(along_m: np.ndarray, headings: np.ndarray, config: TurnConfig)
         return []
     half = 0.5 * config.window_m
     change = np.interp(along_m + half, along_m, headings) - np.interp(along_m - half, along_m, headings)
-    turning = np.abs(change) >= math.radians(config.min_turn_deg)
+    threshold = math.radians(config.min_turn_deg)
+    # Runs of keyframes over the threshold; a run dips below it and back up on a noisy corner,
+    # so runs of one sign closer than the window are one turn.
+    runs: list[list[int]] = []
+    for i in np.flatnonzero(np.abs(change) >= threshold):
+        last = runs[-1][-1] if runs else None
+        same = last is not None and np.sign(change[i]) == np.sign(change[last])
+        if same and along_m[i] - along_m[last] < config.window_m:
+            runs[-1].append(int(i))
+        else:
+            runs.append([int(i)])
     turns = []
-    start = None
-    for i, inside in enumerate([*turning, False]):  # a False past the end closes the last run
-        if inside and start is None:
-            start = i
-        elif not inside and start is not None:
-            run = np.arange(start, i)
-            peak = int(run[np.argmax(np.abs(change[run]))])
-            angle = math.degrees(float(change[peak]))
-            turns.append(ProposedTurn(peak, "left" if angle > 0 else "right", angle))
-            start = None
-    return turns
+    for run in runs:
+        peak = run[int(np.argmax(np.abs(change[run])))]
+        angle = math.degrees(float(change[peak]))
+        turns.append(ProposedTurn(peak, "left" if angle > 0 else "right", angle))
+    return _without_glitches(turns, along_m, headings, config)
 
 
-def proposed_turns(keyframes: Sequence[Keyframe], config: TurnConfig) -> list[ProposedTurn]:
+def _without_glitches(
+    turns: list[ProposedTurn], along_m: np.ndarray, headings: np.ndarray, config: TurnConfig
+) -> list[ProposedTurn]:
+    """Drop a turn and the opposite one right after it when the heading between them is, for
+    the most part, the heading before them: one wrong heading (a bad pose) on a straight makes
+    such a pair. A real jog (left, a few metres, right) keeps its heading in between."""
+    kept: list[ProposedTurn] = []
+    for turn in turns:
+        previous = kept[-1] if kept else None
+        if (
+            previous is not None
+            and previous.direction != turn.direction
+            and along_m[turn.index] - along_m[previous.index] < 2.0 * config.window_m
+        ):
+            before = np.interp(along_m[previous.index] - config.window_m, along_m, headings)
+            between = float(np.median(headings[previous.index : turn.index + 1]))
+            if abs(between - before) < math.radians(config.min_turn_deg):
+                kept.pop()
+                continue
+        kept.append(turn)
+    return kept
+
+
+def proposed_turns(
+    path_poses: Sequence[Odometry | None], odometry: Sequence[Odometry | None], config: TurnConfig
+) -> list[ProposedTurn]:
     """The turns to mark on a taught route, from its refined path poses, else its odometry; none
-    when proposing is off or the route has no poses."""
+    when proposing is off or the route has neither for every keyframe."""
     if not config.propose:
         return []
-    found = route_headings([k.path_pose for k in keyframes])
-    found = found or route_headings([k.odometry for k in keyframes])
+    found = route_headings(path_poses) or route_headings(odometry)
     return [] if found is None else propose_turns(*found, config)
 
 
-__all__ = ["PROPOSED_NOTE", "ProposedTurn", "TurnConfig", "propose_turns", "proposed_turns", "route_headings"]
+def keyframe_turns(keyframes: Sequence[Keyframe], config: TurnConfig) -> list[ProposedTurn]:
+    """``proposed_turns`` of stored keyframes (a route loaded from the map)."""
+    return proposed_turns([k.path_pose for k in keyframes], [k.odometry for k in keyframes], config)
+
+
+__all__ = [
+    "PROPOSED_NOTE",
+    "ProposedTurn",
+    "TurnConfig",
+    "keyframe_turns",
+    "propose_turns",
+    "proposed_turns",
+    "route_headings",
+]

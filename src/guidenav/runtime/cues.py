@@ -20,10 +20,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from guidenav.config import check_ranges, setting
+from guidenav.errors import GuideNavError
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.types import Keyframe
 
 DIRECTIONS = ("left", "right")
+TURN_MIN_RAD = 0.35  # about 20 degrees: less is no turn to name a direction for
 
 
 @dataclass(frozen=True)
@@ -31,9 +33,13 @@ class CueConfig:
     # each landmark is announced when it is this far ahead, and again at each nearer distance
     distances_m: tuple[float, ...] = setting((8.0, 3.0), gt=0)
     passed_m: float = setting(1.0, ge=0)  # a landmark this far behind is passed: no more cues
+    # a turn's direction from the taught path: its heading change over this window around it
+    turn_window_m: float = setting(4.0, gt=0)
 
     def __post_init__(self) -> None:
         check_ranges(self, "cues")
+        if not self.distances_m:
+            raise GuideNavError("cues.distances_m must list at least one distance")
 
 
 @dataclass(frozen=True)
@@ -43,14 +49,37 @@ class RouteLandmark:
     direction: str = ""  # left | right for a turn whose note says which way
 
 
-def route_landmarks(keyframes: Sequence[Keyframe], path: TaughtPath) -> list[RouteLandmark]:
-    """The landmarks stored on the keyframes, placed along the path, in route order."""
+def _marks(annotations: object) -> list[dict]:
+    """A keyframe's landmark entries; anything of another shape in the map is passed over (a
+    damaged note must not keep a route from being repeated; ``map check`` reports it)."""
+    listed = annotations.get("landmarks", []) if isinstance(annotations, dict) else []
+    return [m for m in listed if isinstance(m, dict) and isinstance(m.get("type"), str)] if isinstance(
+        listed, list
+    ) else []
+
+
+def turn_direction(path: TaughtPath, along_m: float, window_m: float) -> str:
+    """left | right from the taught path's heading change around ``along_m`` ("" for none)."""
+    change = path.heading_change(along_m - 0.5 * window_m, window_m)
+    return "" if abs(change) < TURN_MIN_RAD else ("left" if change > 0 else "right")
+
+
+def route_landmarks(
+    keyframes: Sequence[Keyframe], path: TaughtPath, config: CueConfig | None = None
+) -> list[RouteLandmark]:
+    """The landmarks stored on the keyframes, placed along the path, in route order. A turn's
+    direction is the taught path's (so a turn the trainer marked by hand has one too), else
+    its note's first word."""
+    window = (config or CueConfig()).turn_window_m
     found = []
     for keyframe in keyframes:
-        for mark in keyframe.annotations.get("landmarks", []):
-            first = str(mark.get("note", "")).split(",")[0].strip().lower()
-            direction = first if first in DIRECTIONS else ""
-            found.append(RouteLandmark(float(path.along_m[keyframe.index]), str(mark["type"]), direction))
+        along = float(path.along_m[keyframe.index])
+        for mark in _marks(keyframe.annotations):
+            direction = ""
+            if mark["type"] == "turn":
+                first = str(mark.get("note", "")).split(",")[0].strip().lower()
+                direction = turn_direction(path, along, window) or (first if first in DIRECTIONS else "")
+            found.append(RouteLandmark(along, mark["type"], direction))
     return sorted(found, key=lambda landmark: landmark.along_m)
 
 
@@ -78,15 +107,26 @@ class LandmarkCues:
         self._distances = sorted(self.config.distances_m, reverse=True)
         self._said: set[tuple[int, float]] = set()
 
-    @property
-    def has_turns(self) -> bool:
-        return any(landmark.kind == "turn" for landmark in self.landmarks)
+    def reset(self) -> None:
+        """A new attempt at the route: every cue is due again."""
+        self._said.clear()
+
+    def turn_near(self, along_m: float, ahead_m: float) -> bool:
+        """A turn landmark lies between ``passed_m`` behind and ``ahead_m`` ahead: its cues name it,
+        so the pipeline's heading-based ``turn_ahead`` would say it twice."""
+        return any(
+            lm.kind == "turn" and -self.config.passed_m <= lm.along_m - along_m <= ahead_m
+            for lm in self.landmarks
+        )
 
     def update(self, along_m: float | None) -> tuple[str, ...]:
-        """The cues due at ``along_m`` (None: not tracking on the path, nothing is said)."""
+        """The cue due at ``along_m``, at most one per tick (None: not tracking, nothing is said).
+
+        One per tick because speech interrupts itself: two cues of one tick would leave only the
+        second heard. Another landmark's cue that is due stays due for the next tick.
+        """
         if along_m is None:
             return ()
-        events = []
         for i, landmark in enumerate(self.landmarks):
             ahead = landmark.along_m - along_m
             if ahead < -self.config.passed_m:
@@ -94,10 +134,10 @@ class LandmarkCues:
             due = [d for d in self._distances if ahead <= d and (i, d) not in self._said]
             if not due:
                 continue
-            self._said.update((i, d) for d in due)
-            if ahead > 0:  # one cue for every distance crossed at once; none at or past it
-                events.append(cue_event(landmark, max(1, round(ahead))))
-        return tuple(events)
+            self._said.update((i, d) for d in due)  # every distance crossed at once: one cue
+            if ahead > 0:  # none at or past the landmark
+                return (cue_event(landmark, max(1, round(ahead))),)
+        return ()
 
 
 __all__ = ["CueConfig", "LandmarkCues", "RouteLandmark", "cue_event", "cue_text", "route_landmarks"]

@@ -322,15 +322,26 @@ class RepeatPipeline:
         total = float(np.sum(angles[start : start + self.config.turn_lookahead_keyframes]))
         return total if math.isfinite(total) else 0.0
 
-    def _announcements(self, yaw_ahead: float, belief: Belief | None) -> tuple[str, ...]:
-        """The landmark cues due, tracking on the path; and 'turn_ahead' from the taught headings
-        on a route whose turns are not landmarks (a map taught before teach proposed them)."""
+    def _announcements(
+        self, yaw_ahead: float, belief: Belief | None, safety: tuple[str, ...]
+    ) -> tuple[str, ...]:
+        """The landmark cue due, tracking on the path; and 'turn_ahead' from the taught headings
+        for a turn no landmark names (a map taught before teach proposed turns, a turn teach did
+        not propose). A tick with a safety event says nothing else: speech interrupts itself,
+        and "lost" matters more (the cue stays due)."""
+        if safety:
+            return ()
         route = self._memory.route
+        along = route.projection.along_m if route is not None else None
         tracking = route is not None and route.status is EstimatorStatus.TRACKING
-        cues = self.cues.update(route.projection.along_m if tracking else None) if self.cues else ()
-        if self.cues is not None and self.cues.has_turns:
-            return cues
-        return cues + self._turn_events(yaw_ahead, belief)
+        cues = self.cues.update(along if tracking else None) if self.cues is not None else ()
+        if cues:
+            return cues  # one sentence per tick: a 'turn_ahead' due now comes on the next one
+        turn = self._turn_events(yaw_ahead, belief)  # its once-per-turn state moves on either way
+        ahead = max(self.config.turn_lookahead_m, max(self.cues.config.distances_m)) if self.cues else 0.0
+        if self.cues is not None and along is not None and self.cues.turn_near(along, ahead):
+            return ()  # a landmark names this turn
+        return turn
 
     def _turn_events(self, yaw_ahead: float, belief: Belief | None) -> tuple[str, ...]:
         """'turn_ahead:left|right' once per turn, re-armed when the route ahead is straight again."""
@@ -366,6 +377,8 @@ class RepeatPipeline:
         if self.navigation is not None:
             self.navigation.fine.reset()
             self.navigation.follower.reset()
+        if self.cues is not None:
+            self.cues.reset()
         self._memory = _Memory()
 
     def _subgoal_steering(
@@ -516,7 +529,8 @@ class RepeatPipeline:
         timings["control"] += (t_end - t_safety) * 1e3  # controller + safety + send
         timings["total"] = (t_end - t_start) * 1e3
         yaw_ahead = memory.yaw_ahead
-        events = decision.events + (self._announcements(yaw_ahead, belief) if frame is not None else ())
+        said = self._announcements(yaw_ahead, belief, decision.events) if frame is not None else ()
+        events = decision.events + said
         return StepResult(
             decision.command,
             belief,
@@ -615,7 +629,7 @@ def build_pipeline(
     navigation = _route_navigation(topo, settings, estimator, intrinsics)
     cues = None
     if navigation is not None:
-        cues = LandmarkCues(route_landmarks(topo.keyframes, navigation.path), settings.cues)
+        cues = LandmarkCues(route_landmarks(topo.keyframes, navigation.path, settings.cues), settings.cues)
     pipeline = RepeatPipeline(
         descriptor,
         localizer,

@@ -22,7 +22,7 @@ from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.evaluation import route_seed
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, make_world
 from guidenav.mapping.map_store import MapStore
-from guidenav.mapping.turns import TurnConfig, proposed_turns
+from guidenav.mapping.turns import TurnConfig, keyframe_turns
 from guidenav.provenance import write_json
 
 
@@ -42,7 +42,7 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
     if marked:
         found = [(index, note.split(",")[0]) for index, note in marked]
     else:  # a map taught before teach proposed turns: propose them from the same stored poses
-        found = [(t.index, t.direction) for t in proposed_turns(keyframes, TurnConfig())]
+        found = [(t.index, t.direction) for t in keyframe_turns(keyframes, TurnConfig())]
     scale = route.length_m / max(keyframes[-1].distance_m, 1e-9)
     proposals = [(keyframes[i].distance_m * scale, d) for i, d in found]
     matched, errors = 0, []
