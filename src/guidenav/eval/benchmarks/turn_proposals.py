@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from guidenav.errors import GuideNavError
-from guidenav.eval.closed_loop.evaluation import route_seed
+from guidenav.eval.closed_loop.evaluation import SPLITS, route_seed
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, make_world
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.turns import TurnConfig, keyframe_turns
@@ -70,15 +70,17 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work-dir", required=True, help="a `sim eval --work-dir` folder")
-    parser.add_argument("--split", default="test", help="the split that run used")
+    parser.add_argument("--split", default="test", choices=SPLITS, help="the split that run used")
     parser.add_argument("--seed", type=int, default=0, help="the --seed that run used")
     parser.add_argument("--within-m", type=float, default=3.0, help="how far from its corner a turn may lie")
     parser.add_argument("--json", default=None, help="write the figures here")
     args = parser.parse_args(argv)
     try:
+        if not args.within_m > 0:
+            raise GuideNavError(f"--within-m must be positive, got {args.within_m}")
         maps = sorted(Path(args.work_dir).glob("route[0-9][0-9]/routes.gnav"))
         if not maps:
-            raise GuideNavError(f"turn_proposals: no routeNN/routes.gnav under {args.work_dir}")
+            raise GuideNavError(f"no routeNN/routes.gnav under {args.work_dir} (a `sim eval --work-dir` folder)")
         config = ScenarioConfig()
         rows = []
         for path in maps:
