@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             raise GuideNavError(f"--within-m must be positive, got {args.within_m}")
         maps = sorted(Path(args.work_dir).glob("route[0-9][0-9]/routes.gnav"))
         if not maps:
-            raise GuideNavError(f"no routeNN/routes.gnav under {args.work_dir} (a `sim eval --work-dir` folder)")
+            raise GuideNavError(f"no routeNN/routes.gnav under {args.work_dir} (see sim eval --work-dir)")
         config = ScenarioConfig()
         rows = []
         for path in maps:
