@@ -64,10 +64,10 @@ def settings_lines(cls: type, prefix: str = "", notes: dict[str, str] | None = N
         lines.append(f"  {prefix}{f.name}: {shown}  (a {registry.role}; {others})")
         # Every setting of the default, as it resolves, and of the other backends that are loaded
         # anyway (a family in one module); a backend package's others would have to be imported.
-        shown = {b.name: b.settings for b in chosen}
+        listed = {b.name: b.settings for b in chosen}
         if registry.package is None:
-            shown |= {e.name: {} for e in registry.registered() if e.name not in shown}
-        for name, given in shown.items():
+            listed |= {e.name: {} for e in registry.registered() if e.name not in listed}
+        for name, given in listed.items():
             settings = describe_values(registry.make_config(name, given))
             if settings:
                 lines.append(f"  {prefix}{f.name}.* ({name}): {settings}")

@@ -7,35 +7,40 @@ exist, which one is the default, and every setting ``--set`` can change, without
 from __future__ import annotations
 
 from guidenav.arguments import add_parser
+from guidenav.commands.teach import TeachBackends
 from guidenav.config import describe_values
 from guidenav.localization.bayes_filter import FILTERS
-from guidenav.localization.localizer import DEFAULT_FILTER
-from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
-from guidenav.perception.features import DEFAULT_EXTRACTOR, DEFAULT_MATCHER, EXTRACTORS, MATCHERS
-from guidenav.perception.pose_solvers import DEFAULT_SOLVER, POSE_SOLVERS, SCALE_SOURCES
-from guidenav.perception.relative_pose import PoseConfig
+from guidenav.mapping.selection import SELECTORS
+from guidenav.perception.descriptors import DESCRIPTORS
+from guidenav.perception.features import EXTRACTORS, MATCHERS
+from guidenav.perception.pose_solvers import POSE_SOLVERS, SCALE_SOURCES
 from guidenav.registry import Registry
 from guidenav.runtime.announcer import ANNOUNCERS
+from guidenav.runtime.pipeline import RepeatSettings
 from guidenav.runtime.robots import ROBOTS
 from guidenav.sources import SOURCES
+
+# The defaults are the settings' own: what teach and repeat run with when nothing is set.
+_TEACH, _REPEAT = TeachBackends(), RepeatSettings()
 
 # family -> (heading, registry, its defaults, where a user chooses it)
 FAMILIES: dict[str, tuple[str, Registry, tuple[str, ...], str]] = {
     "source": ("frame sources", SOURCES, (), "--source SCHEME:..., settings as open_source keywords"),
-    "descriptor": ("global descriptors", DESCRIPTORS, (DEFAULT_DESCRIPTOR,), "teach --descriptor"),
-    "selector": ("keyframe selectors", SELECTORS, (DEFAULT_SELECTOR,), "teach --selector"),
-    "extractor": ("local feature extractors", EXTRACTORS, (DEFAULT_EXTRACTOR,), "--set pose.extractor"),
-    "matcher": ("local feature matchers", MATCHERS, (DEFAULT_MATCHER,), "--set pose.matcher"),
-    "solver": ("pose solvers", POSE_SOLVERS, (DEFAULT_SOLVER,), "--set pose.solver"),
+    "descriptor": ("global descriptors", DESCRIPTORS, (_TEACH.descriptor.name,), "teach --descriptor"),
+    "selector": ("keyframe selectors", SELECTORS, (_TEACH.selector.name,), "teach --selector"),
+    "extractor": (
+        "local feature extractors", EXTRACTORS, (_REPEAT.pose.extractor.name,), "--set pose.extractor"
+    ),
+    "matcher": ("local feature matchers", MATCHERS, (_REPEAT.pose.matcher.name,), "--set pose.matcher"),
+    "solver": ("pose solvers", POSE_SOLVERS, (_REPEAT.pose.solver.name,), "--set pose.solver"),
     "scale": (
         "scale sources, tried in order",
         SCALE_SOURCES,
-        tuple(c.name for c in PoseConfig().scale_sources),
+        tuple(c.name for c in _REPEAT.pose.scale_sources),
         "--set pose.scale_sources",
     ),
-    "filter": ("filter modes", FILTERS, (DEFAULT_FILTER,), "--set localizer.filter"),
-    "robot": ("robots", ROBOTS, ("null",), "repeat --robot"),
+    "filter": ("filter modes", FILTERS, (_REPEAT.localizer.filter.name,), "--set localizer.filter"),
+    "robot": ("robots", ROBOTS, (_REPEAT.robot.name,), "repeat --robot"),
     "announcer": ("announcers", ANNOUNCERS, ("auto",), "repeat --announcer"),
 }
 

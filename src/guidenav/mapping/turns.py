@@ -22,6 +22,13 @@ from guidenav.config import check_ranges, setting
 from guidenav.types import Keyframe, Odometry
 
 PROPOSED_NOTE = "proposed from the teach motion"
+DIRECTIONS = ("left", "right")
+
+
+def noted_direction(note: object) -> str:
+    """The direction a turn landmark's note starts with (``ProposedTurn.note``), "" for none."""
+    first = str(note or "").split(",")[0].strip().lower()
+    return first if first in DIRECTIONS else ""
 
 
 @dataclass(frozen=True)
@@ -121,10 +128,12 @@ def keyframe_turns(keyframes: Sequence[Keyframe], config: TurnConfig) -> list[Pr
 
 
 __all__ = [
+    "DIRECTIONS",
     "PROPOSED_NOTE",
     "ProposedTurn",
     "TurnConfig",
     "keyframe_turns",
+    "noted_direction",
     "propose_turns",
     "proposed_turns",
     "route_headings",

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.localization.taught_path import TaughtPath
+from guidenav.mapping.turns import noted_direction
 from guidenav.types import Keyframe
 
-DIRECTIONS = ("left", "right")
 TURN_MIN_RAD = 0.35  # about 20 degrees: less is no turn to name a direction for
 
 
@@ -77,8 +77,7 @@ def route_landmarks(
         for mark in _marks(keyframe.annotations):
             direction = ""
             if mark["type"] == "turn":
-                first = str(mark.get("note", "")).split(",")[0].strip().lower()
-                direction = turn_direction(path, along, window) or (first if first in DIRECTIONS else "")
+                direction = turn_direction(path, along, window) or noted_direction(mark.get("note"))
             found.append(RouteLandmark(along, mark["type"], direction))
     return sorted(found, key=lambda landmark: landmark.along_m)
 
@@ -87,14 +86,22 @@ def cue_event(landmark: RouteLandmark, metres: int) -> str:
     return f"cue:{landmark.kind}:{landmark.direction}:{metres}"
 
 
-def cue_text(event: str) -> str | None:
-    """The words of a cue event ("Turn left in 8 metres."); None for any other event."""
+def parse_cue(event: str) -> tuple[str, str, int] | None:
+    """(kind, direction, metres) of a cue event (``cue_event``); None for any other event."""
     parts = event.split(":")
     if len(parts) != 4 or parts[0] != "cue" or not parts[3].isdigit():
         return None
-    _, kind, direction, metres = parts
+    return parts[1], parts[2], int(parts[3])
+
+
+def cue_text(event: str) -> str | None:
+    """The words of a cue event ("Turn left in 8 metres."); None for any other event."""
+    cue = parse_cue(event)
+    if cue is None:
+        return None
+    kind, direction, metres = cue
     what = f"{kind} {direction}".strip().capitalize()
-    unit = "metre" if metres == "1" else "metres"
+    unit = "metre" if metres == 1 else "metres"
     return f"{what} in {metres} {unit}."
 
 
@@ -140,4 +147,12 @@ class LandmarkCues:
         return ()
 
 
-__all__ = ["CueConfig", "LandmarkCues", "RouteLandmark", "cue_event", "cue_text", "route_landmarks"]
+__all__ = [
+    "CueConfig",
+    "LandmarkCues",
+    "RouteLandmark",
+    "cue_event",
+    "cue_text",
+    "parse_cue",
+    "route_landmarks",
+]

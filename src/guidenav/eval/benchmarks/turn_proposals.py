@@ -22,7 +22,7 @@ from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.evaluation import SPLITS, route_seed
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, make_world
 from guidenav.mapping.map_store import MapStore
-from guidenav.mapping.turns import TurnConfig, keyframe_turns
+from guidenav.mapping.turns import TurnConfig, keyframe_turns, noted_direction
 from guidenav.provenance import write_json
 
 
@@ -40,7 +40,7 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
     ]
     source = "stored" if marked else "proposed now from the stored poses"
     if marked:
-        found = [(index, note.split(",")[0]) for index, note in marked]
+        found = [(index, noted_direction(note)) for index, note in marked]
     else:  # a map taught before teach proposed turns: propose them from the same stored poses
         found = [(t.index, t.direction) for t in keyframe_turns(keyframes, TurnConfig())]
     scale = route.length_m / max(keyframes[-1].distance_m, 1e-9)

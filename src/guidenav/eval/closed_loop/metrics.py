@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from guidenav.eval.closed_loop.loop import INTERVENTION_KINDS, ClosedLoopConfig, RepeatLog
+from guidenav.runtime.cues import parse_cue
 
 RESET_JUMP_M = 0.5  # a position step longer than this in one tick is a reset, not driving
 
@@ -63,15 +64,15 @@ def _turn_cues(log: RepeatLog, window_m: float) -> list[float]:
     """For each corner told of in time, how far before it its first turn cue was said."""
     if "events" not in log.ticks:
         return []
-    said = [
-        (float(s), event)
+    cues = [
+        (float(s), parse_cue(event))
         for s, events in zip(log.ticks["s"], log.ticks["events"], strict=True)
         for event in str(events).split("; ")
-        if event.startswith("cue:turn:")
     ]
+    said = [(s, cue[1]) for s, cue in cues if cue is not None and cue[0] == "turn"]
     told = []
     for corner, direction in zip(log.corner_s, log.corner_directions, strict=False):
-        before = [corner - s for s, e in said if e.split(":")[2] == direction and 0 < corner - s <= window_m]
+        before = [corner - s for s, d in said if d == direction and 0 < corner - s <= window_m]
         if before:
             told.append(max(before))
     return told
