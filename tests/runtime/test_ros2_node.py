@@ -106,7 +106,8 @@ def report(writers):
         nodes = [n for n in (latest.node_entities_info_seq if latest else []) if n.node_name == "guidenav"]
         endpoints = [gid(g) for n in nodes for g in (*n.writer_gid_seq, *n.reader_gid_seq)]
         known = all(e in seen["endpoints"] for e in endpoints)
-        if nodes and len(nodes[0].writer_gid_seq) == writers and known:
+        # the latched state sample comes after matching, so wait for it too
+        if nodes and len(nodes[0].writer_gid_seq) == writers and known and states:
             break
         time.sleep(0.02)
     if not nodes:
