@@ -22,11 +22,11 @@ def test_each_landmark_is_announced_at_each_distance_once():
     cues = LandmarkCues([TURN, CURB])
     said = _walk(cues, [float(s) for s in np.arange(0.0, 35.0, 0.1)])
     events = [e for _, e in said]
-    assert events == ["cue:turn:left:8", "cue:turn:left:3", "cue:curb::8", "cue:curb::3"]
+    assert events == ["cue:turn:left:5", "cue:turn:left:3", "cue:curb::5", "cue:curb::3"]
     assert [message_for(e) for e in events] == [
-        "Turn left in 8 metres.",
+        "Turn left in 5 metres.",
         "Turn left in 3 metres.",
-        "Curb in 8 metres.",
+        "Curb in 5 metres.",
         "Curb in 3 metres.",
     ]
     assert _walk(cues, [25.0, 29.0]) == []  # said is said, even if the robot steps back
@@ -58,12 +58,13 @@ def test_landmarks_are_placed_along_the_path_in_route_order():
         keyframe(0, []),
         keyframe(1, [{"type": "crossing"}]),
         keyframe(2, [{"type": "turn", "note": "left, 90 deg, proposed from the teach motion"}]),
-        keyframe(3, [{"type": "curb", "note": "kerb is high"}]),
+        keyframe(3, [{"type": "curb", "note": "kerb is high", "at_m": -0.4}, {"type": "door", "at_m": "x"}]),
     ]
-    assert route_landmarks(keyframes, path) == [
+    assert route_landmarks(keyframes, path) == [  # a curb marked where the robot stood, not at the keyframe
         RouteLandmark(2.0, "crossing"),
         RouteLandmark(4.0, "turn", "left"),
-        RouteLandmark(7.0, "curb"),
+        RouteLandmark(6.6, "curb"),
+        RouteLandmark(7.0, "door"),  # a damaged offset is none
     ]
     cues = LandmarkCues(route_landmarks(keyframes, path))
     assert cues.turn_near(2.5, 2.0) and not cues.turn_near(6.0, 5.0)
@@ -71,11 +72,11 @@ def test_landmarks_are_placed_along_the_path_in_route_order():
 
 def test_two_landmarks_due_at_once_come_one_per_tick_and_a_reset_makes_them_due_again():
     cues = LandmarkCues([RouteLandmark(20.0, "turn", "left"), RouteLandmark(20.0, "crossing")])
-    first, second = cues.update(13.0), cues.update(13.1)
-    assert {first, second} == {("cue:turn:left:7",), ("cue:crossing::7",)}
+    first, second = cues.update(16.0), cues.update(16.1)
+    assert {first, second} == {("cue:turn:left:4",), ("cue:crossing::4",)}
     assert cues.update(13.2) == ()
     cues.reset()
-    assert cues.update(13.0) != ()
+    assert cues.update(16.0) != ()
 
 
 def test_damaged_landmark_entries_are_passed_over_and_a_turn_gets_its_direction_from_the_path():
@@ -126,9 +127,9 @@ def test_the_pipeline_says_a_landmark_turn_by_its_cue_and_other_turns_by_turn_ah
     pipe, _ = make_pipeline()
     pipe.cues = LandmarkCues([RouteLandmark(20.0, "turn", "left")])
     pipe.step(frame(0, 0.0), 0.0)
-    # a turn 6 m ahead that a landmark names: its cue, once, and no turn_ahead for it
-    pipe._memory.route = _tracking_at(14.0)
-    assert pipe._announcements(1.5, tracking, ()) == ("cue:turn:left:6",)
+    # a turn 4 m ahead that a landmark names: its cue, once, and no turn_ahead for it
+    pipe._memory.route = _tracking_at(16.0)
+    assert pipe._announcements(1.5, tracking, ()) == ("cue:turn:left:4",)
     assert pipe._announcements(1.5, tracking, ()) == ()
     # a safety event on the same tick goes first; the cue stays due
     pipe._memory.route = _tracking_at(17.5)

@@ -97,6 +97,14 @@ def register(sub) -> None:
         "--remove", type=int, metavar="N", help="remove the keyframe's N-th landmark (0: the first listed)"
     )
     p.add_argument("--note", default="", help="free text for the trainer, e.g. 'curb drops 15 cm'")
+    p.add_argument(
+        "--at-m",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="the landmark lies M metres along the path past the keyframe (negative: before it); "
+        "a curb's stop point is where the robot's centre stands (default: 0, at the keyframe)",
+    )
     p.set_defaults(func=run_annotate)
 
     p = add_parser(msub, "rename", "give a route another name")
@@ -396,7 +404,7 @@ def run_annotate(args) -> int:
             removed = store.remove_landmark(args.route, args.index, args.remove)
             print(f"route {args.route!r} keyframe {args.index}: removed {removed.get('type', '?')}")
             return 0
-        annotations = store.annotate(args.route, args.index, args.landmark, args.note)
+        annotations = store.annotate(args.route, args.index, args.landmark, args.note, at_m=args.at_m)
     marks = ", ".join(m["type"] for m in annotations["landmarks"])
     print(f"route {args.route!r} keyframe {args.index}: {marks}")
     return 0

@@ -16,6 +16,7 @@ from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.loop import ClosedLoopConfig
 from guidenav.eval.closed_loop.metrics import ablation_table, cause_table, markdown_table, per_km_text, totals
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, scenario_from_args
+from guidenav.eval.closed_loop.walking import walking_table
 from guidenav.provenance import source_commit
 from guidenav.sim.conditions import KNOBS
 
@@ -50,9 +51,10 @@ def register(sub) -> None:
         nargs="?",
         const="route",
         default="",
-        choices=("route", "all"),
+        choices=("route", "all", "speed"),
         help="also run, one change each: pnp=off, odometry=off, heading_only, controller=polar "
-        "('all' adds selector=distance and filter=single)",
+        "('all' adds selector=distance, filter=single and speed_profile=off; 'speed' runs only "
+        "speed_profile=off, the former speed steps)",
     )
     ev.add_argument("--start-lateral", type=float, default=ClosedLoopConfig.start_lateral_m,
                     help="start this far left of the route (m; negative: right)")
@@ -140,6 +142,8 @@ def run_eval(args) -> int:
         f"lateral {acc['lateral_m'][0]:.3f} / {acc['lateral_m'][1]:.3f} m, "
         f"heading {acc['heading_deg'][0]:.2f} / {acc['heading_deg'][1]:.2f} deg"
     )
+    print(f"\ncurb stops, smoothness and cues ({run.split} split):")
+    print(walking_table(t["walking"]))
     if len(run.results) > 1:
         n = max(len(r) for k, r in run.results.items() if k != "default")
         table = {f"default (first {n} routes)": default[:n]}

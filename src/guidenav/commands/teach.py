@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from guidenav.errors import GuideNavError
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import TeachConfig, teach
+from guidenav.mapping.teach_marks import MARK_KEY_HELP, KeyboardMarks, MarkSource
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.recording.topics import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC, bag_directory
 from guidenav.sources import open_source, scheme_names
@@ -30,7 +32,8 @@ class TeachBackends:
 def _epilog() -> str:
     schemes = ", ".join(s + ":" for s in scheme_names())
     sources = f"sources: {schemes} e.g. folder:DIR, bag:DIR#/camera/image_raw"
-    return settings_epilog(TeachConfig, extra=[*settings_lines(TeachBackends), sources])
+    marking = MARK_KEY_HELP + " (when stdin is a terminal)"
+    return settings_epilog(TeachConfig, extra=[*settings_lines(TeachBackends), sources, marking])
 
 
 def register(sub) -> None:
@@ -89,6 +92,12 @@ def register(sub) -> None:
         action="store_true",
         help="if the teach fails, keep what was taught as an incomplete route (default: leave no route)",
     )
+    parser.add_argument(
+        "--dds-trainer",
+        action="store_true",
+        help="take landmark marks from /guidenav/trainer_command (std_msgs/String: curb, crossing, door, "
+        "destination, turn), marked where the robot stands; the terminal's keys mark them too",
+    )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -120,6 +129,25 @@ def _remove_if_empty(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
+def _mark_sources(args, stack: ExitStack) -> list[MarkSource]:
+    """The terminal's marking keys (on a TTY) and, with ``--dds-trainer``, the trainer's topic."""
+    sources: list[MarkSource] = []
+    keys = KeyboardMarks()
+    stack.callback(keys.close)
+    if keys.active:
+        print(f"teach: {MARK_KEY_HELP}", file=sys.stderr)
+        sources.append(keys)
+    if args.dds_trainer:
+        try:
+            from guidenav.runtime.traveller_topic import DdsTrainerMarks
+        except ImportError as exc:
+            raise GuideNavError(f"--dds-trainer needs cyclonedds (install guidenav[ros2]): {exc}") from exc
+        dds = DdsTrainerMarks()
+        stack.callback(dds.close)
+        sources.append(dds)
+    return sources
+
+
 def run(args) -> int:
     overrides = parse_overrides(args.set)
     flags = {
@@ -132,7 +160,11 @@ def run(args) -> int:
     selector = SELECTORS.build(backends.selector)
     # Cheapest checks first: a missing camera or file fails before a model is read from disk,
     # and neither leaves an empty map file behind.
-    with open_source(args.source, fps=args.fps, odom_topic=args.odom_topic, realtime=args.realtime) as source:
+    with (
+        open_source(args.source, fps=args.fps, odom_topic=args.odom_topic, realtime=args.realtime) as source,
+        ExitStack() as stack,
+    ):
+        marks = _mark_sources(args, stack)
         descriptor = DESCRIPTORS.build(backends.descriptor)
         created = not Path(args.out).exists()
         try:
@@ -150,6 +182,7 @@ def run(args) -> int:
                     progress=not args.quiet,
                     strict=args.strict,
                     keep_partial=args.keep_partial,
+                    marks=marks,
                 )
         except BaseException:
             if created:
@@ -174,6 +207,9 @@ def run(args) -> int:
     if result.turns:
         listed = ", ".join(f"{t.direction} at keyframe {t.index}" for t in result.turns)
         print(f"turns proposed: {len(result.turns)} ({listed}); review them with `guidenav map review`")
+    if result.marks:
+        listed = ", ".join(f"{m.kind} at keyframe {m.keyframe}{m.at_m:+.1f} m" for m in result.marks)
+        print(f"landmarks marked: {len(result.marks)} ({listed})")
     if result.scale_source == "none":
         print(f"3D points: none ({result.structure_reason or 'no scale source'})")
     else:

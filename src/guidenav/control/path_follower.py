@@ -5,8 +5,11 @@ The estimate places the robot on the taught path; the follower takes the path po
 (pure pursuit: curvature 2 y / L^2). The lookahead grows with speed, so the robot does not
 weave at walking pace and does not cut a corner by more than the lookahead allows. It slows
 before turns (the heading change of the path within ``turn_window_m``, and the curvature it
-would have to drive) and before the end of the route, and it never accelerates harder than
-the harness limits allow (``control.smoothing``).
+would have to drive), before a stop point and before the end of the route. With the speed
+profile on (the default, ``control.speed_profile``) the slowing is planned from the path's
+turns and the stop points ahead and executed within deceleration and jerk limits; off, the speed
+steps down when a turn comes within ``turn_window_m``, braked at the acceleration limits
+(``control.smoothing``).
 
 ``law = "polar"`` steers with the paper's polar law (``control.controller``) at the same path
 point instead, posed with the path's heading there: the ablation of the steering law alone.
@@ -17,9 +20,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from guidenav.config import check_ranges, setting
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig, ramp
-from guidenav.control.smoothing import limit_rate, scale_to_limits
+from guidenav.control.smoothing import limit_axis, limit_rate, scale_to_limits
+from guidenav.control.speed_profile import SpeedGovernor, SpeedLimit, SpeedProfileConfig, path_speed_caps
 from guidenav.geometry import relative_odometry
 from guidenav.localization.taught_path import TaughtPath
 from guidenav.types import Command, Pose2D, PoseEstimate, ScaleSource
@@ -62,18 +68,47 @@ class PathFollower:
         path: TaughtPath,
         config: PathFollowerConfig | None = None,
         limits: ControllerConfig | None = None,
+        speed: SpeedProfileConfig | None = None,
     ) -> None:
         self.path = path
         self.config = config or PathFollowerConfig()
         self.limits = limits or ControllerConfig()
+        self.speed = speed or SpeedProfileConfig()
+        self.governor = SpeedGovernor(self.speed)
         self._polar = Controller(self.limits)
         self._last = Command.stop("start")
         self.last_target: FollowTarget | None = None
+        self._cap_along, self._caps = self._turn_caps()
 
     def reset(self) -> None:
         self._polar.reset()
         self._last = Command.stop("reset")
+        self.governor.reset()
         self.last_target = None
+
+    def _turn_caps(self) -> tuple[np.ndarray, np.ndarray]:
+        """The path's speed cap every ``speed.cap_step_m``: from its heading change over
+        ``turn_window_m`` centred there (once per route: the path does not change)."""
+        k, window = self.limits, self.config.turn_window_m
+        along = np.arange(0.0, self.path.length_m + 1e-9, self.speed.cap_step_m)
+        turn = [self.path.heading_change(s - 0.5 * window, window) for s in along]
+        caps = path_speed_caps(
+            turn, k.v_max, k.turn_slowdown_start_rad, k.turn_slowdown_full_rad, k.turn_min_speed_scale
+        )
+        return along, caps
+
+    def speed_limits(self, along_m: float, stop_at_m: float | None) -> list[SpeedLimit]:
+        """What the speed profile must meet ahead: the turn caps below the speed limit, the
+        stop point, the route's end."""
+        c = self.speed
+        ahead = (self._cap_along > along_m) & (self._cap_along <= along_m + c.horizon_m)
+        ahead &= self._caps < self.limits.v_max
+        at, caps = self._cap_along[ahead], self._caps[ahead]
+        limits = [SpeedLimit(float(s - along_m), float(v)) for s, v in zip(at, caps, strict=True)]
+        limits.append(SpeedLimit(self.path.length_m - along_m, 0.0))
+        if stop_at_m is not None:
+            limits.append(SpeedLimit(stop_at_m - along_m, 0.0))
+        return limits
 
     def target(self, pose: Pose2D, along_m: float) -> FollowTarget:
         c = self.config
@@ -86,18 +121,38 @@ class PathFollower:
     def done(self, along_m: float) -> bool:
         return along_m >= self.path.length_m - self.config.goal_tolerance_m
 
-    def command(self, pose: Pose2D, along_m: float, dt_s: float | None, held: bool = False) -> Command:
-        """The next (v, w): the law at the path point, slowed for turns and the end, rate-limited.
+    def command(
+        self,
+        pose: Pose2D,
+        along_m: float,
+        dt_s: float | None,
+        held: bool = False,
+        stop_at_m: float | None = None,
+        sent_v: float | None = None,
+    ) -> Command:
+        """The next (v, w): the law at the path point, slowed for turns, the stop point and the
+        end, rate-limited.
 
-        ``held``: the estimate has no recent position fix (``RouteFrameState.held_by_heading``)."""
+        ``held``: the estimate has no recent position fix (``RouteFrameState.held_by_heading``).
+        ``stop_at_m``: a stop point ahead (a curb, an on-command turn; ``runtime.stops``).
+        ``sent_v``: the speed the robot was last sent, where another hand (the safety layer)
+        may have changed it: the speed profile continues from there."""
         c, k = self.config, self.limits
         dt = dt_s if dt_s is not None and math.isfinite(dt_s) and dt_s > 0 else k.nominal_dt_s
         dt = min(dt, 3.0 * k.nominal_dt_s)
         goal = self.target(pose, along_m)
         self.last_target = goal  # what this command steered at (telemetry, the subgoal shown)
+        if sent_v is not None and math.isfinite(sent_v) and abs(sent_v - self.governor.v) > 0.05:
+            self.governor.reset(sent_v)
+        if self.done(along_m) and self.speed.enabled:  # brake onto the end within the profile's limits
+            v = self.governor.speed(0.0, self.speed_limits(along_m, stop_at_m), dt)
+            self._last = Command(v, limit_axis(self._last.w, 0.0, k.accel_w, k.decel_w, dt), "arrived")
+            return self._last
         if self.done(along_m):
             self._last = limit_rate(self._last, Command.stop("arrived"), dt, k.rate_limits())
             return self._last
+        if self.speed.enabled:
+            return self._profiled(goal, along_m, dt, held, stop_at_m)
         turn_ahead = self.path.max_turn_ahead(along_m, c.turn_window_m)
         if c.law == "polar":
             estimate = PoseEstimate(True, goal.point, ScaleSource.ODOMETRY)
@@ -114,6 +169,25 @@ class PathFollower:
             v = min(v, k.v_max * c.held_speed_scale)
         v, w = scale_to_limits(v, wanted.w, k.v_max, k.w_max)
         self._last = limit_rate(self._last, Command(v, w, wanted.reason), dt, k.rate_limits())
+        return self._last
+
+    def _profiled(
+        self, goal: FollowTarget, along_m: float, dt: float, held: bool, stop_at_m: float | None
+    ) -> Command:
+        """The law's steering at the speed the profile allows: the arc kept, the yaw rate limited."""
+        c, k = self.config, self.limits
+        if c.law == "polar":
+            estimate = PoseEstimate(True, goal.point, ScaleSource.ODOMETRY)
+            wanted = self._polar.target(estimate, ControlContext(dt_s=dt, metric=True))
+        else:
+            wanted = self._pursuit(goal, 0.0)
+        v_wanted = min(wanted.v, k.v_max * c.held_speed_scale) if held else wanted.v
+        v = self.governor.speed(v_wanted, self.speed_limits(along_m, stop_at_m), dt)
+        w = wanted.w * v / wanted.v if wanted.v > 1e-6 else wanted.w
+        w = max(-k.w_max, min(k.w_max, w))
+        w = limit_axis(self._last.w, w, k.accel_w, k.decel_w, dt)  # the speed is smooth already
+        reason = wanted.reason + ("+stop_ahead" if stop_at_m is not None else "")
+        self._last = Command(v, w, reason)
         return self._last
 
     def _pursuit(self, goal: FollowTarget, turn_ahead: float) -> Command:

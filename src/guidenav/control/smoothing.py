@@ -37,6 +37,12 @@ def _allowed_change(prev: float, target: float, up: float, down: float, dt: floa
     return (down if shrinking else up) * dt
 
 
+def limit_axis(prev: float, target: float, up: float, down: float, dt: float) -> float:
+    """One axis moved towards ``target`` by at most its limit in ``dt`` (``up`` when speeding up)."""
+    allowed = _allowed_change(prev, target, up, down, max(0.0, dt))
+    return prev + max(-allowed, min(allowed, target - prev))
+
+
 def limit_rate(
     prev: Command, target: Command, dt: float, limits: RateLimits, reason: str | None = None
 ) -> Command:

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from guidenav.errors import MapFileError
 from guidenav.mapping.map_schema import KEYFRAME_COLUMNS, LANDMARKS, STAGING_PREFIX, STRUCTURE_COLUMNS
+
+MAX_LANDMARK_OFFSET_M = 10.0  # further than this from its keyframe, a landmark belongs to another one
 
 
 @dataclass(frozen=True)
@@ -186,15 +189,25 @@ class RouteEdits:
         note: str = "",
         expect_revision: str | None = None,
         position: int | None = None,
+        at_m: float = 0.0,
     ) -> dict[str, Any]:
         """Mark a landmark (curb, crossing, turn, door, destination) on keyframe ``index``, after the
-        ones it has (or at ``position`` in its list)."""
+        ones it has (or at ``position`` in its list). ``at_m``: the landmark's place is this far
+        along the path past the keyframe (negative: before it), as when a trainer marks a curb
+        where the robot stands rather than where the last keyframe was taken."""
         if landmark not in LANDMARKS:
             raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
+        if not (isinstance(at_m, int | float) and math.isfinite(at_m) and abs(at_m) <= MAX_LANDMARK_OFFSET_M):
+            raise MapFileError(
+                f"a landmark's at_m must be a number within {MAX_LANDMARK_OFFSET_M:g} m of its keyframe, "
+                f"got {at_m!r}"
+            )
         route_id = self._route_row(route)[0]
         expect_revision = expect_revision or self._revision(route_id)
         annotations = self._annotations(route_id, route, index)
-        entry = {"type": landmark, **({"note": note} if note else {})}
+        entry: dict[str, Any] = {"type": landmark, **({"note": note} if note else {})}
+        if at_m:
+            entry["at_m"] = round(float(at_m), 3)
         landmarks = annotations.setdefault("landmarks", [])
         landmarks.insert(len(landmarks) if position is None else position, entry)
         self._set_annotations(route_id, route, index, annotations, expect_revision)

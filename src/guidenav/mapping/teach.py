@@ -23,6 +23,7 @@ import math
 import sys
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,8 +34,10 @@ from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError, SourceError
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import FrameQuality, QualityConfig, assess
+from guidenav.mapping.route_edits import MAX_LANDMARK_OFFSET_M
 from guidenav.mapping.selection import Candidate, KeyframeSelector
 from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
+from guidenav.mapping.teach_marks import MarkSource, PlacedMark, TeachMark, place_marks
 from guidenav.mapping.turns import ProposedTurn, TurnConfig, keyframe_turns, proposed_turns
 from guidenav.perception.descriptors.base import GlobalDescriptor, fingerprint
 from guidenav.progress import progress_bar
@@ -86,6 +89,7 @@ class TeachResult:
     first_skipped: str = ""  # the first of them, in words
     stopped_by_user: bool = False  # a live teach ended with Ctrl-C (its usual end)
     turns: tuple[ProposedTurn, ...] = ()  # marked as turn landmarks (mapping.turns)
+    marks: tuple[PlacedMark, ...] = ()  # landmarks the trainer marked while teaching (mapping.teach_marks)
 
     @property
     def fps(self) -> float:
@@ -137,7 +141,9 @@ class _Recorder:
 class _RouteBuilder:
     """The running state of one teach: distance travelled, counters, and the last usable frame."""
 
-    def __init__(self, descriptor, selector, store, route, config, recorder, strict: bool = False) -> None:
+    def __init__(
+        self, descriptor, selector, store, route, config, recorder, strict: bool = False, marks=()
+    ) -> None:
         self.descriptor, self.selector, self.store, self.route = descriptor, selector, store, route
         self.config, self.recorder = config, recorder
         self.kept: Counter[str] = Counter()
@@ -151,6 +157,9 @@ class _RouteBuilder:
         self.skipped: Counter[str] = Counter()
         self.first_skipped = ""
         self.strict = strict  # the first unusable frame is fatal
+        self.mark_sources: Sequence[MarkSource] = marks
+        self.marks: list[TeachMark] = []  # as the trainer marked them
+        self.kept_frames: list[tuple[int, int, float]] = []  # keyframe index, source frame, distance
 
     def add(self, pending: _Pending, reason: str) -> None:
         f = pending.frame
@@ -165,6 +174,7 @@ class _RouteBuilder:
             source_index=f.index,
         )
         self.store.add_keyframe(self.route, keyframe, self.config.keyframe_images)
+        self.kept_frames.append((self.keyframes, f.index, pending.distance_m))
         self.keyframes += 1
         self.last_kept_index = f.index
         self.kept[reason] += 1
@@ -206,6 +216,8 @@ class _RouteBuilder:
             if self.prev_odometry is not None:
                 self.distance_m += math.hypot(odom.x - self.prev_odometry.x, odom.y - self.prev_odometry.y)
             self.prev_odometry = odom
+        for source in self.mark_sources:  # the trainer's marks, where the robot stands at this frame
+            self.marks += [TeachMark(kind, frame.index, self.distance_m) for kind in source.poll()]
         return assess(frame.image, self.config.quality), self.distance_m
 
     def process(self, batch: list[Frame]) -> None:
@@ -253,6 +265,7 @@ def teach(
     progress: bool = True,
     strict: bool = False,
     keep_partial: bool = False,
+    marks: Sequence[MarkSource] = (),
 ) -> TeachResult:
     """Teach ``route`` from ``source`` into ``store``; returns what was kept and rejected.
 
@@ -260,7 +273,8 @@ def teach(
     Unusable frames (damaged, or not the route's size) are skipped and counted; ``strict``
     makes the first one fatal. A teach that fails leaves no route behind, unless
     ``keep_partial`` asks to keep what was taught as an incomplete route. A live source has
-    no end of its own: Ctrl-C ends its teach, and the route is finished as usual.
+    no end of its own: Ctrl-C ends its teach, and the route is finished as usual. ``marks``:
+    where the trainer's landmark marks come from (the terminal keys, a DDS topic).
     """
     config = config or TeachConfig()
     target = store.begin_route(
@@ -281,7 +295,7 @@ def teach(
     except GuideNavError:
         store.delete_route(target)  # nothing was taught: leave no empty route behind
         raise
-    run = _RouteBuilder(descriptor, selector, store, target, config, recorder, strict)
+    run = _RouteBuilder(descriptor, selector, store, target, config, recorder, strict, marks)
     start = time.perf_counter()
     bar = progress_bar(
         total=source.frame_count, unit="frame", desc=f"teach {route}", file=sys.stderr, disable=not progress
@@ -305,6 +319,9 @@ def teach(
             raise SourceError(f"none of the {run.frames} frames could be kept ({reasons})")
         structure = _build_structure(store, target, route, config, progress)
         turns = _mark_turns(store, target, structure, config.turns)
+        placed = place_marks(run.marks, run.kept_frames, run.prev_odometry is not None, MAX_LANDMARK_OFFSET_M)
+        for mark in placed:
+            store.annotate(target, mark.keyframe, mark.kind, note="marked while teaching", at_m=mark.at_m)
     except BaseException:
         # An overwrite that did not finish keeps the old route and no half of the new one; a
         # new route that did not finish is removed, so that teaching it again needs no
@@ -331,6 +348,7 @@ def teach(
         first_skipped=run.first_skipped,
         stopped_by_user=stopped,
         turns=tuple(turns),
+        marks=tuple(placed),
     )
 
 

@@ -20,6 +20,7 @@ from guidenav.config import setting
 from guidenav.errors import GuideNavError
 from guidenav.registry import NoSettings, Registry
 from guidenav.runtime.cues import cue_text
+from guidenav.runtime.stops import stop_text
 
 MESSAGES = {
     "started": "Starting the route.",
@@ -40,7 +41,7 @@ MESSAGES = {
 def message_for(event: str) -> str:
     if event in MESSAGES:
         return MESSAGES[event]
-    return cue_text(event) or event.replace("_", " ").capitalize() + "."
+    return cue_text(event) or stop_text(event) or event.replace("_", " ").capitalize() + "."
 
 
 class Announcer(Protocol):

@@ -1,4 +1,4 @@
-"""Spoken distance cues for the route's landmarks: "Turn left in 8 metres", "Curb in 3 metres".
+"""Spoken distance cues for the route's landmarks: "Turn left in 5 metres", "Curb in 3 metres".
 
 A traveller with a guide dog feels a turn coming; with a robot, the turn must be said early
 enough to prepare for it, and said again when it is near. Each landmark of the taught route
@@ -16,6 +16,7 @@ onto ``/guidenav/events``, where a phone app or a haptic handle can render them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ TURN_MIN_RAD = 0.35  # about 20 degrees: less is no turn to name a direction for
 @dataclass(frozen=True)
 class CueConfig:
     # each landmark is announced when it is this far ahead, and again at each nearer distance
-    distances_m: tuple[float, ...] = setting((8.0, 3.0), gt=0)
+    distances_m: tuple[float, ...] = setting((5.0, 3.0), gt=0)
     passed_m: float = setting(1.0, ge=0)  # a landmark this far behind is passed: no more cues
     # a turn's direction from the taught path: its heading change over this window around it
     turn_window_m: float = setting(4.0, gt=0)
@@ -44,7 +45,7 @@ class CueConfig:
 
 @dataclass(frozen=True)
 class RouteLandmark:
-    along_m: float  # along the taught path, from its first keyframe
+    along_m: float  # along the taught path, from its first keyframe (the keyframe's place + at_m)
     kind: str  # turn | curb | crossing | door | destination
     direction: str = ""  # left | right for a turn whose note says which way
 
@@ -56,6 +57,13 @@ def _marks(annotations: object) -> list[dict]:
     return [m for m in listed if isinstance(m, dict) and isinstance(m.get("type"), str)] if isinstance(
         listed, list
     ) else []
+
+
+def mark_offset(mark: dict) -> float:
+    """A landmark's ``at_m``: how far along the path from its keyframe the trainer stood the robot
+    when marking it (0 where it was marked on the keyframe itself, or the entry is damaged)."""
+    value = mark.get("at_m", 0.0)
+    return float(value) if isinstance(value, int | float) and math.isfinite(value) else 0.0
 
 
 def turn_direction(path: TaughtPath, along_m: float, window_m: float) -> str:
@@ -73,8 +81,8 @@ def route_landmarks(
     window = (config or CueConfig()).turn_window_m
     found = []
     for keyframe in keyframes:
-        along = float(path.along_m[keyframe.index])
         for mark in _marks(keyframe.annotations):
+            along = min(max(float(path.along_m[keyframe.index]) + mark_offset(mark), 0.0), path.length_m)
             direction = ""
             if mark["type"] == "turn":
                 direction = turn_direction(path, along, window) or noted_direction(mark.get("note"))
@@ -95,7 +103,7 @@ def parse_cue(event: str) -> tuple[str, str, int] | None:
 
 
 def cue_text(event: str) -> str | None:
-    """The words of a cue event ("Turn left in 8 metres."); None for any other event."""
+    """The words of a cue event ("Turn left in 5 metres."); None for any other event."""
     cue = parse_cue(event)
     if cue is None:
         return None

@@ -154,6 +154,8 @@ class RepeatLoop:
                 self.pipeline.driver.estop()
             elif cmd == TravellerCommand.RESET:
                 self.pipeline.release_estop()
+            elif cmd == TravellerCommand.GO:
+                self.pipeline.go()
             elif cmd == TravellerCommand.START:
                 self.announcer.announce("started")
             elif cmd in (TravellerCommand.PAUSE, TravellerCommand.RESUME):

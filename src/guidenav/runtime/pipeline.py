@@ -31,6 +31,7 @@ from guidenav.config import Choice, check_ranges, choice, dataclass_from_dict, s
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig
 from guidenav.control.path_follower import PathFollower, PathFollowerConfig
 from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, SafetyLayer
+from guidenav.control.speed_profile import STOPPED_M_S, SpeedProfileConfig
 from guidenav.errors import GuideNavError, MapFileError
 from guidenav.geometry import relative_odometry
 from guidenav.localization.fine_localizer import FineLocalizer, Localization
@@ -54,6 +55,7 @@ from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
 from guidenav.runtime.cues import CueConfig, LandmarkCues, route_landmarks
 from guidenav.runtime.robots import ROBOTS, Robot
+from guidenav.runtime.stops import LandmarkStops, StopConfig, stop_points
 from guidenav.types import (
     Belief,
     CameraIntrinsics,
@@ -203,6 +205,7 @@ class _Memory:
     lock_doubted: bool = False  # LOST since a lock went unverified, until confirmed again
     approached: bool = False  # tracked on the path at least arrival_approach_m before its end
     tracked: bool = False  # TRACKING at least once on this route (the start creep is over)
+    stop_events: tuple[str, ...] = ()  # this frame's stop-and-wait events (runtime.stops)
 
 
 class RepeatPipeline:
@@ -217,6 +220,7 @@ class RepeatPipeline:
         config: PipelineConfig | None = None,
         navigation: RouteNavigation | None = None,
         cues: LandmarkCues | None = None,
+        stops: LandmarkStops | None = None,
     ) -> None:
         self.descriptor = descriptor
         self.localizer = localizer
@@ -227,6 +231,7 @@ class RepeatPipeline:
         self.config = config or PipelineConfig()
         self.navigation = navigation  # None: no metric path, the paper's subgoal steering
         self.cues = cues  # spoken distance cues of the route's landmarks (metric path only)
+        self.stops = stops  # curb / crossing (and on-command turn) stops that wait for "go"
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
 
@@ -309,7 +314,9 @@ class RepeatPipeline:
         if along <= length - min(self.config.arrival_approach_m, 0.5 * length):
             memory.approached = True
         fresh = route.since_position_m <= self.config.arrival_fix_within_m
-        return memory.approached and fresh and follower.done(along)
+        # and standing: "arrived" is said when the robot has stopped there, braked by the profile
+        standing = abs(memory.last_command.v) <= STOPPED_M_S or not follower.speed.enabled
+        return memory.approached and fresh and follower.done(along) and standing
 
     def _yaw_ahead(self, belief: Belief | None) -> float:
         route = self._memory.route
@@ -331,6 +338,8 @@ class RepeatPipeline:
         and "lost" matters more (the cue stays due)."""
         if safety:
             return ()
+        if self._memory.stop_events:
+            return self._memory.stop_events  # what the robot stopped for, said once, before any cue
         route = self._memory.route
         along = route.projection.along_m if route is not None else None
         tracking = route is not None and route.status is EstimatorStatus.TRACKING
@@ -352,6 +361,11 @@ class RepeatPipeline:
         if abs(yaw_ahead) < 0.5 * self.config.announce_turn_rad:
             self._memory.turn_announced = False
         return ()
+
+    def go(self) -> bool:
+        """The traveller's "go": the robot waiting at a curb or before a turn moves on. True when
+        it was waiting; a "go" at any other time changes nothing (``runtime.stops``)."""
+        return self.stops is not None and self.stops.go()
 
     def release_estop(self) -> None:
         """Clear an e-stop; the route-frame estimate widens, for the robot may have been carried.
@@ -379,6 +393,8 @@ class RepeatPipeline:
             self.navigation.follower.reset()
         if self.cues is not None:
             self.cues.reset()
+        if self.stops is not None:
+            self.stops.reset()
         self._memory = _Memory()
 
     def _subgoal_steering(
@@ -441,7 +457,9 @@ class RepeatPipeline:
             return combined, _no_pose(reason), Command.stop(reason)
         assert route is not None
         held = creep or route.held_by_heading
-        command = follower.command(route.pose, route.projection.along_m, dt, held=held)
+        stop_at = self._stop_point(route.projection.along_m if tracking else None)
+        along, sent = route.projection.along_m, memory.last_command.v
+        command = follower.command(route.pose, along, dt, held=held, stop_at_m=stop_at, sent_v=sent)
         # The subgoal keyframe as the estimate places it, for telemetry and the simulator's checks.
         steered = follower.last_target
         assert steered is not None  # command() just set it
@@ -452,6 +470,15 @@ class RepeatPipeline:
         pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {what}")
         combined = dataclasses.replace(combined, subgoal=target)
         return combined, pose, command
+
+    def _stop_point(self, along_m: float | None) -> float | None:
+        """The stop point to brake onto, and this frame's stop events (``runtime.stops``)."""
+        if self.stops is None:
+            return None
+        memory = self._memory
+        update = self.stops.update(along_m, memory.last_command.v, memory.last_now or 0.0)
+        memory.stop_events = update.events
+        return update.stop_at_m
 
     def _may_creep(self, localization: Localization, route: RouteFrameState | None) -> bool:
         """The start creep (``PipelineConfig.start_creep_m``): before the route's first fix,
@@ -475,6 +502,7 @@ class RepeatPipeline:
         memory.target = None  # set by the steering stage when it runs
         memory.measurement = None
         memory.pose_estimated = False
+        memory.stop_events = ()
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]
         t1 = time.perf_counter()
@@ -520,7 +548,8 @@ class RepeatPipeline:
             localizer_state=belief.state if belief is not None else None,
             goal_reached=bool(belief.goal_reached) if belief is not None else False,
             pose_valid=pose.valid if estimated and pose is not None else True,
-            paused=paused,
+            # standing at a stop point for the traveller's "go": held as a pause is
+            paused=paused or (self.stops is not None and self.stops.waiting is not None),
         )
         t_safety = time.perf_counter()
         decision = self.driver.drive(proposal, inputs, now)
@@ -564,6 +593,8 @@ class RepeatSettings:
     follower: PathFollowerConfig = field(default_factory=PathFollowerConfig)
     mount: CameraMount = field(default_factory=CameraMount)
     cues: CueConfig = field(default_factory=CueConfig)
+    speed: SpeedProfileConfig = field(default_factory=SpeedProfileConfig)
+    stops: StopConfig = field(default_factory=StopConfig)
     robot: Choice = choice(ROBOTS, "null")  # ``repeat --robot NAME`` is robot.name=NAME
 
 
@@ -627,9 +658,11 @@ def build_pipeline(
     driver = SafeDriver(robot, SafetyLayer(settings.safety))
     context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), topo.complete)
     navigation = _route_navigation(topo, settings, estimator, intrinsics)
-    cues = None
+    cues = stops = None
     if navigation is not None:
-        cues = LandmarkCues(route_landmarks(topo.keyframes, navigation.path, settings.cues), settings.cues)
+        landmarks = route_landmarks(topo.keyframes, navigation.path, settings.cues)
+        cues = LandmarkCues(landmarks, settings.cues)
+        stops = LandmarkStops(stop_points(landmarks, settings.stops), settings.stops)
     pipeline = RepeatPipeline(
         descriptor,
         localizer,
@@ -640,6 +673,7 @@ def build_pipeline(
         settings.pipeline,
         navigation,
         cues,
+        stops,
     )
     pipeline.keyframe_images = images
     return pipeline
@@ -687,7 +721,7 @@ def _route_navigation(
     )
     fine = FineLocalizer(RouteFrameEstimator(path, settings.route_frame), measurer)
     return RouteNavigation(
-        estimator.extractor, fine, PathFollower(path, settings.follower, settings.controller)
+        estimator.extractor, fine, PathFollower(path, settings.follower, settings.controller, settings.speed)
     )
 
 

@@ -1,4 +1,4 @@
-"""The traveller's commands: start, pause, resume, stop (and e-stop / reset).
+"""The traveller's commands: start, pause, resume, go, stop (and e-stop / reset).
 
 Commands come from any number of sources with a ``poll() -> list[TravellerCommand]``
 method that never blocks: the terminal keyboard here, a DDS topic in
@@ -9,19 +9,18 @@ each tick. Textual commands (a DDS string, a config) go through ``parse_command`
 from __future__ import annotations
 
 import enum
-import os
-import select
-import sys
 from collections.abc import Sequence
 from typing import IO, Protocol
 
 from guidenav.errors import GuideNavError
+from guidenav.terminal import TerminalKeys
 
 
 class TravellerCommand(str, enum.Enum):
     START = "start"
     PAUSE = "pause"
     RESUME = "resume"
+    GO = "go"  # move on from a curb or an on-command turn where the robot waits (runtime.stops)
     STOP = "stop"  # end the route: controlled stop, then the loop exits
     ESTOP = "estop"  # latched emergency stop
     RESET = "reset"  # clears the e-stop (the robot stays paused until resumed)
@@ -47,57 +46,29 @@ KEYS = {
     "s": TravellerCommand.START,
     "p": TravellerCommand.PAUSE,
     "r": TravellerCommand.RESUME,
+    "g": TravellerCommand.GO,
     "q": TravellerCommand.STOP,
     "x": TravellerCommand.ESTOP,
     "c": TravellerCommand.RESET,
 }
-KEY_HELP = "keys: s start, p pause, r resume, q stop, x e-stop, c clear e-stop"
+KEY_HELP = "keys: s start, p pause, r resume, g go (at a curb or turn), q stop, x e-stop, c clear e-stop"
 
 
 class KeyboardCommands:
-    """Single key presses from the terminal, read without blocking.
-
-    Active only when stdin is a TTY (a pipe or a service has no keyboard); the terminal is put
-    in cbreak mode for the run and restored on close, so Ctrl-C still interrupts.
-    """
+    """The traveller's single key presses (``KEYS``), read without blocking (``TerminalKeys``)."""
 
     def __init__(self, stream: IO[str] | None = None) -> None:
-        self._stream = stream or sys.stdin
-        self._saved = None
-        self.active = False
-        try:
-            is_tty = self._stream.isatty()
-        except (AttributeError, ValueError):
-            is_tty = False
-        if not is_tty:
-            return
-        import termios
-        import tty
+        self._keys = TerminalKeys(stream)
 
-        fd = self._stream.fileno()
-        self._saved = termios.tcgetattr(fd)
-        tty.setcbreak(fd)
-        self.active = True
+    @property
+    def active(self) -> bool:
+        return self._keys.active
 
     def poll(self) -> list[TravellerCommand]:
-        if not self.active:
-            return []
-        out = []
-        fd = self._stream.fileno()
-        while select.select([fd], [], [], 0.0)[0]:
-            data = os.read(fd, 64).decode(errors="ignore")
-            if not data:
-                break
-            out += [KEYS[ch] for ch in data.lower() if ch in KEYS]
-        return out
+        return [KEYS[ch] for ch in self._keys.read().lower() if ch in KEYS]
 
     def close(self) -> None:
-        if self._saved is not None:
-            import termios
-
-            termios.tcsetattr(self._stream.fileno(), termios.TCSADRAIN, self._saved)
-            self._saved = None
-        self.active = False
+        self._keys.close()
 
 
 class TravellerControl:

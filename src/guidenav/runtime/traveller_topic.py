@@ -12,6 +12,10 @@ haptic node elsewhere can voice it, and passes it on to a local announcer (text,
 Both use rmw's default QoS (reliable, volatile, keep-last 10), so a command is not lost to a
 dropped packet and matches ``ros2 topic pub``/``echo`` defaults.
 
+``DdsTrainerMarks`` is the trainer's side during teach: a landmark's name (``curb``,
+``crossing``, ``door``, ``destination``, ``turn``) on ``/guidenav/trainer_command`` marks it
+where the robot stands (``mapping.teach_marks``).
+
 ``DdsStatePublisher`` publishes the localizer's state every tick on ``/guidenav/state``, a JSON
 ``std_msgs/String`` (``{"tick": 12, "stamp": ..., "state": "tracking", "node": 4, ...}``: a few
 telemetry columns, named as in docs/TELEMETRY.md). It is latched (transient local, keep-last
@@ -26,6 +30,7 @@ import time
 from dataclasses import dataclass
 
 from guidenav.errors import GuideNavError
+from guidenav.mapping.map_schema import LANDMARKS
 from guidenav.runtime.announcer import Announcer, message_for
 from guidenav.runtime.traveller import TravellerCommand, parse_command
 from guidenav.transport.msgs import String
@@ -40,6 +45,7 @@ class TravellerTopicConfig:
     command_topic: str = "guidenav/traveller_command"
     event_topic: str = "guidenav/events"
     state_topic: str = "guidenav/state"
+    trainer_topic: str = "guidenav/trainer_command"
 
 
 class DdsTravellerCommands:
@@ -60,6 +66,35 @@ class DdsTravellerCommands:
             except GuideNavError as exc:
                 log.warning("ignored on %s: %s", self._subscription.topic_name, exc)
         return commands
+
+    def close(self) -> None:
+        if self._subscription is not None:
+            self._subscription.close()
+        self._subscription = None
+        self._participant = None
+
+
+class DdsTrainerMarks:
+    """A ``MarkSource`` (``mapping.teach_marks``): landmark names received on ``trainer_topic``.
+    A word that is no landmark is logged and dropped, as a traveller's typo is."""
+
+    def __init__(self, config: TravellerTopicConfig | None = None) -> None:
+        self.config = config or TravellerTopicConfig()
+        self._participant: Participant | None = Participant(self.config.domain_id)
+        self._subscription = self._participant.subscription(self.config.trainer_topic, String, default_qos())
+
+    def poll(self) -> list[str]:
+        if self._participant is None:
+            return []
+        marks = []
+        for sample in self._subscription.take():
+            word = sample.data.strip().lower()
+            if word in LANDMARKS:
+                marks.append(word)
+            else:
+                topic, known = self._subscription.topic_name, ", ".join(LANDMARKS)
+                log.warning("ignored on %s: %r is no landmark (%s)", topic, word, known)
+        return marks
 
     def close(self) -> None:
         if self._subscription is not None:

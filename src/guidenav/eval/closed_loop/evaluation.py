@@ -155,8 +155,9 @@ def evaluate(
     ``jobs`` > 1 runs that many routes at once in worker processes (each route is independent:
     its own town, bag and map). The results do not depend on it: every route has its own seed.
     ``split`` picks the seed split (``route_seed``): ``dev`` for tuning, ``test`` for reporting.
-    ``ablations``: False / "" none, True / "route" the route-frame ablations, "all" those and the
-    earlier teach-side and filter ones.
+    ``ablations``: False / "" none, True / "route" the route-frame ablations, "all" those, the
+    earlier teach-side and filter ones and the speed profile; "speed" the speed profile alone
+    (the former speed steps beside it, for the smoothness figures).
     """
     if km <= 0:
         raise GuideNavError("--km must be positive")
@@ -164,9 +165,11 @@ def evaluate(
         raise GuideNavError(f"--jobs must be >= 1, got {jobs}")
     n_routes = max(1, math.ceil(km * 1000.0 / cfg.route_length_m - 1e-9))
     seeds = [route_seed(seed, split, k) for k in range(n_routes)]  # fails on a bad split first
-    if ablations not in (False, True, "", "route", "all"):
-        raise GuideNavError(f"--ablations must be 'route' or 'all', got {ablations!r}")
-    variants = default_variants(base_overrides) if ablations else []
+    if ablations not in (False, True, "", "route", "all", "speed"):
+        raise GuideNavError(f"--ablations must be 'route', 'all' or 'speed', got {ablations!r}")
+    variants = [] if ablations == "speed" else default_variants(base_overrides) if ablations else []
+    if ablations in ("speed", "all"):
+        variants.append(Variant("speed_profile=off", overrides={"speed": {"enabled": False}}))
     if ablations == "all":
         variants += extra_variants(base_overrides)
     settings_from_dict(base_overrides)  # fail on a bad setting before an hour of simulation

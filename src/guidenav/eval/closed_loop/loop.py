@@ -17,6 +17,11 @@ and releases the e-stop (``RepeatPipeline.release_estop``, as a handler would wi
 remote: the target track and the controller start afresh); the run continues. The localizer
 is not reset: it finds its place by itself.
 A turn succeeds when the robot goes through it with no intervention near it.
+
+The traveller is simulated too: when the robot stops at a curb or before an on-command turn
+and says so (a ``stop:`` event), the traveller says "go" ``traveller_go_after_s`` later
+(``RepeatPipeline.go``). The curbs the route steps off at (``sim.curbs``) are logged with the
+run, so that the stop points and the crossings entered without a "go" can be judged.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from guidenav.mapping.topomap import TopoMap
 from guidenav.progress import progress_bar
 from guidenav.runtime.pipeline import RepeatPipeline
 from guidenav.sim.conditions import Conditions
+from guidenav.sim.curbs import curb_edges
 from guidenav.sim.paths import Polyline
 from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crowd
 from guidenav.sim.render import CameraConfig, TownRenderer
@@ -57,6 +63,7 @@ class ClosedLoopConfig:
     reset_ahead_m: float = 1.0  # where the observer puts the robot back, past the closest taught point
     turn_window_m: float = 6.0  # an intervention this close (along the route) to a corner fails that turn
     cue_window_m: float = 12.0  # a turn cue said this far (or nearer) before its corner was in time
+    traveller_go_after_s: float = 2.0  # the simulated traveller says "go" this long after a stop
     goal_tolerance_m: float = 1.5
     pedestrian_radius_m: float = PEDESTRIAN_RADIUS_M  # a walker's footprint, checked against the robot's
     time_factor: float = 2.0  # the observer calls the run off after twice the teach run's duration
@@ -101,6 +108,9 @@ class RepeatLog:
     corner_s: np.ndarray  # corner positions along the taught path
     keyframe_s: np.ndarray  # each keyframe's position along the taught path
     corner_directions: list[str] = field(default_factory=list)  # left | right, per corner
+    curb_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # curb edges along the taught path
+    front_m: float = 0.0  # robot centre to its front
+    gos: list[tuple[float, float]] = field(default_factory=list)  # (t, s) of each "go" the traveller gave
     ticks: dict[str, np.ndarray] = field(default_factory=dict)
     interventions: list[Intervention] = field(default_factory=list)
     collisions: int = 0  # contacts with static obstacles and pedestrians
@@ -250,6 +260,7 @@ class TickRow:
     fix_lateral_err_m: float
     fix_sigma_along_m: float
     events: str  # what the pipeline announced on this tick ("; "-separated; "" for nothing)
+    reason: str  # why the command sent is what it is (Command.reason)
 
 
 def _fix_errors(result, kf_poses: np.ndarray, st) -> dict[str, float]:
@@ -307,8 +318,11 @@ def run_closed_loop(
         corner_s,
         keyframe_positions(topomap, teach_run),
         teach_run.route.corner_directions(),
+        curb_edges(town.config, taught),
     )
     robot = SimRobot(robot_config or RobotConfig(), *start_pose(taught, cfg), seed=seed + 11)
+    log.front_m = robot.config.footprint_radius_m
+    go_at: float | None = None
     pipeline = make_pipeline(SimRobotLink(robot))
     crowd = (
         Crowd(taught, conditions.pedestrians, seed + 12, radius_m=cfg.pedestrian_radius_m)
@@ -376,8 +390,15 @@ def run_closed_loop(
                     fix_note=result.measurement.reason if result.measurement is not None else "",
                     **_fix_errors(result, kf_poses, st),
                     events="; ".join(result.events),
+                    reason=result.command.reason,
                 ),
             )
+            if any(e.startswith("stop:") for e in result.events) and go_at is None:
+                go_at = t + cfg.traveller_go_after_s
+            if go_at is not None and t >= go_at:
+                go_at = None
+                if pipeline.go():
+                    log.gos.append((t, proj.s_m))
             if belief is not None and belief.probabilities is not None and k % cfg.belief_every == 0:
                 beliefs.append(np.asarray(belief.probabilities, np.float32))
                 belief_ticks.append(k)

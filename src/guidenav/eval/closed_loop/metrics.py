@@ -7,9 +7,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from guidenav.eval.closed_loop.loop import INTERVENTION_KINDS, ClosedLoopConfig, RepeatLog
+from guidenav.eval.closed_loop.walking import RESET_JUMP_M, walking_figures, walking_totals
 from guidenav.runtime.cues import parse_cue
-
-RESET_JUMP_M = 0.5  # a position step longer than this in one tick is a reset, not driving
 
 
 @dataclass(frozen=True)
@@ -44,6 +43,8 @@ class RouteResult:
     # within ``ClosedLoopConfig.cue_window_m`` before it; and how far before, per corner told
     turn_cues: int = 0
     turn_cue_m: list[float] = field(default_factory=list)
+    # curb stops, smoothness and each cue's timing (eval.closed_loop.walking)
+    walking: dict = field(default_factory=dict)
     # every intervention: t_s, s_m, kind, cause (the prop or pedestrian touched, the state, the offset)
     intervention_log: list[dict] = field(default_factory=list)
 
@@ -135,6 +136,7 @@ def summarise(
         turn_cues=len(cue_m),
         turn_cue_m=[round(m, 1) for m in cue_m],
         localised_frac=round(len(samples) / max(1, len(ticks["t"])), 3),
+        walking=walking_figures(log),
         route_frame_samples=samples.astype(np.float32),
     )
 
@@ -196,6 +198,7 @@ def totals(results: list[RouteResult]) -> dict:
         "xte_p95_m": round(max((r.xte_p95_m for r in results), default=0.0), 3),
         "loc_err_mean_kf": round(float(np.mean([r.loc_err_mean_kf for r in results])), 2) if results else 0.0,
         "route_frame_error": route_frame_accuracy(results),
+        "walking": walking_totals([r.walking for r in results], dist),
     }
 
 
@@ -241,14 +244,16 @@ def cause_table(results: list[RouteResult]) -> str:
 def ablation_table(by_variant: dict[str, list[RouteResult]]) -> str:
     lines = [
         "| variant | turn success | driven (m) | interventions | interventions/km | collisions | "
-        "XTE mean (m) | loc. err. mean (kf) |",
-        "|---|---|---|---|---|---|---|---|",
+        "XTE mean (m) | loc. err. mean (kf) | peak decel / jerk outside e-stops |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, results in by_variant.items():
         t = totals(results)
+        w = t["walking"]
         lines.append(
             f"| {name} | {100 * t['turn_success_rate']:.0f} % ({t['turns_ok']}/{t['turns']}) | "
             f"{t['distance_m']:.0f} | {t['interventions']} | {per_km_text(t)} | {t['collisions']} | "
-            f"{t['xte_mean_m']:.2f} | {t['loc_err_mean_kf']:.1f} |"
+            f"{t['xte_mean_m']:.2f} | {t['loc_err_mean_kf']:.1f} | "
+            f"{w['peak_decel']:.2f} m/s² / {w['peak_jerk']:.2f} m/s³ |"
         )
     return "\n".join(lines)

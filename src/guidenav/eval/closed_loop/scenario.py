@@ -14,9 +14,17 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from guidenav.config import Choice, choice
 from guidenav.errors import GuideNavError
-from guidenav.eval.closed_loop.loop import ClosedLoopConfig, RepeatLog, SimRobotLink, run_closed_loop
+from guidenav.eval.closed_loop.loop import (
+    ClosedLoopConfig,
+    RepeatLog,
+    SimRobotLink,
+    keyframe_positions,
+    run_closed_loop,
+)
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import TeachResult, teach
@@ -25,6 +33,7 @@ from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline
 from guidenav.sim.conditions import Conditions, change_objects, parse_conditions
+from guidenav.sim.curbs import curb_edges
 from guidenav.sim.render import CameraConfig
 from guidenav.sim.robot import RobotConfig
 from guidenav.sim.trainer import TeachRun, TrainerConfig, record_teach
@@ -48,6 +57,7 @@ class ScenarioConfig:
     repeat_conditions: Conditions = field(default_factory=Conditions)
     selector: Choice = choice(SELECTORS, DEFAULT_SELECTOR)
     descriptor: Choice = choice(DESCRIPTORS, DEFAULT_DESCRIPTOR)
+    mark_curbs: bool = True  # the trainer marks every curb the route steps off at (sim.curbs)
 
 
 @dataclass(frozen=True)
@@ -116,6 +126,8 @@ def teach_route(
     )
     map_path = work_dir / "routes.gnav"
     result = teach_from_bag(bag, map_path, name, cfg.selector, cfg.descriptor, progress)
+    if cfg.mark_curbs:
+        mark_curbs(map_path, name, town, run, cfg.robot.footprint_radius_m)
     main = TaughtRoute(town, route, run, map_path, name, result)
     extra = {}
     for sel in extra_selectors:
@@ -123,6 +135,22 @@ def teach_route(
         res = teach_from_bag(bag, map_path, rname, Choice(sel), cfg.descriptor, progress)
         extra[sel] = TaughtRoute(town, route, run, map_path, rname, res)
     return main, extra
+
+
+def mark_curbs(map_path: Path, route_name: str, town: Town, run: TeachRun, front_m: float) -> int:
+    """Mark each curb the teach run stepped off at as a ``curb`` landmark, as a trainer would who
+    stood the robot with its front at the curb edge: on the nearest keyframe, ``at_m`` from it.
+    Returns how many were marked."""
+    edges = curb_edges(town.config, run.path)
+    with MapStore(map_path) as store:
+        topomap = store.load_route(route_name)
+        keyframe_s = keyframe_positions(topomap, run)
+        for edge in edges:
+            stand = float(edge) - front_m  # the robot's centre, its front at the edge
+            nearest = int(np.argmin(np.abs(keyframe_s - stand)))
+            at_m = stand - float(keyframe_s[nearest])
+            store.annotate(route_name, nearest, "curb", note="curb edge (simulator ground truth)", at_m=at_m)
+    return len(edges)
 
 
 def load_topomap(taught: TaughtRoute) -> TopoMap:

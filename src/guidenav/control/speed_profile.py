@@ -1,0 +1,167 @@
+"""The speed profile: slow before turns and stops within deceleration and jerk limits.
+
+A guide dog's handler feels the dog slowing through the harness before a curve or a curb, and
+that is the cue. A speed that steps down when a turn comes into view (a ramp on the heading
+change ahead, braked at the acceleration limit) is felt as a tug instead: the deceleration
+jumps from zero to its limit in one tick. This module plans the slowing from what lies ahead
+and executes it with a bounded rate of change of acceleration (jerk).
+
+Planning: every speed limit ahead is a constraint (distance ``d``, speed ``v_c``): the speed
+caps of the taught path's turns (``path_speed_caps``, precomputed once per route) and the stop
+points (a curb, an on-command turn, the route's end, with ``v_c = 0``). The speed allowed now
+is the lowest braking curve over them, ``sqrt(v_c^2 + 2 a_plan d)``, the speed from which each
+can still be met braking at ``a_plan``; a stop's curve ends with a deceleration that fades out
+at the jerk limit (``stop_curve``), so that standing still is not a jolt either.
+
+Execution: ``SpeedGovernor`` tracks that curve with feed-forward of the curve's own
+deceleration, and changes its acceleration by at most ``jerk`` per second, so the
+deceleration builds up and fades out smoothly. ``a_plan`` sits below the deceleration limit
+``decel_max``, which leaves the tracker room to catch up with its jerk-limited onset.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidenav.config import check_ranges, setting
+from guidenav.errors import GuideNavError
+
+STOPPED_M_S = 0.02  # below this a command towards a stop is zero: no endless creeping towards it
+SETTLED_M_S = 0.01  # this close to the speed wanted, the speed is the speed wanted
+REST_M_S = 0.005  # a stop's last speed: from here the robot stands
+# A stop's last deceleration fades out at this share of the jerk limit: at 5 Hz the fade then
+# spans several ticks, and the tracker has room to follow it.
+PLAN_JERK_SHARE = 0.5
+
+
+@dataclass(frozen=True)
+class SpeedProfileConfig:
+    # off: the speed steps down when a turn comes within ``follower.turn_window_m`` (the former profile)
+    enabled: bool = True
+    plan_decel: float = setting(0.3, gt=0)  # m/s^2: the braking curves are planned at this
+    decel_max: float = setting(0.5, gt=0)  # m/s^2: the tracker never brakes harder (e-stops aside)
+    accel: float = setting(0.4, gt=0)  # m/s^2
+    jerk: float = setting(0.8, gt=0)  # m/s^3
+    track_time_s: float = setting(0.4, gt=0)  # how fast a speed error is closed
+    margin_m: float = setting(0.0, ge=0)  # stops are planned this much short of the stop point
+    horizon_m: float = setting(10.0, gt=0)  # constraints further ahead are not looked at
+    cap_step_m: float = setting(0.25, gt=0)  # spacing of the path's precomputed speed caps
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "speed")
+        if self.plan_decel > self.decel_max:
+            raise GuideNavError("speed.plan_decel must not exceed speed.decel_max")
+
+
+@dataclass(frozen=True)
+class SpeedLimit:
+    """A speed to be down to ``distance_m`` ahead (0 m/s: a stop there)."""
+
+    distance_m: float
+    speed_m_s: float
+
+
+def stop_curve(distance_m: float, decel: float, jerk: float) -> tuple[float, float]:
+    """(speed, deceleration) on the braking curve that stops ``distance_m`` ahead: constant
+    ``decel``, and over the last ``decel^3 / (6 jerk^2)`` metres a deceleration that fades to
+    zero at ``jerk`` (speed ``jerk t^2 / 2`` with ``t`` the time left), so the stop itself is
+    not a jolt."""
+    if distance_m <= 0.0:
+        return 0.0, 0.0
+    fade_m = decel**3 / (6.0 * jerk**2)
+    if distance_m < fade_m:
+        left_s = (6.0 * distance_m / jerk) ** (1.0 / 3.0)
+        return 0.5 * jerk * left_s**2, jerk * left_s
+    fade_v = decel**2 / (2.0 * jerk)
+    return math.sqrt(fade_v**2 + 2.0 * decel * (distance_m - fade_m)), decel
+
+
+def allowed_speed(
+    limits: Sequence[SpeedLimit], plan_decel: float, jerk: float, margin_m: float = 0.0
+) -> tuple[float, float]:
+    """(speed allowed now, the deceleration its curve asks for there) over ``limits``; (inf, 0)
+    for none. The curve's deceleration is what the tracker feeds forward: a robot on the curve
+    ``v^2 = v_c^2 + 2 a d`` slows at ``a`` exactly. A stop's curve is ``stop_curve``."""
+    best, decel = math.inf, 0.0
+    for limit in limits:
+        if limit.speed_m_s == 0.0:
+            speed, slowing = stop_curve(limit.distance_m - margin_m, plan_decel, PLAN_JERK_SHARE * jerk)
+        else:
+            room = max(0.0, limit.distance_m)
+            speed, slowing = math.sqrt(limit.speed_m_s**2 + 2.0 * plan_decel * room), plan_decel
+        if speed < best:
+            best, decel = speed, slowing
+    return best, decel
+
+
+def path_speed_caps(
+    turn_at: Sequence[float], v_max: float, start_rad: float, full_rad: float, min_scale: float
+) -> np.ndarray:
+    """The speed cap at each sample of a path from the turn there (its heading change over a
+    window centred on it): ``v_max`` on the straight, ``min_scale * v_max`` from ``full_rad`` on,
+    linear between (the turn slow-down of ``ControllerConfig``)."""
+    turn = np.abs(np.asarray(turn_at, np.float64))
+    scale = np.clip((turn - start_rad) / max(full_rad - start_rad, 1e-9), 0.0, 1.0)
+    return v_max * (1.0 - (1.0 - min_scale) * scale)
+
+
+class SpeedGovernor:
+    """Speed commands that meet the limits ahead within the deceleration and jerk limits.
+
+    Stateful in the speed and acceleration it last commanded; ``reset`` when the robot stood
+    still by another hand (an e-stop, a new route)."""
+
+    def __init__(self, config: SpeedProfileConfig | None = None) -> None:
+        self.config = config or SpeedProfileConfig()
+        self.v = 0.0
+        self.a = 0.0
+
+    def reset(self, speed: float = 0.0) -> None:
+        self.v, self.a = max(0.0, speed), 0.0
+
+    def speed(self, wanted: float, limits: Sequence[SpeedLimit], dt: float) -> float:
+        """The speed to command for the next ``dt``: ``wanted`` (the steering's own speed) where
+        nothing ahead asks for less, else the braking curve of the binding limit."""
+        c = self.config
+        if not (math.isfinite(wanted) and math.isfinite(dt)) or dt <= 0:
+            return self.v
+        wanted = max(0.0, wanted)
+        curve, curve_decel = allowed_speed(limits, c.plan_decel, c.jerk, c.margin_m)
+        stopping = any(limit.speed_m_s == 0.0 for limit in limits) and curve <= wanted
+        if curve < wanted:
+            # follow the curve: its deceleration, scaled to where the robot is on it, plus feedback
+            feed = -curve_decel * (self.v / curve if curve > 1e-6 else 1.0)
+            target_a = feed + (curve - self.v) / c.track_time_s
+        else:
+            target_a = (wanted - self.v) / c.track_time_s
+        target_a = min(max(target_a, -c.decel_max), c.accel)
+        step = c.jerk * dt
+        a = min(max(target_a, self.a - step), self.a + step)
+        if stopping and a < 0.0:
+            # never brake harder than the speed left can ease off from at the jerk limit: a stop
+            # that lands on zero from a full deceleration is a jolt
+            floor = c.jerk * (dt - math.sqrt(dt * dt + 2.0 * self.v / c.jerk))
+            a = max(a, min(floor, self.a + step))
+        v = self.v + a * dt
+        landing = (wanted - self.v) / dt  # the acceleration that lands on the speed wanted
+        gentle = abs(landing) <= step and abs(landing - self.a) <= step
+        if curve >= wanted and abs(v - wanted) < SETTLED_M_S and gentle:
+            v, a = wanted, landing  # settled, within the jerk limit: no endless creeping towards it
+        if v <= 0.0 or (stopping and curve <= STOPPED_M_S and v <= REST_M_S):
+            v, a = 0.0, 0.0
+        self.v, self.a = v, a
+        return v
+
+
+__all__ = [
+    "SpeedGovernor",
+    "SpeedLimit",
+    "SpeedProfileConfig",
+    "allowed_speed",
+    "path_speed_caps",
+    "stop_curve",
+]

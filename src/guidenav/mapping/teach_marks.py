@@ -1,0 +1,95 @@
+"""Landmarks the trainer marks while teaching: a key in the terminal, or a word on a DDS topic.
+
+Teaching a route for a blind traveller is walking it with someone who knows where the curbs,
+the crossings and the doors are. The trainer stands the robot where it must stop (its front at
+the curb edge) and presses a key (``MARK_KEYS``), or a handheld app publishes the landmark's
+name; the mark is taken at that frame. Marks are rarely on a keyframe, so each one is placed on
+the keyframe nearest it and carries ``at_m``, the teach-odometry distance from that keyframe to
+where the robot stood (without odometry: the nearest keyframe by frame number, ``at_m`` 0).
+Repeat stops the robot's centre on that place (``runtime.stops``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import IO, Protocol
+
+from guidenav.mapping.map_schema import LANDMARKS
+from guidenav.terminal import TerminalKeys
+
+MARK_KEYS = {"1": "curb", "2": "crossing", "3": "door", "4": "destination", "5": "turn"}
+MARK_KEY_HELP = "marking keys: 1 curb, 2 crossing, 3 door, 4 destination, 5 turn (where the robot stands now)"
+
+
+class MarkSource(Protocol):
+    def poll(self) -> list[str]:
+        """Landmark kinds (``LANDMARKS``) marked since the last poll; returns at once."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class TeachMark:
+    kind: str
+    frame_index: int  # the source frame it was marked at
+    distance_m: float  # teach odometry distance at that frame (0 without odometry)
+
+
+@dataclass(frozen=True)
+class PlacedMark:
+    keyframe: int  # index of the keyframe it is stored on
+    kind: str
+    at_m: float  # along the path from that keyframe
+
+
+class KeyboardMarks:
+    """The trainer's marking keys (``MARK_KEYS``) from the terminal; inactive without a TTY."""
+
+    def __init__(self, stream: IO[str] | None = None) -> None:
+        self._keys = TerminalKeys(stream)
+
+    @property
+    def active(self) -> bool:
+        return self._keys.active
+
+    def poll(self) -> list[str]:
+        return [MARK_KEYS[ch] for ch in self._keys.read() if ch in MARK_KEYS]
+
+    def close(self) -> None:
+        self._keys.close()
+
+
+def place_marks(
+    marks: Sequence[TeachMark],
+    keyframes: Sequence[tuple[int, int, float]],
+    has_odometry: bool,
+    max_offset_m: float,
+) -> list[PlacedMark]:
+    """Each mark on its nearest keyframe (``keyframes``: index, source frame, distance), with the
+    distance from it; a mark further than ``max_offset_m`` from every keyframe is kept on the
+    nearest at that distance, the most a landmark entry may hold."""
+    placed = []
+    for mark in marks:
+        if mark.kind not in LANDMARKS or not keyframes:
+            continue
+        if has_odometry:
+            index, _, distance = min(keyframes, key=lambda k: abs(k[2] - mark.distance_m))
+            at_m = max(-max_offset_m, min(max_offset_m, mark.distance_m - distance))
+        else:
+            index, _, _ = min(keyframes, key=lambda k: abs(k[1] - mark.frame_index))
+            at_m = 0.0
+        placed.append(PlacedMark(index, mark.kind, round(at_m, 3)))
+    return placed
+
+
+__all__ = [
+    "MARK_KEYS",
+    "MARK_KEY_HELP",
+    "KeyboardMarks",
+    "MarkSource",
+    "PlacedMark",
+    "TeachMark",
+    "place_marks",
+]

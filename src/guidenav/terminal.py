@@ -1,0 +1,56 @@
+"""Single key presses from the terminal, read without blocking, for the people beside the robot.
+
+The traveller's keys during repeat (``runtime.traveller``) and the trainer's landmark keys during
+teach (``mapping.teach_marks``) both come through here. Only a TTY has keys (a pipe or a service
+has none); the terminal is put in cbreak mode for the run and restored on ``close``, so Ctrl-C
+still interrupts.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import sys
+from typing import IO
+
+
+class TerminalKeys:
+    """The characters typed since the last ``read``; inactive (always "") without a TTY."""
+
+    def __init__(self, stream: IO[str] | None = None) -> None:
+        self._stream = stream or sys.stdin
+        self._saved = None
+        self.active = False
+        try:
+            is_tty = self._stream.isatty()
+        except (AttributeError, ValueError):
+            is_tty = False
+        if not is_tty:
+            return
+        import termios
+        import tty
+
+        fd = self._stream.fileno()
+        self._saved = termios.tcgetattr(fd)
+        tty.setcbreak(fd)
+        self.active = True
+
+    def read(self) -> str:
+        if not self.active:
+            return ""
+        out = ""
+        fd = self._stream.fileno()
+        while select.select([fd], [], [], 0.0)[0]:
+            data = os.read(fd, 64).decode(errors="ignore")
+            if not data:
+                break
+            out += data
+        return out
+
+    def close(self) -> None:
+        if self._saved is not None:
+            import termios
+
+            termios.tcsetattr(self._stream.fileno(), termios.TCSADRAIN, self._saved)
+            self._saved = None
+        self.active = False
