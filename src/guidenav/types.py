@@ -58,6 +58,9 @@ class Frame:
     odometry: Odometry | None = None
     intrinsics: CameraIntrinsics | None = None
     defect: str = ""  # why this frame's image is unusable (then ``image`` is empty); "" when it is fine
+    # metres along the optical axis, (H, W), aligned with ``image``, where the camera has depth; it
+    # serves only the path-blocked stop (control.path_blocked), never localization
+    depth: np.ndarray | None = None
 
 
 def defective_frame(reason: str, timestamp: float, index: int, odometry: Odometry | None = None) -> Frame:

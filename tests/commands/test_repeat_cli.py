@@ -189,6 +189,8 @@ def test_a_killed_process_sends_nothing_more(tmp_path):
     [
         (("--set", "controller.v_maxx=1"), "unknown setting(s) v_maxx"),
         (("--route", "nowhere"), "nowhere"),
+        (("--turns", "sometimes"), "invalid choice: 'sometimes'"),
+        (("--turns", "on-command", "--set", "stops.reached_m=0"), "stops.reached_m"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_code_2(route, extra, message):

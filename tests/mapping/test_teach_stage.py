@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 
@@ -16,19 +15,7 @@ from guidenav.mapping.teach import TeachConfig, teach
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.sources import FrameListSource, open_source
 from guidenav.types import CameraIntrinsics, Frame, Odometry
-
-
-def _frames(n: int = 36, black: tuple[int, ...] = ()) -> list[Frame]:
-    rng = np.random.default_rng(4)
-    coarse = cv2.resize(
-        rng.integers(0, 256, (6, 40, 3), dtype=np.uint8), (1200, 48), interpolation=cv2.INTER_CUBIC
-    )
-    pano = np.clip(coarse.astype(np.int16) + rng.integers(-25, 26, coarse.shape), 0, 255).astype(np.uint8)
-    frames = []
-    for i in range(n):
-        image = np.zeros((48, 64, 3), np.uint8) if i in black else pano[:, 3 * i : 3 * i + 64].copy()
-        frames.append(Frame(image, i / 10.0, i, Odometry(0.3 * i, 0.4 * i, 0.0)))
-    return frames
+from walk_frames import pan_frames
 
 
 def _teach(frames, store, route="r", selector="adaptive", **kw):
@@ -45,7 +32,7 @@ def _teach(frames, store, route="r", selector="adaptive", **kw):
 
 def test_teach_stores_distances_quality_and_always_the_destination(tmp_path):
     with MapStore(tmp_path / "m.gnav", create=True) as store:
-        result = _teach(_frames(black=(3, 4)), store)
+        result = _teach(pan_frames(black=(3, 4)), store)
         topo = store.load_route("r")
     assert result.frames == 36 and result.rejected == {"black": 2}
     assert result.length_m == pytest.approx(0.5 * 35)
@@ -61,7 +48,7 @@ def test_selection_does_not_depend_on_the_batch_size(tmp_path):
     picks = []
     for batch in (1, 5, 64):
         with MapStore(tmp_path / f"b{batch}.gnav", create=True) as store:
-            _teach(_frames(), store, config=TeachConfig(batch_size=batch))
+            _teach(pan_frames(), store, config=TeachConfig(batch_size=batch))
             picks.append([k.source_index for k in store.load_route("r").keyframes])
     assert picks[0] == picks[1] == picks[2]
 
@@ -77,7 +64,7 @@ def test_a_source_that_yields_only_bad_frames_leaves_no_route(tmp_path):
 
 
 def test_record_keeps_a_compact_jpeg_bag_that_re_teaches_the_same_route(tmp_path):
-    frames = _frames()
+    frames = pan_frames()
     with MapStore(tmp_path / "m.gnav", create=True) as store:
         _teach(frames, store, record=tmp_path / "raw.mcap")  # the suffix names the storage file
         live = store.load_route("r")
@@ -116,7 +103,7 @@ def test_record_refuses_an_existing_bag_and_leaves_no_route(tmp_path):
     (tmp_path / "raw").mkdir()
     with MapStore(tmp_path / "m.gnav", create=True) as store:
         with pytest.raises(SourceError, match="exists already"):
-            _teach(_frames(), store, record=tmp_path / "raw")
+            _teach(pan_frames(), store, record=tmp_path / "raw")
         assert store.route_names() == []
 
 
@@ -130,11 +117,11 @@ class _Unplugged(FrameListSource):
 
 def test_a_failed_overwrite_keeps_the_old_route(tmp_path):
     with MapStore(tmp_path / "m.gnav", create=True) as store:
-        _teach(_frames(), store)
+        _teach(pan_frames(), store)
         before = [k.source_index for k in store.load_route("r").keyframes]
         with pytest.raises(SourceError, match="camera unplugged"):
             teach(
-                _Unplugged(_frames()),
+                _Unplugged(pan_frames()),
                 create_descriptor("thumbnail"),
                 SELECTORS.create("distance"),
                 store,
@@ -145,13 +132,13 @@ def test_a_failed_overwrite_keeps_the_old_route(tmp_path):
         topo = store.load_route("r")
         assert [k.source_index for k in topo.keyframes] == before and topo.complete
         assert store.route_names() == ["r"] and store.staging_routes() == []
-        _teach(_frames(), store, selector="distance", overwrite=True)
+        _teach(pan_frames(), store, selector="distance", overwrite=True)
         assert len(store.load_route("r")) == 19 and store.route_names() == ["r"]
 
 
 def test_distance_selector_on_odometry(tmp_path):
     with MapStore(tmp_path / "m.gnav", create=True) as store:
-        _teach(_frames(), store, selector="distance")
+        _teach(pan_frames(), store, selector="distance")
         topo = store.load_route("r")
     assert [k.source_index for k in topo.keyframes] == [
         0,
@@ -202,7 +189,7 @@ def test_teach_builds_the_structure_from_the_stored_keyframes_before_completing(
     calls = []
     monkeypatch.setattr(teach_module, "build_structure", _fake_structure(calls))
     with MapStore(tmp_path / "m.gnav", create=True) as store:
-        result = _teach(_frames(), store)
+        result = _teach(pan_frames(), store)
         topo = store.load_route("r")
     assert calls == [(len(topo), topo.intrinsics, (48, 64, 3))]
     assert topo.complete and topo.scale_source == "odometry"
@@ -215,7 +202,7 @@ def test_a_structure_failure_keeps_the_old_route_of_an_overwrite(tmp_path, monke
     import guidenav.mapping.teach as teach_module
 
     with MapStore(tmp_path / "m.gnav", create=True) as store:
-        _teach(_frames(), store, config=TeachConfig(structure=StructureConfig(enabled=False)))
+        _teach(pan_frames(), store, config=TeachConfig(structure=StructureConfig(enabled=False)))
         before = store.load_route("r")
         assert before.scale_source == "none" and before.structure["reason"] == "disabled"
 
@@ -224,6 +211,6 @@ def test_a_structure_failure_keeps_the_old_route_of_an_overwrite(tmp_path, monke
 
         monkeypatch.setattr(teach_module, "build_structure", broken)
         with pytest.raises(KeyboardInterrupt):
-            _teach(_frames(), store, selector="distance", overwrite=True)
+            _teach(pan_frames(), store, selector="distance", overwrite=True)
         after = store.load_route("r")
         assert len(after) == len(before) and store.staging_routes() == [] and after.complete

@@ -45,6 +45,14 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
         cue = f"cue:turn:{turn.direction}:"
         assert [e for s, e in cues if corner - 10.0 <= s < corner and e.startswith(cue)], (corner, turn, cues)
     assert result.turn_cues == 2 and all(3.0 <= m <= 12.0 for m in result.turn_cue_m), result.turn_cue_m
+    # the trainer marked both curbs the route steps off at; the robot stopped at each, its front
+    # at the edge, and crossed only on the traveller's go, braking within the harness limits
+    assert [kind for _, kind in landmarks].count("curb") == len(log.curb_s) == 2
+    walking = result.walking
+    assert walking["curbs"]["stops"] == 2 and walking["curbs"]["entered_without_go"] == 0, walking
+    assert all(abs(e) <= 0.3 for e in walking["curbs"]["stop_error_m"]), walking
+    assert len(log.gos) == 2
+    assert walking["smoothness"]["peak_decel"] <= 0.5 + 1e-9 and walking["smoothness"]["peak_jerk"] <= 1.0
     assert result.interventions == 0, log.interventions
     assert result.collisions == 0
     assert result.turns_ok == 2

@@ -1,10 +1,11 @@
-"""Pedestrians are checked against the robot's footprint every tick, and a touch is an intervention."""
+"""Pedestrians are checked against the robot's footprint every tick, and a touch is an intervention;
+those who cross the path go back and forth across it and wait rather than walk into the robot."""
 
 import numpy as np
 
 from guidenav.eval.closed_loop.loop import _contact
 from guidenav.sim.paths import Polyline
-from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crowd
+from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crossers, Crowd
 from guidenav.sim.world import TownConfig, generate_town
 
 FOOTPRINT_M = 0.3
@@ -20,13 +21,37 @@ def _clear_spot(town) -> np.ndarray:
 
 
 def test_contact_is_an_overlap_of_the_two_footprints():
+    town = generate_town(TownConfig(seed=1, blocks=4, block_m=12.0))
+    spot = _clear_spot(town)
     crowd = Crowd(Polyline(np.array([[0.0, 0.0], [50.0, 0.0]])), 3, seed=1)
     assert crowd.positions(2.0).shape == (3, 2)
-    walkers = np.array([[10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
+    walkers = spot + np.array([[-10.0, 0.0], [0.0, 0.0], [10.0, 0.0]])
     reach = FOOTPRINT_M + PEDESTRIAN_RADIUS_M
-    assert crowd.contact(walkers, 20.0 + reach - 0.01, 0.0, FOOTPRINT_M) == 1
-    assert crowd.contact(walkers, 20.0, reach + 0.01, FOOTPRINT_M) is None
-    assert crowd.contact(np.zeros((0, 2)), 0.0, 0.0, FOOTPRINT_M) is None
+    x, y = spot
+    assert _contact(town, walkers, PEDESTRIAN_RADIUS_M, x + reach - 0.01, y, FOOTPRINT_M)[1] == "pedestrian 1"
+    assert _contact(town, walkers, PEDESTRIAN_RADIUS_M, x, y + reach + 0.01, FOOTPRINT_M) == (None, "")
+    assert _contact(town, np.zeros((0, 2)), PEDESTRIAN_RADIUS_M, *spot, FOOTPRINT_M) == (None, "")
+
+
+def test_crossers_go_back_and_forth_across_the_path_and_wait_for_a_robot_in_their_way():
+    line = Polyline(np.array([[0.0, 0.0], [60.0, 0.0]]))
+    crossers = Crossers(line, 4, seed=2, half_span_m=3.0)
+    far = (500.0, 500.0)
+    laterals = []
+    for _ in range(600):  # 60 s with no robot near
+        laterals.append(crossers.step(0.1, far, FOOTPRINT_M)[:, 1].copy())
+    laterals = np.array(laterals)
+    assert np.all(np.abs(laterals) <= 3.0 + 1e-9)
+    assert np.all(laterals.max(axis=0) > 2.5) and np.all(laterals.min(axis=0) < -2.5)  # each crossed
+    one = Crossers(line, 1, seed=3, half_span_m=3.0)
+    one.waiting[:] = 0.0
+    one.direction[:] = 1.0
+    one.lateral[:] = -2.0
+    robot = (float(one.at_s[0]), 0.0)  # standing on its crossing line
+    for _ in range(100):
+        position = one.step(0.1, robot, FOOTPRINT_M)[0]
+    gap = np.hypot(position[0] - robot[0], position[1] - robot[1])
+    assert FOOTPRINT_M + PEDESTRIAN_RADIUS_M < gap < FOOTPRINT_M + PEDESTRIAN_RADIUS_M + 0.3  # it waits
 
 
 def test_the_closed_loop_counts_a_pedestrian_touch_and_names_it():
@@ -37,14 +62,14 @@ def test_the_closed_loop_counts_a_pedestrian_touch_and_names_it():
     walkers = crowd.positions(0.0)
     walkers[0] = spot + [0.4, 0.0]  # within 0.55 m of the robot at the spot
     walkers[1] = spot + [5.0, 0.0]
-    assert _contact(town, crowd, walkers, *spot, FOOTPRINT_M) == ("pedestrian", "pedestrian 0")
+    assert _contact(town, walkers, crowd.radius_m, *spot, FOOTPRINT_M) == ("pedestrian", "pedestrian 0")
     walkers[0] = spot + [0.6, 0.0]
-    assert _contact(town, crowd, walkers, *spot, FOOTPRINT_M) == (None, "")
-    assert _contact(town, None, None, *spot, FOOTPRINT_M) == (None, "")
+    assert _contact(town, walkers, crowd.radius_m, *spot, FOOTPRINT_M) == (None, "")
+    assert _contact(town, None, crowd.radius_m, *spot, FOOTPRINT_M) == (None, "")
 
 
 def test_a_static_obstacle_is_a_collision_with_the_prop_named():
     town = generate_town(TownConfig(seed=1, blocks=4, block_m=12.0))
     prop = next(p for p in town.props if p.solid)
-    kind, what = _contact(town, None, None, prop.x, prop.y, FOOTPRINT_M)
+    kind, what = _contact(town, None, PEDESTRIAN_RADIUS_M, prop.x, prop.y, FOOTPRINT_M)
     assert (kind, what) == ("collision", town.collision(prop.x, prop.y, FOOTPRINT_M).kind)

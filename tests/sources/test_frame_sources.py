@@ -104,6 +104,7 @@ def test_frame_list_source_is_a_context_manager():
 def test_scheme_served_by_an_absent_module_is_a_clear_error(monkeypatch):
     from guidenav.sources import SOURCES
 
+    SOURCES.load_all()  # every other scheme registers in the real table first, not in the patched copy
     monkeypatch.setattr(SOURCES, "_entries", {k: v for k, v in SOURCES._entries.items() if k != "ros2"})
     monkeypatch.setitem(sys.modules, "guidenav.sources.ros2", None)  # its import fails, as without DDS
     monkeypatch.setattr(SOURCES, "unavailable", {})
@@ -124,3 +125,100 @@ def test_every_public_module_of_the_package_is_a_registered_scheme():
 def test_builtin_sources_refuse_settings_they_do_not_have(tmp_path):
     with pytest.raises(SourceError, match="takes no settings \\(qos\\)"):
         open_source(f"folder:{tmp_path}", qos="reliable")
+
+
+class _FakeRealSense:
+    """The few calls of pyrealsense2 the source makes, for a machine with no camera attached
+    (the SDK needs the device): colour frames, and depth in millimetre units aligned to them."""
+
+    class stream:  # noqa: N801 - the SDK's names
+        color, depth = "color", "depth"
+
+    class format:  # noqa: N801
+        rgb8, z16 = "rgb8", "z16"
+
+    def __init__(self) -> None:
+        self.enabled: list[str] = []
+        fake = self
+
+        class _Data:
+            def __init__(self, array):
+                self.array = array
+
+            def get_data(self):
+                return self.array
+
+            def __bool__(self):
+                return True
+
+        class _Frames:
+            def get_color_frame(self):
+                return _Data(np.full((480, 640, 3), 7, np.uint8))
+
+            def get_depth_frame(self):
+                return _Data(np.full((480, 640), 1500, np.uint16))
+
+        class _Intrinsics:
+            fx = fy = 600.0
+            ppx, ppy, width, height = 320.0, 240.0, 640, 480
+
+        class _Profile:
+            def get_stream(self, _):
+                return self
+
+            def as_video_stream_profile(self):
+                return self
+
+            def get_intrinsics(self):
+                return _Intrinsics()
+
+            def get_device(self):
+                return self
+
+            def first_depth_sensor(self):
+                return self
+
+            def get_depth_scale(self):
+                return 0.001
+
+        class config:  # noqa: N801
+            def enable_stream(self, kind, *args):
+                fake.enabled.append(kind)
+
+        class pipeline:  # noqa: N801
+            def start(self, _config):
+                return _Profile()
+
+            def wait_for_frames(self, _timeout):
+                return _Frames()
+
+            def stop(self):
+                """Nothing to stop."""
+
+        class align:  # noqa: N801
+            def __init__(self, _to):
+                pass
+
+            def process(self, frames):
+                return frames
+
+        class context:  # noqa: N801
+            def query_devices(self):
+                return ["D435"]
+
+        self.config, self.pipeline, self.align, self.context = config, pipeline, align, context
+
+
+@pytest.mark.parametrize("depth", [True, False])
+def test_realsense_gives_depth_in_metres_aligned_to_colour_or_none(monkeypatch, depth):
+    fake = _FakeRealSense()
+    monkeypatch.setitem(sys.modules, "pyrealsense2", fake)
+    with open_source("realsense:", depth=depth) as source:
+        frame = next(iter(source))
+    assert frame.image.shape == (480, 640, 3) and source.intrinsics.fx == 600.0
+    if depth:
+        assert fake.enabled == ["color", "depth"]
+        assert frame.depth.shape == (480, 640) and frame.depth.dtype == np.float32
+        assert float(frame.depth[0, 0]) == pytest.approx(1.5)
+    else:
+        assert fake.enabled == ["color"] and frame.depth is None

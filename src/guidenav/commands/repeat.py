@@ -14,6 +14,7 @@ from guidenav.errors import GuideNavError
 from guidenav.runtime.announcer import ANNOUNCERS, Announcer, create_announcer
 from guidenav.runtime.loop import LoopConfig, RepeatLoop, RowSink
 from guidenav.runtime.pipeline import RepeatSettings, build_pipeline, settings_from_dict
+from guidenav.runtime.stops import TURN_MODES
 from guidenav.runtime.traveller import KEY_HELP, CommandSource, KeyboardCommands, TravellerControl
 
 
@@ -58,6 +59,14 @@ def register(sub) -> None:
     )
     parser.add_argument("--wait-for-start", action="store_true", help="stand until told to start")
     parser.add_argument(
+        "--turns",
+        default=argparse.SUPPRESS,
+        choices=TURN_MODES,
+        help="auto: take the taught turns on its own; on-command: stop before each, say which way, and "
+        "turn on the traveller's go (as --set stops.turns=MODE; default: auto). Curbs and crossings "
+        "always wait for go",
+    )
+    parser.add_argument(
         "--allow-incomplete",
         action="store_true",
         help="repeat a route whose teach was interrupted (it ends where the teach stopped)",
@@ -101,6 +110,8 @@ def run(args) -> int:
         raise GuideNavError(f"--max-seconds must be positive, got {args.max_seconds}")
     raw = merge(load_yaml(args.config) if args.config else {}, parse_overrides(args.set))
     raw["robot"] = with_settings(raw.get("robot", {}), {"name": getattr(args, "robot", None)})
+    if getattr(args, "turns", None) is not None:
+        raw["stops"] = {**raw.get("stops", {}), "turns": args.turns}
     if args.weights is not None:
         solver = raw.get("pose", {}).get("solver") if isinstance(raw.get("pose"), dict) else None
         if (solver.get("name") if isinstance(solver, dict) else solver) != "reloc3r":

@@ -38,6 +38,12 @@ def register(sub) -> None:
         help=f"repeat conditions, comma separated from: {', '.join(KNOBS)} (e.g. pedestrians=6)",
     )
     ev.add_argument("--teach-conditions", default="noon", help="conditions of the teach run")
+    ev.add_argument(
+        "--depth",
+        action="store_true",
+        help="the camera has depth, as a RealSense: the path-blocked stop checks the walking corridor "
+        "(crossing=N in --conditions sends pedestrians across the path)",
+    )
     ev.add_argument("--seed", type=int, default=0, help="seed of towns, routes and noise")
     ev.add_argument(
         "--split",
@@ -51,10 +57,11 @@ def register(sub) -> None:
         nargs="?",
         const="route",
         default="",
-        choices=("route", "all", "speed"),
+        choices=("route", "all", "speed", "path"),
         help="also run, one change each: pnp=off, odometry=off, heading_only, controller=polar "
-        "('all' adds selector=distance, filter=single and speed_profile=off; 'speed' runs only "
-        "speed_profile=off, the former speed steps)",
+        "('all' adds selector=distance, filter=single, speed_profile=off, path=vision and path=off; "
+        "'speed' runs only speed_profile=off, the former speed steps; 'path' only path=vision, the "
+        "vision-only path-blocked cue, and path=off)",
     )
     ev.add_argument("--start-lateral", type=float, default=ClosedLoopConfig.start_lateral_m,
                     help="start this far left of the route (m; negative: right)")

@@ -105,7 +105,9 @@ class PathFollower:
         ahead &= self._caps < self.limits.v_max
         at, caps = self._cap_along[ahead], self._caps[ahead]
         limits = [SpeedLimit(float(s - along_m), float(v)) for s, v in zip(at, caps, strict=True)]
-        limits.append(SpeedLimit(self.path.length_m - along_m, 0.0))
+        # the route's end: planned to stand halfway into the goal tolerance, so that the robot is
+        # nearly still when it is done
+        limits.append(SpeedLimit(self.path.length_m - 0.5 * self.config.goal_tolerance_m - along_m, 0.0))
         if stop_at_m is not None:
             limits.append(SpeedLimit(stop_at_m - along_m, 0.0))
         return limits

@@ -10,6 +10,8 @@ The layer enforces, in this order of precedence:
 - stale frames: no fresh frame for ``stale_after_s`` -> emergency deceleration to zero;
 - LOST localizer -> emergency deceleration to zero, reported once per episode;
 - goal reached -> comfortable stop, latched (the route is done);
+- path blocked (``control.path_blocked``: something in the walking corridor within the stop
+  distance) -> comfortable stop, held until the corridor has been clear for a while;
 - paused by the traveller -> comfortable stop;
 - N invalid pose estimates in a row -> speed scaled down linearly, zero at N;
 - velocity clamp (one factor for v and w, so the arc is kept) and acceleration limits.
@@ -27,10 +29,11 @@ import threading
 import time
 import weakref
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from guidenav.config import check_ranges, setting
+from guidenav.control.path_blocked import PathBlockedConfig, PathMonitor
 from guidenav.control.smoothing import RateLimits, limit_rate, scale_to_limits
 from guidenav.errors import GuideNavError
 from guidenav.types import Command, LocalizerState
@@ -64,6 +67,7 @@ class SafetyConfig:
     invalid_poses_to_stop: int = setting(5, ge=1)  # 0.5 s of bad estimates at 10 Hz
     max_dt_s: float = setting(0.3, gt=0)  # a longer gap between ticks is treated as this long (no big jumps)
     nominal_dt_s: float = setting(0.1, gt=0)
+    path: PathBlockedConfig = field(default_factory=PathBlockedConfig)  # the path-blocked stop
 
     def __post_init__(self) -> None:
         check_ranges(self, "safety")
@@ -86,13 +90,15 @@ class SafetyInputs:
     goal_reached: bool = False
     pose_valid: bool = True
     paused: bool = False
+    obstacle_m: float | None = None  # nearest obstacle in the walking corridor (inf: clear; None: unknown)
 
 
 @dataclass(frozen=True)
 class SafetyDecision:
     """The command actually sent, why, and the events that started this tick.
 
-    Event kinds: ``estop``, ``nonfinite``, ``stale``, ``lost``, ``arrived``, ``invalid_pose``.
+    Event kinds: ``estop``, ``nonfinite``, ``stale``, ``lost``, ``arrived``, ``invalid_pose``,
+    ``path_blocked`` (and ``path_clear`` when that one ends).
     (``paused`` and ``no_frame_yet`` stop the robot too but are not reported.)
     Each is reported once when its condition starts, not on every tick it holds.
     """
@@ -123,6 +129,8 @@ class SafetyLayer:
         self._estop = False
         self._arrived = False
         self._active: set[str] = set()
+        self.path = PathMonitor(self.config.path)
+        self._obstacle_m = math.inf  # the latest obstacle distance in the corridor
 
     @property
     def last_command(self) -> Command:
@@ -145,6 +153,7 @@ class SafetyLayer:
         self._arrived = False
         self._invalid_run = 0
         self._active.discard("arrived")
+        self.path.reset()
 
     def _dt(self, now: float) -> float:
         cfg = self.config
@@ -179,6 +188,11 @@ class SafetyLayer:
             self._invalid_run = 0 if inputs.pose_valid else self._invalid_run + 1
         if self._invalid_run >= cfg.invalid_poses_to_stop:
             held.append("invalid_pose")
+        if inputs.fresh_frame and inputs.obstacle_m is not None and math.isfinite(now):
+            self._obstacle_m = inputs.obstacle_m
+            self.path.update(inputs.obstacle_m, self._last.v, now)
+        if self.path.blocked:
+            held.append("path_blocked")
         if inputs.paused:
             held.append("paused")
         return held
@@ -197,6 +211,8 @@ class SafetyLayer:
         if math.isfinite(now):
             self._last_now = now
         events = tuple(k for k in held if k not in self._active and k not in _QUIET)
+        if "path_blocked" in self._active and "path_blocked" not in held:
+            events += ("path_clear",)
         self._active = set(held)
 
         if "estop" in held:
@@ -207,6 +223,9 @@ class SafetyLayer:
             self._last = limit_rate(self._last, Command.stop(emergency), dt, cfg.emergency_limits())
             return SafetyDecision(self._last, events, True)
         gentle = next((k for k in ("arrived", "invalid_pose", "paused") if k in held), None)
+        if gentle is None and "path_blocked" in held:
+            self._last = self._blocked(proposal, dt)
+            return SafetyDecision(self._last, events, True)
         if gentle is not None:
             self._last = limit_rate(self._last, Command.stop(gentle), dt, cfg.comfort_limits())
             return SafetyDecision(self._last, events, True)
@@ -225,6 +244,17 @@ class SafetyLayer:
             reason = f"{reason}; slowing: {self._invalid_run} invalid poses"
         self._last = limit_rate(self._last, Command(v, w, reason), dt, cfg.comfort_limits())
         return SafetyDecision(self._last, events, False)
+
+
+    def _blocked(self, proposal: Command | None, dt: float) -> Command:
+        """The path is blocked: never faster than now, the follower's braking onto the obstacle
+        followed where it comes (the speed profile's limits), a stop at once where it is close."""
+        cfg = self.config
+        if proposal is None or not _finite_command(proposal) or self._obstacle_m <= cfg.path.hard_stop_m:
+            return limit_rate(self._last, Command.stop("path_blocked"), dt, cfg.comfort_limits())
+        v = max(0.0, min(proposal.v, self._last.v))
+        w = proposal.w * v / proposal.v if proposal.v > 1e-6 else 0.0
+        return limit_rate(self._last, Command(v, w, "path_blocked"), dt, cfg.comfort_limits())
 
 
 class SafeDriver:

@@ -3,10 +3,24 @@ store and its edits read and write (see ``map_store`` for what the file holds an
 
 from __future__ import annotations
 
+import math
+
 SCHEMA_VERSION = 2
 LANDMARKS = ("curb", "crossing", "turn", "door", "destination")
+MAX_LANDMARK_OFFSET_M = 10.0  # further than this from its keyframe, a landmark belongs to another one
 # Staging routes of an overwrite are stored as STAGING_PREFIX + name; users cannot pick such names.
 STAGING_PREFIX = ".staging/"
+
+
+
+def landmark_offset(mark: dict) -> float:
+    """A landmark entry's ``at_m``: how far along the path past its keyframe it lies (a curb where
+    the trainer stood the robot, a turn's middle); 0 when it was marked on the keyframe itself or
+    the entry is damaged (a damaged note must not keep a route from being repeated)."""
+    value = mark.get("at_m", 0.0)
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    return float(value) if ok and abs(value) <= MAX_LANDMARK_OFFSET_M else 0.0
+
 
 SCHEMA = """
 CREATE TABLE schema_version (version INTEGER NOT NULL);

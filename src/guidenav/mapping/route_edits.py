@@ -16,9 +16,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from guidenav.errors import MapFileError
-from guidenav.mapping.map_schema import KEYFRAME_COLUMNS, LANDMARKS, STAGING_PREFIX, STRUCTURE_COLUMNS
-
-MAX_LANDMARK_OFFSET_M = 10.0  # further than this from its keyframe, a landmark belongs to another one
+from guidenav.mapping.map_schema import (
+    KEYFRAME_COLUMNS,
+    LANDMARKS,
+    MAX_LANDMARK_OFFSET_M,
+    STAGING_PREFIX,
+    STRUCTURE_COLUMNS,
+)
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,9 @@ from tqdm import tqdm
 
 from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError, SourceError
+from guidenav.mapping.map_schema import MAX_LANDMARK_OFFSET_M
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.mapping.quality import FrameQuality, QualityConfig, assess
-from guidenav.mapping.route_edits import MAX_LANDMARK_OFFSET_M
 from guidenav.mapping.selection import Candidate, KeyframeSelector
 from guidenav.mapping.structure import RouteStructure, StructureConfig, build_structure
 from guidenav.mapping.teach_marks import MarkSource, PlacedMark, TeachMark, place_marks
@@ -388,7 +388,7 @@ def _mark_turns(
     if not turns and any(p is None for p in structure.path_poses):
         turns = keyframe_turns(store.load_route(target).keyframes, config)
     for turn in turns:
-        store.annotate(target, turn.index, "turn", note=turn.note)
+        store.annotate(target, turn.index, "turn", note=turn.note, at_m=turn.at_m)
     return turns
 
 

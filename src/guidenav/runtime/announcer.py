@@ -35,6 +35,8 @@ MESSAGES = {
     "paused": "Paused.",
     "resumed": "Resuming.",
     "finished": "Route ended.",
+    "path_blocked": "Path blocked. Waiting.",
+    "path_clear": "Path clear. Going on.",
 }
 
 

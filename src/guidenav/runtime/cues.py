@@ -16,13 +16,13 @@ onto ``/guidenav/events``, where a phone app or a haptic handle can render them.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from guidenav.config import check_ranges, setting
 from guidenav.errors import GuideNavError
 from guidenav.localization.taught_path import TaughtPath
+from guidenav.mapping.map_schema import landmark_offset
 from guidenav.mapping.turns import noted_direction
 from guidenav.types import Keyframe
 
@@ -59,13 +59,6 @@ def _marks(annotations: object) -> list[dict]:
     ) else []
 
 
-def mark_offset(mark: dict) -> float:
-    """A landmark's ``at_m``: how far along the path from its keyframe the trainer stood the robot
-    when marking it (0 where it was marked on the keyframe itself, or the entry is damaged)."""
-    value = mark.get("at_m", 0.0)
-    return float(value) if isinstance(value, int | float) and math.isfinite(value) else 0.0
-
-
 def turn_direction(path: TaughtPath, along_m: float, window_m: float) -> str:
     """left | right from the taught path's heading change around ``along_m`` ("" for none)."""
     change = path.heading_change(along_m - 0.5 * window_m, window_m)
@@ -82,7 +75,7 @@ def route_landmarks(
     found = []
     for keyframe in keyframes:
         for mark in _marks(keyframe.annotations):
-            along = min(max(float(path.along_m[keyframe.index]) + mark_offset(mark), 0.0), path.length_m)
+            along = min(max(float(path.along_m[keyframe.index]) + landmark_offset(mark), 0.0), path.length_m)
             direction = ""
             if mark["type"] == "turn":
                 direction = turn_direction(path, along, window) or noted_direction(mark.get("note"))

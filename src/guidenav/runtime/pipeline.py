@@ -29,6 +29,7 @@ import numpy as np
 
 from guidenav.config import Choice, check_ranges, choice, dataclass_from_dict, setting
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig
+from guidenav.control.path_blocked import PathCheck
 from guidenav.control.path_follower import PathFollower, PathFollowerConfig
 from guidenav.control.safety import SafeDriver, SafetyConfig, SafetyInputs, SafetyLayer
 from guidenav.control.speed_profile import STOPPED_M_S, SpeedProfileConfig
@@ -206,6 +207,8 @@ class _Memory:
     approached: bool = False  # tracked on the path at least arrival_approach_m before its end
     tracked: bool = False  # TRACKING at least once on this route (the start creep is over)
     stop_events: tuple[str, ...] = ()  # this frame's stop-and-wait events (runtime.stops)
+    obstacle_m: float | None = None  # this frame's obstacle in the walking corridor (control.path_blocked)
+    blocked_at_m: float | None = None  # the stop short of it along the path, while the block holds
 
 
 class RepeatPipeline:
@@ -221,6 +224,7 @@ class RepeatPipeline:
         navigation: RouteNavigation | None = None,
         cues: LandmarkCues | None = None,
         stops: LandmarkStops | None = None,
+        path_check: PathCheck | None = None,
     ) -> None:
         self.descriptor = descriptor
         self.localizer = localizer
@@ -232,6 +236,7 @@ class RepeatPipeline:
         self.navigation = navigation  # None: no metric path, the paper's subgoal steering
         self.cues = cues  # spoken distance cues of the route's landmarks (metric path only)
         self.stops = stops  # curb / crossing (and on-command turn) stops that wait for "go"
+        self.path_check = path_check  # the path-blocked stop's obstacle distance (depth, or vision)
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
 
@@ -472,13 +477,35 @@ class RepeatPipeline:
         return combined, pose, command
 
     def _stop_point(self, along_m: float | None) -> float | None:
-        """The stop point to brake onto, and this frame's stop events (``runtime.stops``)."""
-        if self.stops is None:
-            return None
+        """The stop point to brake onto: a landmark's (``runtime.stops``, whose events this frame
+        says), or short of an obstacle in the corridor, whichever comes first."""
         memory = self._memory
-        update = self.stops.update(along_m, memory.last_command.v, memory.last_now or 0.0)
-        memory.stop_events = update.events
-        return update.stop_at_m
+        stop_at = None
+        if self.stops is not None:
+            update = self.stops.update(along_m, memory.last_command.v, memory.last_now or 0.0)
+            memory.stop_events, stop_at = update.events, update.stop_at_m
+        if not self.driver.safety.path.blocked or self.path_check is None:  # its verdict of the last tick
+            memory.blocked_at_m = None
+            return stop_at
+        obstacle = memory.obstacle_m
+        if along_m is not None and obstacle is not None and math.isfinite(obstacle):
+            # where the obstacle stands along the path, kept while the block holds: the robot stops
+            # short of it, and waits there even once the person has stepped out of the corridor
+            short = along_m + max(0.0, obstacle - self.path_check.config.standoff_m)
+            memory.blocked_at_m = short if memory.blocked_at_m is None else min(memory.blocked_at_m, short)
+        if memory.blocked_at_m is None:
+            return stop_at
+        return memory.blocked_at_m if stop_at is None else min(stop_at, memory.blocked_at_m)
+
+    def _obstacle(self, frame: Frame, image: np.ndarray) -> float | None:
+        """The corridor's obstacle on this frame (``control.path_blocked``); None: not known."""
+        if self.path_check is None:
+            return None
+        route = self._memory.route  # the keyframe of the previous frame's estimate, for the vision cue
+        keyframe = None
+        if route is not None and 0 <= route.keyframe < len(self.keyframe_images):
+            keyframe = self.keyframe_images[route.keyframe]
+        return self.path_check.obstacle(image, frame.depth, keyframe)
 
     def _may_creep(self, localization: Localization, route: RouteFrameState | None) -> bool:
         """The start creep (``PipelineConfig.start_creep_m``): before the route's first fix,
@@ -503,6 +530,7 @@ class RepeatPipeline:
         memory.measurement = None
         memory.pose_estimated = False
         memory.stop_events = ()
+        memory.obstacle_m = self._obstacle(frame, image)
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]
         t1 = time.perf_counter()
@@ -550,6 +578,7 @@ class RepeatPipeline:
             pose_valid=pose.valid if estimated and pose is not None else True,
             # standing at a stop point for the traveller's "go": held as a pause is
             paused=paused or (self.stops is not None and self.stops.waiting is not None),
+            obstacle_m=memory.obstacle_m if frame is not None else None,
         )
         t_safety = time.perf_counter()
         decision = self.driver.drive(proposal, inputs, now)
@@ -674,6 +703,7 @@ def build_pipeline(
         navigation,
         cues,
         stops,
+        PathCheck(settings.safety.path, intrinsics, settings.mount),
     )
     pipeline.keyframe_images = images
     return pipeline

@@ -72,7 +72,9 @@ LIGHTING = {
     ),
 }
 
-KNOBS = ("noon", "evening", "overcast", "moved", "added", "pedestrians", "exposure", "noise", "blur")
+KNOBS = (
+    "noon", "evening", "overcast", "moved", "added", "pedestrians", "crossing", "exposure", "noise", "blur"
+)
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,7 @@ class Conditions:
     move_objects: bool = False  # parked cars shifted along the curb, some gone
     add_objects: bool = False  # extra cars and bins
     pedestrians: int = 0
+    crossing: int = 0  # pedestrians who walk across the robot's path, back and forth
     exposure: float = 1.0  # image gain of the camera (auto-exposure settling elsewhere)
     noise_std: float = 0.0  # sensor noise, grey levels
     motion_blur: bool = False
@@ -92,6 +95,7 @@ class Conditions:
         parts = [self.lighting]
         parts += ["moved"] * self.move_objects + ["added"] * self.add_objects
         parts += [f"pedestrians={self.pedestrians}"] * (self.pedestrians > 0)
+        parts += [f"crossing={self.crossing}"] * (self.crossing > 0)
         parts += [f"exposure={self.exposure:g}"] * (self.exposure != 1.0)
         parts += [f"noise={self.noise_std:g}"] * (self.noise_std > 0) + ["blur"] * self.motion_blur
         return ",".join(parts)
@@ -113,6 +117,8 @@ def parse_conditions(text: str) -> Conditions:
                 cond = replace(cond, add_objects=True)
             elif name == "pedestrians":
                 cond = replace(cond, pedestrians=int(value or 6))
+            elif name == "crossing":
+                cond = replace(cond, crossing=int(value or 8))
             elif name == "exposure":
                 cond = replace(cond, exposure=float(value or 0.6))
             elif name == "noise":
@@ -121,7 +127,7 @@ def parse_conditions(text: str) -> Conditions:
                 cond = replace(cond, motion_blur=True)
         except ValueError as exc:
             raise GuideNavError(f"condition {raw!r}: expected a number after '='") from exc
-    if cond.pedestrians < 0 or cond.exposure <= 0 or cond.noise_std < 0:
+    if cond.pedestrians < 0 or cond.crossing < 0 or cond.exposure <= 0 or cond.noise_std < 0:
         raise GuideNavError(f"conditions out of range: {text!r}")
     return cond
 

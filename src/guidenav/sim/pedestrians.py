@@ -1,10 +1,15 @@
-"""Pedestrians walking along the route's sidewalks, in both directions.
+"""Pedestrians: some walk along the route's sidewalks, some walk across the robot's path.
 
-They walk at about arm's length on the robot's building side of the taught path, so they
-occlude the view (the hard part for place recognition). They do not step aside: a robot that
-drifts towards them touches them, and the closed loop counts that as a collision intervention
-(kind ``pedestrian``), checked every tick against the robot's footprint (``contact``), just as
-it counts touching a static obstacle.
+``Crowd`` walks at about arm's length on the robot's building side of the taught path, in both
+directions, so they occlude the view (the hard part for place recognition). They do not step
+aside: a robot that drifts towards them touches them, and the closed loop counts that as a
+collision intervention (kind ``pedestrian``), checked every tick against the robot's footprint
+(``eval.closed_loop.loop``), just as it counts touching a static obstacle.
+
+``Crossers`` each cross the path back and forth at their own place, pausing at either side: the
+walking corridor is blocked while one is in it, and the robot must stop for them and go on once
+they are past. Like people, they do not walk into a robot: one whose next step would touch it
+waits; a robot that drives into one touches it.
 """
 
 from __future__ import annotations
@@ -42,11 +47,52 @@ class Crowd:
             out[k] = self.route.point_at(s) + off * np.array([-np.sin(h), np.cos(h)])
         return out
 
-    def contact(self, positions: np.ndarray, x: float, y: float, radius_m: float) -> int | None:
-        """Index of the first walker (at ``positions``, from ``positions(t)``) whose footprint
-        overlaps a disc of ``radius_m`` at (x, y), or None."""
-        if len(positions) == 0:
-            return None
-        d = np.hypot(positions[:, 0] - x, positions[:, 1] - y)
-        hit = np.flatnonzero(d < radius_m + self.radius_m)
-        return int(hit[0]) if hit.size else None
+
+class Crossers:
+    """Walkers crossing the path at random places along it (module docstring); ``step`` moves them."""
+
+    def __init__(
+        self,
+        route: Polyline,
+        count: int,
+        seed: int,
+        half_span_m: float = 3.0,
+        radius_m: float = PEDESTRIAN_RADIUS_M,
+    ) -> None:
+        rng = np.random.default_rng(seed)
+        self.route, self.radius_m, self.half_span_m = route, radius_m, half_span_m
+        margin = min(10.0, 0.25 * route.length_m)  # not on the start: the robot must get going first
+        self.at_s = np.sort(rng.uniform(margin, route.length_m - margin, count))
+        self.speed = rng.uniform(1.0, 1.4, count)
+        self.pause_s = rng.uniform(2.0, 10.0, count)
+        self.lateral = rng.uniform(-half_span_m, half_span_m, count)
+        self.direction = rng.choice([-1.0, 1.0], count)
+        self.waiting = rng.uniform(0.0, 10.0, count)  # each starts at its own moment
+
+    def positions(self) -> np.ndarray:
+        out = np.empty((len(self.at_s), 2))
+        for k, (s, lateral) in enumerate(zip(self.at_s, self.lateral, strict=True)):
+            h = self.route.heading_at(float(s))
+            out[k] = self.route.point_at(float(s)) + lateral * np.array([-np.sin(h), np.cos(h)])
+        return out
+
+    def step(self, dt: float, robot_xy: tuple[float, float], robot_radius_m: float) -> np.ndarray:
+        """Advance every walker by ``dt``; returns their (P, 2) positions afterwards."""
+        before = self.positions()
+        for k in range(len(self.at_s)):
+            if self.waiting[k] > 0.0:
+                self.waiting[k] -= dt
+                continue
+            lateral = self.lateral[k] + self.direction[k] * self.speed[k] * dt
+            if abs(lateral) >= self.half_span_m:  # across: pause, then back
+                lateral = float(np.clip(lateral, -self.half_span_m, self.half_span_m))
+                self.direction[k] *= -1.0
+                self.waiting[k] = self.pause_s[k]
+            previous, self.lateral[k] = self.lateral[k], lateral
+            h = self.route.heading_at(float(self.at_s[k]))
+            p = self.route.point_at(float(self.at_s[k])) + lateral * np.array([-np.sin(h), np.cos(h)])
+            gap = np.hypot(p[0] - robot_xy[0], p[1] - robot_xy[1])
+            closer = gap < np.hypot(before[k, 0] - robot_xy[0], before[k, 1] - robot_xy[1])
+            if closer and gap < robot_radius_m + self.radius_m + 0.1:
+                self.lateral[k] = previous  # people do not walk into a robot: wait for it
+        return self.positions()

@@ -32,6 +32,7 @@ class CameraConfig:
     hfov_deg: float = 70.0
     height_m: float = 0.4  # above the ground
     pitch_deg: float = 0.0  # positive looks down
+    depth: bool = False  # also render depth (as a RealSense gives it), for the path-blocked stop
 
     def intrinsics(self) -> CameraIntrinsics:
         return CameraIntrinsics.from_fov(self.width, self.height, self.hfov_deg)
@@ -50,7 +51,7 @@ class TownRenderer:
                 hfov_deg=camera.hfov_deg,
                 width=camera.width,
                 height=camera.height,
-                pedestrians=conditions.pedestrians,
+                pedestrians=conditions.pedestrians + conditions.crossing,  # along the route, then across it
             )
             self.data = mujoco.MjData(self.model)
             self._renderer = mujoco.Renderer(self.model, camera.height, camera.width)
@@ -64,7 +65,8 @@ class TownRenderer:
         scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = True
         scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = True
         self._rig = self.model.body("rig").mocapid[0]
-        self._peds = [self.model.body(f"ped{k}").mocapid[0] for k in range(conditions.pedestrians)]
+        count = conditions.pedestrians + conditions.crossing
+        self._peds = [self.model.body(f"ped{k}").mocapid[0] for k in range(count)]
         self._rng = np.random.default_rng(seed)
         self._fx = camera.intrinsics().fx
 
@@ -87,6 +89,15 @@ class TownRenderer:
         self._renderer.update_scene(self.data, camera="eye")
         image = self._renderer.render()
         return self.effects.apply(image, yaw_rate, self._fx, self._rng)
+
+    def render_depth(self) -> np.ndarray:
+        """Depth (m along the optical axis, float32 (H, W)) of the scene the last ``render`` drew."""
+        self._renderer.enable_depth_rendering()
+        try:
+            self._renderer.update_scene(self.data, camera="eye")
+            return np.asarray(self._renderer.render(), np.float32)
+        finally:
+            self._renderer.disable_depth_rendering()
 
     def close(self) -> None:
         self._renderer.close()

@@ -1,6 +1,9 @@
-"""``realsense:[SERIAL]`` — the colour stream of an Intel RealSense (optional ``pyrealsense2``).
+"""``realsense:[SERIAL]`` — the colour stream of an Intel RealSense (optional ``pyrealsense2``),
+and its depth aligned to it.
 
-Only colour is used: GuideNav is vision-only by design, the depth stream is never opened.
+Localization is vision-only by design: it sees the colour image alone. The depth (on by default,
+``depth=false`` leaves the stream closed) goes into ``Frame.depth`` in metres, aligned to the
+colour image by the SDK, for the path-blocked stop (``control.path_blocked``) and nothing else.
 Intrinsics come from the device's factory calibration.
 """
 
@@ -9,11 +12,11 @@ from __future__ import annotations
 import importlib
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
 from guidenav.errors import SourceError
-from guidenav.registry import NoSettings
 from guidenav.sources import SOURCES, SourceBase, SourceOptions
 from guidenav.types import CameraIntrinsics, Frame
 
@@ -29,24 +32,38 @@ def _import_pyrealsense2():
         ) from exc
 
 
+@dataclass(frozen=True)
+class RealSenseConfig:
+    depth: bool = True  # open the depth stream too, aligned to colour, for the path-blocked stop
+
+
 class RealSenseSource(SourceBase):
     live = True
 
-    def __init__(self, serial: str = "", fps: float | None = None) -> None:
+    def __init__(
+        self, serial: str = "", fps: float | None = None, config: RealSenseConfig | None = None
+    ) -> None:
+        self.config = config or RealSenseConfig()
         rs = _import_pyrealsense2()
         devices = rs.context().query_devices()
         if len(devices) == 0:
             raise SourceError("realsense: no RealSense camera is connected")
-        config = rs.config()
+        streams = rs.config()
         if serial:
-            config.enable_device(serial)
+            streams.enable_device(serial)
         rate = DEFAULT_FPS if fps is None else int(round(fps))
-        config.enable_stream(rs.stream.color, COLOR_WIDTH, COLOR_HEIGHT, rs.format.rgb8, rate)
+        streams.enable_stream(rs.stream.color, COLOR_WIDTH, COLOR_HEIGHT, rs.format.rgb8, rate)
+        if self.config.depth:
+            streams.enable_stream(rs.stream.depth, COLOR_WIDTH, COLOR_HEIGHT, rs.format.z16, rate)
         self._pipeline = rs.pipeline()
         try:
-            profile = self._pipeline.start(config)
+            profile = self._pipeline.start(streams)
         except RuntimeError as exc:
-            raise SourceError(f"realsense: cannot start the colour stream ({exc})") from exc
+            raise SourceError(f"realsense: cannot start the camera's streams ({exc})") from exc
+        self._align = rs.align(rs.stream.color) if self.config.depth else None
+        self._depth_scale = (
+            profile.get_device().first_depth_sensor().get_depth_scale() if self.config.depth else 0.0
+        )
         intr = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
         self.intrinsics = CameraIntrinsics(intr.fx, intr.fy, intr.ppx, intr.ppy, intr.width, intr.height)
         self.frame_count = None
@@ -58,15 +75,23 @@ class RealSenseSource(SourceBase):
                 frames = self._pipeline.wait_for_frames(1000)
             except RuntimeError as exc:
                 raise SourceError(f"realsense: no frame within 1 s ({exc})") from exc
+            depth = None
+            if self._align is not None:
+                frames = self._align.process(frames)
+                raw = frames.get_depth_frame()
+                if raw:  # a frame set without depth still has its colour
+                    depth = np.asanyarray(raw.get_data()).astype(np.float32) * self._depth_scale
             color = frames.get_color_frame()
             image = np.asanyarray(color.get_data()).copy()
-            yield Frame(image=image, timestamp=time.monotonic(), index=index, intrinsics=self.intrinsics)
+            yield Frame(image, time.monotonic(), index, intrinsics=self.intrinsics, depth=depth)
             index += 1
 
     def close(self) -> None:
         self._pipeline.stop()
 
 
-@SOURCES.register(NoSettings, "an Intel RealSense's colour stream (realsense: or realsense:SERIAL)")
-def open_realsense(serial: str, config: NoSettings, options: SourceOptions) -> RealSenseSource:
-    return RealSenseSource(serial, fps=options.fps)
+@SOURCES.register(
+    RealSenseConfig, "an Intel RealSense's colour stream and aligned depth (realsense: or realsense:SERIAL)"
+)
+def open_realsense(serial: str, config: RealSenseConfig, options: SourceOptions) -> RealSenseSource:
+    return RealSenseSource(serial, fps=options.fps, config=config)

@@ -21,6 +21,7 @@ import numpy as np
 from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.evaluation import SPLITS, route_seed
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, make_world
+from guidenav.mapping.map_schema import landmark_offset
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.turns import TurnConfig, keyframe_turns, noted_direction
 from guidenav.provenance import write_json
@@ -33,18 +34,18 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
     with MapStore(map_path, read_only=True) as store:
         keyframes = store.load_route(name).keyframes
     marked = [
-        (k.index, mark.get("note", ""))
+        (k.index, mark.get("note", ""), landmark_offset(mark))
         for k in keyframes
         for mark in k.annotations.get("landmarks", [])
         if mark.get("type") == "turn"
     ]
     source = "stored" if marked else "proposed now from the stored poses"
     if marked:
-        found = [(index, noted_direction(note)) for index, note in marked]
+        found = [(index, noted_direction(note), at_m) for index, note, at_m in marked]
     else:  # a map taught before teach proposed turns: propose them from the same stored poses
-        found = [(t.index, t.direction) for t in keyframe_turns(keyframes, TurnConfig())]
+        found = [(t.index, t.direction, t.at_m) for t in keyframe_turns(keyframes, TurnConfig())]
     scale = route.length_m / max(keyframes[-1].distance_m, 1e-9)
-    proposals = [(keyframes[i].distance_m * scale, d) for i, d in found]
+    proposals = [((keyframes[i].distance_m + at_m) * scale, d) for i, d, at_m in found]
     matched, errors = 0, []
     unused = list(proposals)
     for s, d in zip(truth_s, truth_dir, strict=True):

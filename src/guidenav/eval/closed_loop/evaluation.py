@@ -67,6 +67,7 @@ def extra_variants(base_overrides: dict[str, Any]) -> list[Variant]:
 
 
 SPLITS = ("dev", "test")
+ABLATION_SETS = ("route", "all", "speed", "path")
 SPLIT_ROUTES = 500  # routes per seed and split: up to 150 km of 300 m routes
 
 
@@ -156,8 +157,9 @@ def evaluate(
     its own town, bag and map). The results do not depend on it: every route has its own seed.
     ``split`` picks the seed split (``route_seed``): ``dev`` for tuning, ``test`` for reporting.
     ``ablations``: False / "" none, True / "route" the route-frame ablations, "all" those, the
-    earlier teach-side and filter ones and the speed profile; "speed" the speed profile alone
-    (the former speed steps beside it, for the smoothness figures).
+    earlier teach-side and filter ones, the speed profile and the path-blocked stop; "speed" the
+    speed profile alone (the former speed steps beside it, for the smoothness figures); "path"
+    the path-blocked stop by the vision-only cue and with none (against depth, the default).
     """
     if km <= 0:
         raise GuideNavError("--km must be positive")
@@ -165,11 +167,16 @@ def evaluate(
         raise GuideNavError(f"--jobs must be >= 1, got {jobs}")
     n_routes = max(1, math.ceil(km * 1000.0 / cfg.route_length_m - 1e-9))
     seeds = [route_seed(seed, split, k) for k in range(n_routes)]  # fails on a bad split first
-    if ablations not in (False, True, "", "route", "all", "speed"):
-        raise GuideNavError(f"--ablations must be 'route', 'all' or 'speed', got {ablations!r}")
-    variants = [] if ablations == "speed" else default_variants(base_overrides) if ablations else []
+    if ablations not in (False, True, "", *ABLATION_SETS):
+        raise GuideNavError(f"--ablations must be one of {', '.join(ABLATION_SETS)}, got {ablations!r}")
+    variants = default_variants(base_overrides) if ablations in (True, "route", "all") else []
     if ablations in ("speed", "all"):
         variants.append(Variant("speed_profile=off", overrides={"speed": {"enabled": False}}))
+    if ablations in ("path", "all"):
+        variants += [
+            Variant("path=vision", overrides={"safety": {"path": {"mode": "vision"}}}),
+            Variant("path=off", overrides={"safety": {"path": {"mode": "off"}}}),
+        ]
     if ablations == "all":
         variants += extra_variants(base_overrides)
     settings_from_dict(base_overrides)  # fail on a bad setting before an hour of simulation

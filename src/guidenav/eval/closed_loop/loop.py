@@ -41,7 +41,7 @@ from guidenav.runtime.pipeline import RepeatPipeline
 from guidenav.sim.conditions import Conditions
 from guidenav.sim.curbs import curb_edges
 from guidenav.sim.paths import Polyline
-from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crowd
+from guidenav.sim.pedestrians import PEDESTRIAN_RADIUS_M, Crossers, Crowd
 from guidenav.sim.render import CameraConfig, TownRenderer
 from guidenav.sim.robot import RobotConfig, SimRobot
 from guidenav.sim.trainer import TeachRun
@@ -65,6 +65,7 @@ class ClosedLoopConfig:
     cue_window_m: float = 12.0  # a turn cue said this far (or nearer) before its corner was in time
     traveller_go_after_s: float = 2.0  # the simulated traveller says "go" this long after a stop
     goal_tolerance_m: float = 1.5
+    corridor_truth_m: float = 3.0  # a path-blocked stop with nothing in the corridor this far ahead is false
     pedestrian_radius_m: float = PEDESTRIAN_RADIUS_M  # a walker's footprint, checked against the robot's
     time_factor: float = 2.0  # the observer calls the run off after twice the teach run's duration
     snapshot_every_s: float = 1.0  # GIF frames for the report
@@ -111,6 +112,8 @@ class RepeatLog:
     curb_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # curb edges along the taught path
     front_m: float = 0.0  # robot centre to its front
     gos: list[tuple[float, float]] = field(default_factory=list)  # (t, s) of each "go" the traveller gave
+    # (t, s, something truly in the corridor) of each path-blocked stop: a stop for nothing is false
+    path_stops: list[tuple[float, float, bool]] = field(default_factory=list)
     ticks: dict[str, np.ndarray] = field(default_factory=dict)
     interventions: list[Intervention] = field(default_factory=list)
     collisions: int = 0  # contacts with static obstacles and pedestrians
@@ -329,6 +332,11 @@ def run_closed_loop(
         if conditions.pedestrians
         else None
     )
+    crossers = (
+        Crossers(taught, conditions.crossing, seed + 14, radius_m=cfg.pedestrian_radius_m)
+        if conditions.crossing
+        else None
+    )
     dt = 1.0 / cfg.control_hz
     limit_s = cfg.time_factor * float(teach_run.times_s[-1] - teach_run.times_s[0]) + 30.0
     intr = camera.intrinsics()
@@ -352,9 +360,10 @@ def run_closed_loop(
             st = robot.state
             proj = taught.project(st.x, st.y, (s_prev - 2.0, s_prev + 4.0))
             s_prev = proj.s_m
-            walkers = crowd.positions(t) if crowd else None
+            walkers = _walkers(crowd, crossers, t)
             image = renderer.render(st.x, st.y, st.yaw, yaw_rate=st.w, pedestrians=walkers)
-            frame = Frame(image, t, k, robot.odometry(), intr)
+            depth = renderer.render_depth() if camera.depth else None
+            frame = Frame(image, t, k, robot.odometry(), intr, depth=depth)
             result = pipeline.step(frame, t)
             belief = result.belief
             state = belief.state if belief is not None else LocalizerState.LOCALIZING
@@ -393,6 +402,9 @@ def run_closed_loop(
                     reason=result.command.reason,
                 ),
             )
+            if "path_blocked" in result.events:
+                truly = _corridor_occupied(town, walkers, st, cfg.pedestrian_radius_m, cfg.corridor_truth_m)
+                log.path_stops.append((t, proj.s_m, truly))
             if any(e.startswith("stop:") for e in result.events) and go_at is None:
                 go_at = t + cfg.traveller_go_after_s
             if go_at is not None and t >= go_at:
@@ -424,7 +436,8 @@ def run_closed_loop(
                 break
             if t > limit_s:
                 break
-            contact, touched = _contact(town, crowd, walkers, st.x, st.y, robot.config.footprint_radius_m)
+            footprint = robot.config.footprint_radius_m
+            contact, touched = _contact(town, walkers, cfg.pedestrian_radius_m, st.x, st.y, footprint)
             kind = observer.judge(t, proj.s_m, proj.lateral_m, state, contact)
             if kind is not None:
                 log.collisions += kind in CONTACT_KINDS
@@ -444,6 +457,8 @@ def run_closed_loop(
                 observer.reset(t, s_reset)
             for _ in range(cfg.physics_substeps):
                 robot.step(dt / cfg.physics_substeps)
+            if crossers is not None:
+                crossers.step(dt, (robot.state.x, robot.state.y), robot.config.footprint_radius_m)
             k += 1
     bar.close()
     log.ticks = {key: np.asarray(val) for key, val in rows.items()}
@@ -452,8 +467,15 @@ def run_closed_loop(
     return log
 
 
+def _walkers(crowd: Crowd | None, crossers: Crossers | None, t: float) -> np.ndarray | None:
+    """(P, 2) positions of every pedestrian this tick: those along the route, then the crossers."""
+    parts = [crowd.positions(t) if crowd else None, crossers.positions() if crossers else None]
+    present = [p for p in parts if p is not None]
+    return np.concatenate(present) if present else None
+
+
 def _contact(
-    town: Town, crowd: Crowd | None, walkers: np.ndarray | None, x: float, y: float, radius_m: float
+    town: Town, walkers: np.ndarray | None, walker_radius_m: float, x: float, y: float, radius_m: float
 ) -> tuple[str | None, str]:
     """What the robot's footprint touches this tick: (kind, what), kind None when nothing.
 
@@ -461,11 +483,29 @@ def _contact(
     prop = town.collision(x, y, radius_m)
     if prop is not None:
         return "collision", prop.kind
-    if crowd is not None and walkers is not None:
-        k = crowd.contact(walkers, x, y, radius_m)
-        if k is not None:
-            return "pedestrian", f"pedestrian {k}"
+    if walkers is not None and len(walkers):
+        hit = np.flatnonzero(np.hypot(walkers[:, 0] - x, walkers[:, 1] - y) < radius_m + walker_radius_m)
+        if hit.size:
+            return "pedestrian", f"pedestrian {int(hit[0])}"
     return None, ""
+
+
+def _corridor_occupied(
+    town: Town, walkers: np.ndarray | None, st, walker_radius_m: float, ahead_m: float
+) -> bool:
+    """The truth of a path-blocked stop: a pedestrian or a solid prop in the walking corridor
+    (0.9 m wide) within ``ahead_m`` of the robot, in its true pose."""
+    c, s = math.cos(st.yaw), math.sin(st.yaw)
+    if walkers is not None and len(walkers):
+        dx, dy = walkers[:, 0] - st.x, walkers[:, 1] - st.y
+        forward, left = c * dx + s * dy, -s * dx + c * dy
+        if np.any((forward > 0.0) & (forward < ahead_m) & (np.abs(left) < 0.45 + walker_radius_m)):
+            return True
+    for forward in np.arange(0.3, ahead_m, 0.1):
+        for left in (-0.45, 0.0, 0.45):
+            if town.collision(st.x + c * forward - s * left, st.y + s * forward + c * left, 0.05) is not None:
+                return True
+    return False
 
 
 def _append(rows: dict[str, list], row: TickRow) -> None:

@@ -204,6 +204,8 @@ def scenario_from_args(args) -> ScenarioConfig:
         cfg = dataclasses.replace(
             cfg, closed_loop=dataclasses.replace(cfg.closed_loop, xte_limit_m=args.xte_limit)
         )
+    if getattr(args, "depth", False):
+        cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, depth=True))
     if getattr(args, "start_lateral", None) is not None:
         if not (math.isfinite(args.start_lateral) and math.isfinite(args.start_yaw)):
             raise GuideNavError("--start-lateral and --start-yaw must be numbers")

@@ -129,11 +129,21 @@ def cue_timing(log: RepeatLog) -> list[dict]:
     return out
 
 
+def path_stops(log: RepeatLog) -> dict:
+    """The path-blocked stops, and those with nothing in the walking corridor (false stops)."""
+    return {"stops": len(log.path_stops), "false": sum(1 for *_, truly in log.path_stops if not truly)}
+
+
 def walking_figures(log: RepeatLog) -> dict:
-    """One route's curb stops, smoothness and cue timing, as ``RouteResult.walking``."""
+    """One route's curb stops, smoothness, cue timing and path-blocked stops, as ``RouteResult.walking``."""
     if "events" not in log.ticks or "reason" not in log.ticks:
         return {}
-    return {"curbs": curb_stops(log), "smoothness": smoothness(log), "cues": cue_timing(log)}
+    return {
+        "curbs": curb_stops(log),
+        "smoothness": smoothness(log),
+        "cues": cue_timing(log),
+        "path": path_stops(log),
+    }
 
 
 def _p(values: list[float], q: float) -> float:
@@ -165,6 +175,11 @@ def walking_totals(routes: list[dict], distance_m: float) -> dict:
             kind: {"n": len(v), "before_m_p50": _p(v, 50), "min": min(v), "max": max(v)}
             for kind, v in sorted(by_cue.items())
         },
+        "path_stops": sum(r["path"]["stops"] for r in routes),
+        "false_path_stops": sum(r["path"]["false"] for r in routes),
+        "false_path_stops_per_km": round(sum(r["path"]["false"] for r in routes) / (distance_m / 1000.0), 2)
+        if distance_m > 0
+        else 0.0,
         "distance_m": round(distance_m, 1),
     }
 
@@ -180,6 +195,10 @@ def walking_table(total: dict) -> str:
         f"{total['carried_past']} | {total['peak_decel']:.2f} m/s² / {total['peak_jerk']:.2f} m/s³ | "
         f"{total['peak_decel_all']:.2f} / {total['peak_jerk_all']:.2f} |",
         "",
+        "| path-blocked stops | with the corridor clear (false) | false per km |",
+        "|---|---|---|",
+        f"| {total['path_stops']} | {total['false_path_stops']} | {total['false_path_stops_per_km']:.2f} |",
+        "",
         "| cue | said | metres before its event, p50 (min-max) |",
         "|---|---|---|",
     ]
@@ -188,4 +207,12 @@ def walking_table(total: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["cue_timing", "curb_stops", "smoothness", "walking_figures", "walking_table", "walking_totals"]
+__all__ = [
+    "cue_timing",
+    "curb_stops",
+    "path_stops",
+    "smoothness",
+    "walking_figures",
+    "walking_table",
+    "walking_totals",
+]
