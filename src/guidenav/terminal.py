@@ -11,7 +11,9 @@ from __future__ import annotations
 import os
 import select
 import sys
-from typing import IO
+from typing import IO, Generic, TypeVar
+
+T = TypeVar("T")
 
 
 class TerminalKeys:
@@ -54,3 +56,23 @@ class TerminalKeys:
             termios.tcsetattr(self._stream.fileno(), termios.TCSADRAIN, self._saved)
             self._saved = None
         self.active = False
+
+
+class KeyPresses(Generic[T]):
+    """What the keys typed since the last ``poll`` stand for (``keys``: character -> meaning;
+    other characters are ignored); inactive without a TTY."""
+
+    def __init__(self, keys: dict[str, T], stream: IO[str] | None = None, ignore_case: bool = False) -> None:
+        self._keys, self._ignore_case = keys, ignore_case
+        self._terminal = TerminalKeys(stream)
+
+    @property
+    def active(self) -> bool:
+        return self._terminal.active
+
+    def poll(self) -> list[T]:
+        typed = self._terminal.read()
+        return [self._keys[ch] for ch in (typed.lower() if self._ignore_case else typed) if ch in self._keys]
+
+    def close(self) -> None:
+        self._terminal.close()

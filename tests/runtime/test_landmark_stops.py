@@ -85,6 +85,8 @@ def test_on_command_turns_stop_before_the_turn_and_say_which_way():
     assert message_for("go:turn:left") == "Turning left."
     with pytest.raises(GuideNavError, match="stops.turns"):
         StopConfig(turns="sometimes")
+    with pytest.raises(GuideNavError, match="stops.at: kerb is no landmark"):
+        StopConfig(at=("curb", "kerb"))
 
 
 def test_a_stop_jumped_past_by_a_relocalization_is_skipped_not_waited_for():

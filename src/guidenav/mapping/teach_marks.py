@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import IO, Protocol
 
 from guidenav.mapping.map_schema import LANDMARKS
-from guidenav.terminal import TerminalKeys
+from guidenav.terminal import KeyPresses
 
 MARK_KEYS = {"1": "curb", "2": "crossing", "3": "door", "4": "destination", "5": "turn"}
 MARK_KEY_HELP = "marking keys: 1 curb, 2 crossing, 3 door, 4 destination, 5 turn (where the robot stands now)"
@@ -44,21 +44,11 @@ class PlacedMark:
     at_m: float  # along the path from that keyframe
 
 
-class KeyboardMarks:
+class KeyboardMarks(KeyPresses[str]):
     """The trainer's marking keys (``MARK_KEYS``) from the terminal; inactive without a TTY."""
 
     def __init__(self, stream: IO[str] | None = None) -> None:
-        self._keys = TerminalKeys(stream)
-
-    @property
-    def active(self) -> bool:
-        return self._keys.active
-
-    def poll(self) -> list[str]:
-        return [MARK_KEYS[ch] for ch in self._keys.read() if ch in MARK_KEYS]
-
-    def close(self) -> None:
-        self._keys.close()
+        super().__init__(MARK_KEYS, stream)
 
 
 def place_marks(

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 from guidenav.config import check_ranges, setting
 from guidenav.control.speed_profile import STOPPED_M_S
+from guidenav.errors import GuideNavError
+from guidenav.mapping.map_schema import LANDMARKS
 from guidenav.runtime.cues import RouteLandmark
 
 TURN_MODES = ("auto", "on-command")
@@ -45,6 +47,10 @@ class StopConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self, "stops")
+        unknown = [kind for kind in self.at if kind not in LANDMARKS]
+        if unknown:
+            known = ", ".join(LANDMARKS)
+            raise GuideNavError(f"stops.at: {', '.join(unknown)} is no landmark; choose from {known}")
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import IO, Protocol
 
 from guidenav.errors import GuideNavError
-from guidenav.terminal import TerminalKeys
+from guidenav.terminal import KeyPresses
 
 
 class TravellerCommand(str, enum.Enum):
@@ -54,21 +54,11 @@ KEYS = {
 KEY_HELP = "keys: s start, p pause, r resume, g go (at a curb or turn), q stop, x e-stop, c clear e-stop"
 
 
-class KeyboardCommands:
-    """The traveller's single key presses (``KEYS``), read without blocking (``TerminalKeys``)."""
+class KeyboardCommands(KeyPresses[TravellerCommand]):
+    """The traveller's single key presses (``KEYS``, either case), read without blocking."""
 
     def __init__(self, stream: IO[str] | None = None) -> None:
-        self._keys = TerminalKeys(stream)
-
-    @property
-    def active(self) -> bool:
-        return self._keys.active
-
-    def poll(self) -> list[TravellerCommand]:
-        return [KEYS[ch] for ch in self._keys.read().lower() if ch in KEYS]
-
-    def close(self) -> None:
-        self._keys.close()
+        super().__init__(KEYS, stream, ignore_case=True)
 
 
 class TravellerControl:

@@ -27,7 +27,9 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 from guidenav.errors import GuideNavError
 from guidenav.mapping.map_schema import LANDMARKS
@@ -37,6 +39,7 @@ from guidenav.transport.msgs import String
 from guidenav.transport.participant import Participant, default_qos, latched_qos
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -48,59 +51,54 @@ class TravellerTopicConfig:
     trainer_topic: str = "guidenav/trainer_command"
 
 
-class DdsTravellerCommands:
+class _WordsOnTopic(Generic[T]):
+    """The words received on one ``std_msgs/String`` topic since the last poll, in order, each
+    read by ``read`` (a ``GuideNavError``: logged and dropped: a remote typo must change nothing)."""
+
+    def __init__(self, config: TravellerTopicConfig, topic: str, read: Callable[[str], T]) -> None:
+        self.config, self._read = config, read
+        self._participant: Participant | None = Participant(config.domain_id)
+        self._subscription = self._participant.subscription(topic, String, default_qos())
+
+    def poll(self) -> list[T]:
+        if self._participant is None:
+            return []
+        words = []
+        for sample in self._subscription.take():
+            try:
+                words.append(self._read(sample.data))
+            except GuideNavError as exc:
+                log.warning("ignored on %s: %s", self._subscription.topic_name, exc)
+        return words
+
+    def close(self) -> None:
+        if self._subscription is not None:
+            self._subscription.close()
+        self._subscription = None
+        self._participant = None
+
+
+class DdsTravellerCommands(_WordsOnTopic[TravellerCommand]):
     """A ``CommandSource``: commands received on ``command_topic`` since the last poll, in order."""
 
     def __init__(self, config: TravellerTopicConfig | None = None) -> None:
-        self.config = config or TravellerTopicConfig()
-        self._participant: Participant | None = Participant(self.config.domain_id)
-        self._subscription = self._participant.subscription(self.config.command_topic, String, default_qos())
-
-    def poll(self) -> list[TravellerCommand]:
-        if self._participant is None:
-            return []
-        commands = []
-        for sample in self._subscription.take():
-            try:
-                commands.append(parse_command(sample.data))
-            except GuideNavError as exc:
-                log.warning("ignored on %s: %s", self._subscription.topic_name, exc)
-        return commands
-
-    def close(self) -> None:
-        if self._subscription is not None:
-            self._subscription.close()
-        self._subscription = None
-        self._participant = None
+        config = config or TravellerTopicConfig()
+        super().__init__(config, config.command_topic, parse_command)
 
 
-class DdsTrainerMarks:
-    """A ``MarkSource`` (``mapping.teach_marks``): landmark names received on ``trainer_topic``.
-    A word that is no landmark is logged and dropped, as a traveller's typo is."""
+def parse_landmark(text: str) -> str:
+    word = text.strip().lower()
+    if word not in LANDMARKS:
+        raise GuideNavError(f"{word!r} is no landmark; known: {', '.join(LANDMARKS)}")
+    return word
+
+
+class DdsTrainerMarks(_WordsOnTopic[str]):
+    """A ``MarkSource`` (``mapping.teach_marks``): landmark names received on ``trainer_topic``."""
 
     def __init__(self, config: TravellerTopicConfig | None = None) -> None:
-        self.config = config or TravellerTopicConfig()
-        self._participant: Participant | None = Participant(self.config.domain_id)
-        self._subscription = self._participant.subscription(self.config.trainer_topic, String, default_qos())
-
-    def poll(self) -> list[str]:
-        if self._participant is None:
-            return []
-        marks = []
-        for sample in self._subscription.take():
-            word = sample.data.strip().lower()
-            if word in LANDMARKS:
-                marks.append(word)
-            else:
-                topic, known = self._subscription.topic_name, ", ".join(LANDMARKS)
-                log.warning("ignored on %s: %r is no landmark (%s)", topic, word, known)
-        return marks
-
-    def close(self) -> None:
-        if self._subscription is not None:
-            self._subscription.close()
-        self._subscription = None
-        self._participant = None
+        config = config or TravellerTopicConfig()
+        super().__init__(config, config.trainer_topic, parse_landmark)
 
 
 class DdsAnnouncer:

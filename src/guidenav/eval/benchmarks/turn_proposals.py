@@ -46,7 +46,7 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
         found = [(t.index, t.direction, t.at_m) for t in keyframe_turns(keyframes, TurnConfig())]
     scale = route.length_m / max(keyframes[-1].distance_m, 1e-9)
     proposals = [((keyframes[i].distance_m + at_m) * scale, d) for i, d, at_m in found]
-    matched, errors = 0, []
+    matched, offsets = 0, []
     unused = list(proposals)
     for s, d in zip(truth_s, truth_dir, strict=True):
         near = [p for p in unused if p[1] == d and abs(p[0] - s) <= within_m]
@@ -54,7 +54,8 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
             best = min(near, key=lambda p: abs(p[0] - s))
             unused.remove(best)
             matched += 1
-            errors.append(abs(best[0] - s))
+            offsets.append(best[0] - s)
+    errors = [abs(o) for o in offsets]
     return {
         "route": name,
         "seed": seed,
@@ -64,6 +65,7 @@ def route_row(map_path: Path, name: str, seed: int, config: ScenarioConfig, with
         "found": matched,
         "extra": len(unused),
         "position_error_m": [round(e, 2) for e in errors],
+        "position_offset_m": [round(o, 2) for o in offsets],  # signed: positive past the corner
         "landmarks": source,
     }
 
@@ -92,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"turn_proposals: error: {exc}", file=sys.stderr)
         return exc.exit_code
     errors = [e for r in rows for e in r["position_error_m"]]
+    offsets = [o for r in rows for o in r["position_offset_m"]]
     total = {
         "routes": len(rows),
         "km": round(sum(r["length_m"] for r in rows) / 1000, 2),
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         "extra": sum(r["extra"] for r in rows),
         "position_error_p50_m": round(float(np.median(errors)), 2) if errors else None,
         "position_error_max_m": round(float(np.max(errors)), 2) if errors else None,
+        "position_offset_p50_m": round(float(np.median(offsets)), 2) if offsets else None,
     }
     print("| route | corners | proposed | found | extra | position error max (m) |")
     print("|---|---|---|---|---|---|")
@@ -109,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"| **total** ({total['km']} km) | {total['corners']} | {total['found'] + total['extra']} | "
         f"{total['found']} | {total['extra']} | p50 {total['position_error_p50_m']}, "
-        f"max {total['position_error_max_m']} |"
+        f"max {total['position_error_max_m']} (signed p50 {total['position_offset_p50_m']:+}) |"
     )
     payload = {"what": __doc__.split("\n\n")[0], "settings": vars(args), "rows": rows, "total": total}
     write_json(args.json, payload)
