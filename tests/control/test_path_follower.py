@@ -18,14 +18,16 @@ PATH = TaughtPath(
 )
 
 
-def drive(follower: PathFollower, pose: Pose2D, seconds: float, dt: float = 0.1):
+def drive(
+    follower: PathFollower, pose: Pose2D, seconds: float, dt: float = 0.1, stop_at_m: float | None = None
+):
     """Integrate the follower's commands as a perfect unicycle; returns the poses and commands."""
     poses, commands = [], []
     hint = None
     for _ in range(int(seconds / dt)):
         proj = PATH.project(pose, hint)
         hint = proj.segment
-        cmd = follower.command(pose, proj.along_m, dt)
+        cmd = follower.command(pose, proj.along_m, dt, stop_at_m=stop_at_m)
         mid = pose.yaw + 0.5 * cmd.w * dt
         pose = Pose2D(
             pose.x + cmd.v * dt * math.cos(mid), pose.y + cmd.v * dt * math.sin(mid), pose.yaw + cmd.w * dt
@@ -56,6 +58,18 @@ def test_it_slows_before_the_turn_and_respects_the_limits():
     assert all(abs(c.v) <= limits.v_max + 1e-9 and abs(c.w) <= limits.w_max + 1e-9 for c in commands)
     dv = np.diff([c.v for c in commands]) / 0.1
     assert dv.max() <= limits.accel_v + 1e-6 and dv.min() >= -limits.decel_v - 1e-6
+
+
+@pytest.mark.parametrize("profile", [True, False])
+def test_it_stops_on_a_stop_point_with_the_profile_or_without(profile):
+    from guidenav.control.speed_profile import SpeedProfileConfig
+
+    follower = PathFollower(PATH, speed=SpeedProfileConfig(enabled=profile))
+    poses, commands = drive(follower, Pose2D(0.0, 0.0, 0.0), 25.0, stop_at_m=6.0)
+    final, proj = poses[-1]
+    assert commands[-1].v == 0.0 and proj.along_m == pytest.approx(6.0, abs=0.1)
+    decel = -np.diff([c.v for c in commands]).min() / 0.1
+    assert decel <= (follower.speed.decel_max if profile else follower.limits.decel_v) + 1e-6
 
 
 def test_a_state_held_on_headings_alone_drives_slower():

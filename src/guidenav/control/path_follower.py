@@ -169,6 +169,8 @@ class PathFollower:
             v = min(v, k.v_max * max(0.25, goal.remaining_m / c.goal_slow_radius_m))
         if held:
             v = min(v, k.v_max * c.held_speed_scale)
+        if stop_at_m is not None:  # without the profile: the braking curve of the deceleration limit
+            v = min(v, math.sqrt(2.0 * k.decel_v * max(0.0, stop_at_m - along_m)))
         v, w = scale_to_limits(v, wanted.w, k.v_max, k.w_max)
         self._last = limit_rate(self._last, Command(v, w, wanted.reason), dt, k.rate_limits())
         return self._last

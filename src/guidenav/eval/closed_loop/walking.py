@@ -158,7 +158,8 @@ def walking_totals(routes: list[dict], distance_m: float) -> dict:
     by_cue: dict[str, list[float]] = {}
     for r in routes:
         for cue in r["cues"]:
-            by_cue.setdefault(cue["cue"], []).append(cue["before_m"])
+            kind = f"{cue['cue']} in {cue['said_m']} m" if cue["said_m"] else cue["cue"]  # per distance said
+            by_cue.setdefault(kind, []).append(cue["before_m"])
     peaks = [r["smoothness"] for r in routes]
     return {
         "curbs": sum(r["curbs"]["curbs"] for r in routes),
