@@ -43,15 +43,18 @@ def test_crossers_go_back_and_forth_across_the_path_and_wait_for_a_robot_in_thei
     laterals = np.array(laterals)
     assert np.all(np.abs(laterals) <= 3.0 + 1e-9)
     assert np.all(laterals.max(axis=0) > 2.5) and np.all(laterals.min(axis=0) < -2.5)  # each crossed
-    one = Crossers(line, 1, seed=3, half_span_m=3.0)
-    one.waiting[:] = 0.0
-    one.direction[:] = 1.0
-    one.lateral[:] = -2.0
-    robot = (float(one.at_s[0]), 0.0)  # standing on its crossing line
-    for _ in range(100):
-        position = one.step(0.1, robot, FOOTPRINT_M)[0]
-    gap = np.hypot(position[0] - robot[0], position[1] - robot[1])
-    assert FOOTPRINT_M + PEDESTRIAN_RADIUS_M < gap < FOOTPRINT_M + PEDESTRIAN_RADIUS_M + 0.3  # it waits
+    reach = FOOTPRINT_M + PEDESTRIAN_RADIUS_M
+    for speed in (0.5, 0.0):  # a robot on its crossing line that drives, then one that stands
+        one = Crossers(line, 1, seed=3, half_span_m=3.0)
+        one.waiting[:], one.direction[:], one.lateral[:] = 0.0, 1.0, -2.0
+        robot = (float(one.at_s[0]), 0.0)
+        track = np.array([one.step(0.1, robot, FOOTPRINT_M, speed)[0] for _ in range(60)])
+        gaps = np.hypot(track[:, 0] - robot[0], track[:, 1] - robot[1])
+        assert gaps.min() > reach  # never walks into it
+        if speed:
+            assert gaps[-1] < reach + 0.3  # it waits for a moving robot
+        else:
+            assert track[-1, 1] > 1.0  # and walks round one that stands
 
 
 def test_the_closed_loop_counts_a_pedestrian_touch_and_names_it():

@@ -20,8 +20,8 @@ stop and nothing else: localization stays vision-only.
 
 The safety layer acts on the monitor's verdict (``SafetyInputs.obstacle_m``): while the path
 is blocked the robot never speeds up, the path follower brakes onto ``standoff_m`` short of the
-obstacle within the speed profile's limits, and an obstacle closer than ``hard_stop_m`` stops
-it at once (at the comfortable deceleration).
+obstacle within the speed profile's limits, and an obstacle closer than ``hard_stop_distance``
+(a person stepping in at arm's length) stops it at once, at the emergency deceleration.
 """
 
 from __future__ import annotations
@@ -57,7 +57,9 @@ class PathBlockedConfig:
     decel: float = setting(0.3, gt=0)
     reaction_s: float = setting(0.3, ge=0)
     standoff_m: float = setting(0.8, ge=0)  # the robot brakes onto this far short of the obstacle
-    hard_stop_m: float = setting(0.5, ge=0)  # closer than this: stop now, at the comfortable limit
+    # closer than this (plus what an emergency stop needs at the speed): stop now, at the emergency
+    # deceleration; a person who steps in at arm's length is an emergency
+    hard_stop_m: float = setting(0.5, ge=0)
     clear_for_s: float = setting(2.0, ge=0)  # the corridor clear this long: go on
     # the vision-only cue: cells of the lower-centre region that differ by more than ``cell_z``
     # standard deviations; more than ``changed_share`` of them is an obstacle
@@ -72,6 +74,10 @@ class PathBlockedConfig:
     def stop_distance(self, speed_m_s: float) -> float:
         v = max(0.0, speed_m_s) if math.isfinite(speed_m_s) else 0.0
         return self.stop_distance_m + v * v / (2.0 * self.decel) + v * self.reaction_s
+
+    def hard_stop_distance(self, speed_m_s: float, emergency_decel: float) -> float:
+        v = max(0.0, speed_m_s) if math.isfinite(speed_m_s) else 0.0
+        return self.hard_stop_m + v * v / (2.0 * emergency_decel) + v * self.reaction_s
 
 
 def corridor_obstacle(

@@ -11,7 +11,8 @@ The layer enforces, in this order of precedence:
 - LOST localizer -> emergency deceleration to zero, reported once per episode;
 - goal reached -> comfortable stop, latched (the route is done);
 - path blocked (``control.path_blocked``: something in the walking corridor within the stop
-  distance) -> comfortable stop, held until the corridor has been clear for a while;
+  distance) -> never faster, braked onto it by the follower, and an emergency stop where it is
+  close; held until the corridor has been clear for a while;
 - paused by the traveller -> comfortable stop;
 - N invalid pose estimates in a row -> speed scaled down linearly, zero at N;
 - velocity clamp (one factor for v and w, so the arc is kept) and acceleration limits.
@@ -248,9 +249,11 @@ class SafetyLayer:
 
     def _blocked(self, proposal: Command | None, dt: float) -> Command:
         """The path is blocked: never faster than now, the follower's braking onto the obstacle
-        followed where it comes (the speed profile's limits), a stop at once where it is close."""
+        followed where it comes (the speed profile's limits); an emergency stop where it is close."""
         cfg = self.config
-        if proposal is None or not _finite_command(proposal) or self._obstacle_m <= cfg.path.hard_stop_m:
+        if self._obstacle_m <= cfg.path.hard_stop_distance(self._last.v, cfg.stop_decel_v):
+            return limit_rate(self._last, Command.stop("obstacle"), dt, cfg.emergency_limits())
+        if proposal is None or not _finite_command(proposal):
             return limit_rate(self._last, Command.stop("path_blocked"), dt, cfg.comfort_limits())
         v = max(0.0, min(proposal.v, self._last.v))
         w = proposal.w * v / proposal.v if proposal.v > 1e-6 else 0.0

@@ -8,8 +8,9 @@ collision intervention (kind ``pedestrian``), checked every tick against the rob
 
 ``Crossers`` each cross the path back and forth at their own place, pausing at either side: the
 walking corridor is blocked while one is in it, and the robot must stop for them and go on once
-they are past. Like people, they do not walk into a robot: one whose next step would touch it
-waits; a robot that drives into one touches it.
+they are past. Like people, they do not walk into a robot: one whose next step would bring it
+within reach of a moving robot waits, and one meeting a robot that stands walks round it; a
+robot that drives into one touches it.
 """
 
 from __future__ import annotations
@@ -68,16 +69,31 @@ class Crossers:
         self.lateral = rng.uniform(-half_span_m, half_span_m, count)
         self.direction = rng.choice([-1.0, 1.0], count)
         self.waiting = rng.uniform(0.0, 10.0, count)  # each starts at its own moment
+        self._standing_robot: tuple[np.ndarray, float] | None = None  # a robot they walk round
+
+    def _on_line(self, k: int, lateral: float) -> np.ndarray:
+        h = self.route.heading_at(float(self.at_s[k]))
+        return self.route.point_at(float(self.at_s[k])) + lateral * np.array([-np.sin(h), np.cos(h)])
 
     def positions(self) -> np.ndarray:
-        out = np.empty((len(self.at_s), 2))
-        for k, (s, lateral) in enumerate(zip(self.at_s, self.lateral, strict=True)):
-            h = self.route.heading_at(float(s))
-            out[k] = self.route.point_at(float(s)) + lateral * np.array([-np.sin(h), np.cos(h)])
+        out = np.array([self._on_line(k, float(lat)) for k, lat in enumerate(self.lateral)]).reshape(-1, 2)
+        if self._standing_robot is not None:  # round a robot that stands, at arm's length
+            centre, reach = self._standing_robot
+            gap = out - centre
+            dist = np.hypot(gap[:, 0], gap[:, 1])
+            inside = dist < reach
+            if np.any(inside):
+                away = gap[inside] / np.maximum(dist[inside], 1e-6)[:, None]
+                out[inside] = centre + away * reach
         return out
 
-    def step(self, dt: float, robot_xy: tuple[float, float], robot_radius_m: float) -> np.ndarray:
+    def step(
+        self, dt: float, robot_xy: tuple[float, float], robot_radius_m: float, robot_speed: float = 0.0
+    ) -> np.ndarray:
         """Advance every walker by ``dt``; returns their (P, 2) positions afterwards."""
+        reach = robot_radius_m + self.radius_m + 0.1
+        standing = abs(robot_speed) < 0.05
+        self._standing_robot = (np.asarray(robot_xy, float), reach) if standing else None
         before = self.positions()
         for k in range(len(self.at_s)):
             if self.waiting[k] > 0.0:
@@ -89,10 +105,9 @@ class Crossers:
                 self.direction[k] *= -1.0
                 self.waiting[k] = self.pause_s[k]
             previous, self.lateral[k] = self.lateral[k], lateral
-            h = self.route.heading_at(float(self.at_s[k]))
-            p = self.route.point_at(float(self.at_s[k])) + lateral * np.array([-np.sin(h), np.cos(h)])
+            p = self._on_line(k, lateral)
             gap = np.hypot(p[0] - robot_xy[0], p[1] - robot_xy[1])
             closer = gap < np.hypot(before[k, 0] - robot_xy[0], before[k, 1] - robot_xy[1])
-            if closer and gap < robot_radius_m + self.radius_m + 0.1:
-                self.lateral[k] = previous  # people do not walk into a robot: wait for it
+            if closer and gap < reach and not standing:
+                self.lateral[k] = previous  # people do not walk into a moving robot: they wait
         return self.positions()

@@ -458,7 +458,8 @@ def run_closed_loop(
             for _ in range(cfg.physics_substeps):
                 robot.step(dt / cfg.physics_substeps)
             if crossers is not None:
-                crossers.step(dt, (robot.state.x, robot.state.y), robot.config.footprint_radius_m)
+                moved = robot.state
+                crossers.step(dt, (moved.x, moved.y), robot.config.footprint_radius_m, moved.v)
             k += 1
     bar.close()
     log.ticks = {key: np.asarray(val) for key, val in rows.items()}

@@ -10,7 +10,7 @@
 - **Smoothness** (``smoothness``): peak deceleration and jerk of the commanded speed, from one
   control tick to the next. Over every tick, and over the ticks outside e-stops and emergency
   stops (an intervention's e-stop and placement, a stop because the robot does not know where
-  it is, a stale camera): those stops are meant to be abrupt.
+  it is, a stale camera, a person stepping in at arm's length): those stops are meant to be abrupt.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ RESET_JUMP_M = 0.5  # a position step longer than this in one tick is a reset, n
 EDGE_PASSED_M = 0.3  # the front this far past an edge is in the street (a stop error beyond the target)
 NEAR_CURB_M = 3.0  # a stop or a go this close before an edge is for that edge
 # command reasons of stops meant to be abrupt (the safety layer's and the pipeline's own)
-EMERGENCY_REASONS = ("estop", "lost", "localizing", "stale", "nonfinite", "no_frame_yet")
+EMERGENCY_REASONS = ("estop", "lost", "localizing", "stale", "nonfinite", "no_frame_yet", "obstacle")
 AFTER_INTERVENTION_S = 1.5  # the e-stop, the placement and the restart after an intervention
 
 
@@ -130,8 +130,15 @@ def cue_timing(log: RepeatLog) -> list[dict]:
 
 
 def path_stops(log: RepeatLog) -> dict:
-    """The path-blocked stops, and those with nothing in the walking corridor (false stops)."""
-    return {"stops": len(log.path_stops), "false": sum(1 for *_, truly in log.path_stops if not truly)}
+    """The path-blocked stops, those with nothing in the walking corridor (false stops), and the
+    emergency stops among them (someone stepped in closer than a comfortable stop needs)."""
+    reasons = [str(r) for r in log.ticks.get("reason", [])]
+    emergencies = sum(1 for a, b in zip(["", *reasons], reasons, strict=False) if b == "obstacle" != a)
+    return {
+        "stops": len(log.path_stops),
+        "false": sum(1 for *_, truly in log.path_stops if not truly),
+        "emergency": emergencies,
+    }
 
 
 def walking_figures(log: RepeatLog) -> dict:
@@ -177,6 +184,7 @@ def walking_totals(routes: list[dict], distance_m: float) -> dict:
             for kind, v in sorted(by_cue.items())
         },
         "path_stops": sum(r["path"]["stops"] for r in routes),
+        "path_emergency_stops": sum(r["path"].get("emergency", 0) for r in routes),
         "false_path_stops": sum(r["path"]["false"] for r in routes),
         "false_path_stops_per_km": round(sum(r["path"]["false"] for r in routes) / (distance_m / 1000.0), 2)
         if distance_m > 0
@@ -196,9 +204,10 @@ def walking_table(total: dict) -> str:
         f"{total['carried_past']} | {total['peak_decel']:.2f} m/s² / {total['peak_jerk']:.2f} m/s³ | "
         f"{total['peak_decel_all']:.2f} / {total['peak_jerk_all']:.2f} |",
         "",
-        "| path-blocked stops | with the corridor clear (false) | false per km |",
-        "|---|---|---|",
-        f"| {total['path_stops']} | {total['false_path_stops']} | {total['false_path_stops_per_km']:.2f} |",
+        "| path-blocked stops | of them emergency stops | with the corridor clear (false) | false per km |",
+        "|---|---|---|---|",
+        f"| {total['path_stops']} | {total['path_emergency_stops']} | {total['false_path_stops']} | "
+        f"{total['false_path_stops_per_km']:.2f} |",
         "",
         "| cue | said | metres before its event, p50 (min-max) |",
         "|---|---|---|",
