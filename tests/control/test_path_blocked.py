@@ -118,7 +118,32 @@ def test_frames_without_depth_say_nothing_unless_the_vision_cue_is_on():
     assert not appearance_obstacle(darker, keyframe, vision.config)
     blocked = keyframe.copy()
     blocked[120:, 110:210] = 25  # a person in dark clothes stands where the floor was
-    assert vision.obstacle(blocked, None, keyframe) == 0.0
-    assert vision.obstacle(blocked, _depth(), keyframe) == 0.0  # vision: depth is not used
+    assert vision.obstacle(blocked, None, keyframe) == vision.config.stop_distance_m  # a comfortable stop
+    assert vision.obstacle(blocked, _depth(), keyframe) == vision.config.stop_distance_m  # depth unused
     off = PathCheck(PathBlockedConfig(mode="off"), INTR, MOUNT)
     assert off.obstacle(blocked, _depth((1.0, 0.0, 0.2)), keyframe) is None
+
+
+def test_a_pause_or_a_wait_never_masks_an_obstacle_at_arms_length():
+    layer = SafetyLayer()
+    now = 0.0
+    for _ in range(40):
+        _tick(layer, 0.8, math.inf, now)
+        now += 0.1
+    tracking = LocalizerState.TRACKING
+    inputs = SafetyInputs(fresh_frame=True, localizer_state=tracking, obstacle_m=0.6, paused=True)
+    decision = layer.apply(Command(0.8, 0.0), inputs, now)
+    assert decision.command.reason == "obstacle" and decision.command.v <= 0.8 - 0.3  # emergency braking
+    blind = SafetyLayer()  # a blocked path slows the robot even if nothing brakes for it
+    now = 0.0
+    for _ in range(40):
+        _tick(blind, 0.8, math.inf, now)
+        now += 0.1
+    speeds = []
+    for _ in range(20):
+        now += 0.1
+        speeds.append(_tick(blind, 0.8, 1.5, now).command.v)  # a proposal that never slows
+    cap = math.sqrt(2 * blind.config.path.decel * (1.5 - blind.config.path.standoff_m))
+    assert speeds[-1] == pytest.approx(cap)
+    assert all(b <= a for a, b in zip(speeds, speeds[1:], strict=False))
+    assert blind.apply(None, SafetyInputs(fresh_frame=False), now + 0.05).command.v == speeds[-1]  # held

@@ -111,5 +111,6 @@ def test_bad_settings_and_inputs_are_refused_or_ignored():
         SpeedProfileConfig(jerk=0.0)
     governor = SpeedGovernor()
     governor.reset(0.5)
-    assert governor.speed(float("nan"), [], 0.1) == 0.5  # a NaN request changes nothing
-    assert governor.speed(0.8, [], float("nan")) == 0.5
+    assert governor.speed(0.8, [], float("nan")) == 0.5  # no time step: nothing changes
+    assert governor.speed(float("nan"), [], 0.1) < 0.5  # a speed that is no number: it brakes
+    assert allowed_speed([SpeedLimit(float("nan"), 0.0), SpeedLimit(5.0, 0.5)], 0.3, 0.8) == (0.0, 0.0)

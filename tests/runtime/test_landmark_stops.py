@@ -93,7 +93,14 @@ def test_a_stop_jumped_past_by_a_relocalization_is_skipped_not_waited_for():
     stops = LandmarkStops([StopPoint(20.0, "curb"), StopPoint(40.0, "crossing")])
     assert stops.update(15.0, 0.8, 0.0).stop_at_m == 20.0
     update = stops.update(22.5, 0.8, 0.1)  # 2.5 m past it: the robot never stood there
-    assert update.stop_at_m == 40.0 and stops.skipped == 1
+    assert update.events == ("stop_skipped:curb:",) and stops.skipped == 1
+    assert message_for("stop_skipped:curb:") == "Careful: I did not stop at the curb."
+    assert stops.update(22.6, 0.8, 0.2).stop_at_m == 40.0
+
+
+def test_a_curb_and_a_crossing_marked_at_one_edge_are_one_stop():
+    points = stop_points([RouteLandmark(20.0, "curb"), RouteLandmark(20.1, "crossing")], StopConfig())
+    assert points == [StopPoint(20.0, "curb")]
 
 
 def test_an_estop_during_the_wait_leaves_the_robot_waiting_for_go():

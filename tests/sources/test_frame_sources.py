@@ -137,8 +137,9 @@ class _FakeRealSense:
     class format:  # noqa: N801
         rgb8, z16 = "rgb8", "z16"
 
-    def __init__(self) -> None:
+    def __init__(self, colour_only: bool = False) -> None:
         self.enabled: list[str] = []
+        self.colour_only = colour_only  # a model without a depth sensor
         fake = self
 
         class _Data:
@@ -187,6 +188,9 @@ class _FakeRealSense:
 
         class pipeline:  # noqa: N801
             def start(self, _config):
+                if fake.colour_only and "depth" in fake.enabled:
+                    fake.enabled.clear()
+                    raise RuntimeError("Couldn't resolve requests")
                 return _Profile()
 
             def wait_for_frames(self, _timeout):
@@ -222,3 +226,12 @@ def test_realsense_gives_depth_in_metres_aligned_to_colour_or_none(monkeypatch, 
         assert float(frame.depth[0, 0]) == pytest.approx(1.5)
     else:
         assert fake.enabled == ["color"] and frame.depth is None
+
+
+def test_realsense_without_a_depth_sensor_falls_back_to_colour_with_a_warning(monkeypatch, caplog):
+    fake = _FakeRealSense(colour_only=True)
+    monkeypatch.setitem(sys.modules, "pyrealsense2", fake)
+    with open_source("realsense:") as source:
+        frame = next(iter(source))
+    assert frame.depth is None and fake.enabled == ["color"]
+    assert "colour only" in caplog.text

@@ -140,13 +140,20 @@ class PathCheck:
         self.config, self.intrinsics, self.mount = config, intrinsics, mount
 
     def obstacle(
-        self, image: np.ndarray, depth: np.ndarray | None, keyframe_image: np.ndarray | None
+        self,
+        image: np.ndarray,
+        depth: np.ndarray | None,
+        keyframe_image: np.ndarray | None,
+        intrinsics: CameraIntrinsics | None = None,
     ) -> float | None:
+        """``intrinsics``: the live camera's, where the frame carries them (its depth is aligned
+        to it), else the route's. The vision cue has no distance: it places what it sees at the
+        standstill stop distance, a comfortable stop, never an emergency one."""
         c = self.config
         if c.mode == "depth" and depth is not None and depth.ndim == 2:
-            return corridor_obstacle(depth, self.intrinsics, self.mount, c)
+            return corridor_obstacle(depth, intrinsics or self.intrinsics, self.mount, c)
         if c.mode == "vision" and keyframe_image is not None:
-            return 0.0 if appearance_obstacle(image, keyframe_image, c) else math.inf
+            return c.stop_distance_m if appearance_obstacle(image, keyframe_image, c) else math.inf
         return None
 
 
@@ -162,8 +169,11 @@ class PathMonitor:
         self.blocked, self._clear_since = False, None
 
     def update(self, obstacle_m: float, speed_m_s: float, now: float) -> bool:
-        """True while the path is blocked. ``obstacle_m``: this frame's ``corridor_obstacle``."""
+        """True while the path is blocked. ``obstacle_m``: this frame's ``corridor_obstacle``; NaN
+        says nothing (the block, if any, holds)."""
         c = self.config
+        if math.isnan(obstacle_m) or math.isnan(now):
+            return self.blocked
         if not self.blocked:
             if obstacle_m <= c.stop_distance(speed_m_s):
                 self.blocked, self._clear_since = True, None

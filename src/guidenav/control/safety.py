@@ -223,6 +223,9 @@ class SafetyLayer:
         if emergency is not None:
             self._last = limit_rate(self._last, Command.stop(emergency), dt, cfg.emergency_limits())
             return SafetyDecision(self._last, events, True)
+        if "path_blocked" in held and self._close_obstacle():  # before the gentle stops: none masks it
+            self._last = limit_rate(self._last, Command.stop("obstacle"), dt, cfg.emergency_limits())
+            return SafetyDecision(self._last, events, True)
         gentle = next((k for k in ("arrived", "invalid_pose", "paused") if k in held), None)
         if gentle is None and "path_blocked" in held:
             self._last = self._blocked(proposal, dt)
@@ -247,15 +250,24 @@ class SafetyLayer:
         return SafetyDecision(self._last, events, False)
 
 
-    def _blocked(self, proposal: Command | None, dt: float) -> Command:
-        """The path is blocked: never faster than now, the follower's braking onto the obstacle
-        followed where it comes (the speed profile's limits); an emergency stop where it is close."""
+    def _close_obstacle(self) -> bool:
+        """Something in the corridor closer than an emergency stop from this speed needs."""
         cfg = self.config
-        if self._obstacle_m <= cfg.path.hard_stop_distance(self._last.v, cfg.stop_decel_v):
-            return limit_rate(self._last, Command.stop("obstacle"), dt, cfg.emergency_limits())
-        if proposal is None or not _finite_command(proposal):
+        return self._obstacle_m <= cfg.path.hard_stop_distance(self._last.v, cfg.stop_decel_v)
+
+    def _blocked(self, proposal: Command | None, dt: float) -> Command:
+        """The path is blocked: never faster than now, nor than the braking curve onto the
+        obstacle's standoff allows, so the robot slows even where no follower brakes for it (the
+        paper's subgoal steering, the start creep); the follower's own braking is followed where
+        it comes sooner. A tick without a new proposal holds the speed as it stands."""
+        cfg = self.config
+        if proposal is None:
+            return self._last
+        if not _finite_command(proposal):
             return limit_rate(self._last, Command.stop("path_blocked"), dt, cfg.comfort_limits())
-        v = max(0.0, min(proposal.v, self._last.v))
+        room = self._obstacle_m - cfg.path.standoff_m
+        cap = math.sqrt(2.0 * cfg.path.decel * max(0.0, room)) if math.isfinite(room) else math.inf
+        v = max(0.0, min(proposal.v, self._last.v, cap))
         w = proposal.w * v / proposal.v if proposal.v > 1e-6 else 0.0
         return limit_rate(self._last, Command(v, w, "path_blocked"), dt, cfg.comfort_limits())
 

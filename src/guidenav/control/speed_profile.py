@@ -47,7 +47,6 @@ class SpeedProfileConfig:
     accel: float = setting(0.4, gt=0)  # m/s^2
     jerk: float = setting(0.8, gt=0)  # m/s^3
     track_time_s: float = setting(0.4, gt=0)  # how fast a speed error is closed
-    margin_m: float = setting(0.0, ge=0)  # stops are planned this much short of the stop point
     horizon_m: float = setting(10.0, gt=0)  # constraints further ahead are not looked at
     cap_step_m: float = setting(0.25, gt=0)  # spacing of the path's precomputed speed caps
 
@@ -80,16 +79,17 @@ def stop_curve(distance_m: float, decel: float, jerk: float) -> tuple[float, flo
     return math.sqrt(fade_v**2 + 2.0 * decel * (distance_m - fade_m)), decel
 
 
-def allowed_speed(
-    limits: Sequence[SpeedLimit], plan_decel: float, jerk: float, margin_m: float = 0.0
-) -> tuple[float, float]:
+def allowed_speed(limits: Sequence[SpeedLimit], plan_decel: float, jerk: float) -> tuple[float, float]:
     """(speed allowed now, the deceleration its curve asks for there) over ``limits``; (inf, 0)
     for none. The curve's deceleration is what the tracker feeds forward: a robot on the curve
-    ``v^2 = v_c^2 + 2 a d`` slows at ``a`` exactly. A stop's curve is ``stop_curve``."""
+    ``v^2 = v_c^2 + 2 a d`` slows at ``a`` exactly. A stop's curve is ``stop_curve``. A limit
+    that is not a number is a stop here: nothing unknown may let the robot drive on."""
     best, decel = math.inf, 0.0
     for limit in limits:
+        if not (math.isfinite(limit.distance_m) and math.isfinite(limit.speed_m_s)):
+            return 0.0, 0.0
         if limit.speed_m_s == 0.0:
-            speed, slowing = stop_curve(limit.distance_m - margin_m, plan_decel, PLAN_JERK_SHARE * jerk)
+            speed, slowing = stop_curve(limit.distance_m, plan_decel, PLAN_JERK_SHARE * jerk)
         else:
             room = max(0.0, limit.distance_m)
             speed, slowing = math.sqrt(limit.speed_m_s**2 + 2.0 * plan_decel * room), plan_decel
@@ -127,10 +127,11 @@ class SpeedGovernor:
         """The speed to command for the next ``dt``: ``wanted`` (the steering's own speed) where
         nothing ahead asks for less, else the braking curve of the binding limit."""
         c = self.config
-        if not (math.isfinite(wanted) and math.isfinite(dt)) or dt <= 0:
+        if not math.isfinite(dt) or dt <= 0:
             return self.v
-        wanted = max(0.0, wanted)
-        curve, curve_decel = allowed_speed(limits, c.plan_decel, c.jerk, c.margin_m)
+        wanted = max(0.0, wanted) if math.isfinite(wanted) else 0.0  # a speed that is no number: stop
+        curve, curve_decel = allowed_speed(limits, c.plan_decel, c.jerk)
+        # braking for a stop ahead (the route's end is always one): the last of it eases off
         stopping = any(limit.speed_m_s == 0.0 for limit in limits) and curve <= wanted
         if curve < wanted:
             # follow the curve: its deceleration, scaled to where the robot is on it, plus feedback

@@ -18,8 +18,13 @@ def landmark_offset(mark: dict) -> float:
     the trainer stood the robot, a turn's middle); 0 when it was marked on the keyframe itself or
     the entry is damaged (a damaged note must not keep a route from being repeated)."""
     value = mark.get("at_m", 0.0)
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    return float(value) if ok and abs(value) <= MAX_LANDMARK_OFFSET_M else 0.0
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return 0.0
+    try:
+        offset = float(value)  # an integer beyond a float's range raises here
+    except OverflowError:
+        return 0.0
+    return offset if math.isfinite(offset) and abs(offset) <= MAX_LANDMARK_OFFSET_M else 0.0
 
 
 SCHEMA = """

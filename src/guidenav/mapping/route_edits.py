@@ -201,7 +201,8 @@ class RouteEdits:
         where the robot stands rather than where the last keyframe was taken."""
         if landmark not in LANDMARKS:
             raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
-        if not (isinstance(at_m, int | float) and math.isfinite(at_m) and abs(at_m) <= MAX_LANDMARK_OFFSET_M):
+        number = isinstance(at_m, int | float) and not isinstance(at_m, bool) and abs(at_m) < 1e300
+        if not (number and math.isfinite(at_m) and abs(at_m) <= MAX_LANDMARK_OFFSET_M):
             raise MapFileError(
                 f"a landmark's at_m must be a number within {MAX_LANDMARK_OFFSET_M:g} m of its keyframe, "
                 f"got {at_m!r}"

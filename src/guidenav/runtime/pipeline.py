@@ -206,7 +206,7 @@ class _Memory:
     lock_doubted: bool = False  # LOST since a lock went unverified, until confirmed again
     approached: bool = False  # tracked on the path at least arrival_approach_m before its end
     tracked: bool = False  # TRACKING at least once on this route (the start creep is over)
-    stop_events: tuple[str, ...] = ()  # this frame's stop-and-wait events (runtime.stops)
+    stop_events: tuple[str, ...] = ()  # stop-and-wait events not said yet (runtime.stops)
     obstacle_m: float | None = None  # this frame's obstacle in the walking corridor (control.path_blocked)
     blocked_at_m: float | None = None  # the stop short of it along the path, while the block holds
 
@@ -343,8 +343,9 @@ class RepeatPipeline:
         and "lost" matters more (the cue stays due)."""
         if safety:
             return ()
-        if self._memory.stop_events:
-            return self._memory.stop_events  # what the robot stopped for, said once, before any cue
+        if self._memory.stop_events:  # what the robot stopped for, before any cue; kept until said
+            said, self._memory.stop_events = self._memory.stop_events[:1], self._memory.stop_events[1:]
+            return said
         route = self._memory.route
         along = route.projection.along_m if route is not None else None
         tracking = route is not None and route.status is EstimatorStatus.TRACKING
@@ -483,7 +484,7 @@ class RepeatPipeline:
         stop_at = None
         if self.stops is not None:
             update = self.stops.update(along_m, memory.last_command.v, memory.last_now or 0.0)
-            memory.stop_events, stop_at = update.events, update.stop_at_m
+            memory.stop_events, stop_at = memory.stop_events + update.events, update.stop_at_m
         if not self.driver.safety.path.blocked or self.path_check is None:  # its verdict of the last tick
             memory.blocked_at_m = None
             return stop_at
@@ -505,7 +506,7 @@ class RepeatPipeline:
         keyframe = None
         if route is not None and 0 <= route.keyframe < len(self.keyframe_images):
             keyframe = self.keyframe_images[route.keyframe]
-        return self.path_check.obstacle(image, frame.depth, keyframe)
+        return self.path_check.obstacle(image, frame.depth, keyframe, frame.intrinsics)
 
     def _may_creep(self, localization: Localization, route: RouteFrameState | None) -> bool:
         """The start creep (``PipelineConfig.start_creep_m``): before the route's first fix,
@@ -529,7 +530,6 @@ class RepeatPipeline:
         memory.target = None  # set by the steering stage when it runs
         memory.measurement = None
         memory.pose_estimated = False
-        memory.stop_events = ()
         memory.obstacle_m = self._obstacle(frame, image)
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]

@@ -20,6 +20,8 @@ The state machine, per stop point in route order:
   released the robot still waits for ``go``;
 - done: after ``go``, or skipped when the estimate jumps past it by more than ``passed_m``
   without stopping (a relocalization; the robot never stood there, so no ``go`` was asked for).
+  A skipped stop is said (``stop_skipped:KIND:DIR``): the traveller must know the robot did not
+  stop where it should have.
 """
 
 from __future__ import annotations
@@ -68,7 +70,9 @@ class StopUpdate:
 
 
 def stop_points(landmarks: Sequence[RouteLandmark], config: StopConfig) -> list[StopPoint]:
-    """The route's stop points in route order, from its landmarks and the turn mode."""
+    """The route's stop points in route order, from its landmarks and the turn mode. Points
+    within ``reached_m`` of the one before are that stop (a curb and a crossing marked at one
+    edge): the traveller says go once there."""
     points = [StopPoint(lm.along_m, lm.kind, lm.direction) for lm in landmarks if lm.kind in config.at]
     if config.turns == "on-command":
         points += [
@@ -76,7 +80,12 @@ def stop_points(landmarks: Sequence[RouteLandmark], config: StopConfig) -> list[
             for lm in landmarks
             if lm.kind == "turn"
         ]
-    return sorted(points, key=lambda p: p.along_m)
+    merged: list[StopPoint] = []
+    for point in sorted(points, key=lambda p: p.along_m):
+        if merged and point.along_m - merged[-1].along_m <= config.reached_m:
+            continue
+        merged.append(point)
+    return merged
 
 
 def stop_event(point: StopPoint) -> str:
@@ -92,9 +101,11 @@ _STOP_WORDS = {
 def stop_text(event: str) -> str | None:
     """The words of a stop or go event (``stop:curb:``, ``go:turn:left``); None for any other."""
     parts = event.split(":")
-    if len(parts) != 3 or parts[0] not in ("stop", "go"):
+    if len(parts) != 3 or parts[0] not in ("stop", "go", "stop_skipped"):
         return None
     _, kind, direction = parts
+    if parts[0] == "stop_skipped":
+        return f"Careful: I did not stop at the {kind}."
     if parts[0] == "go":
         return f"Turning {direction}." if kind == "turn" and direction else "Going."
     if kind == "turn":
@@ -143,7 +154,6 @@ class LandmarkStops:
                 self._prompted_at = now
                 return StopUpdate(here, (stop_event(point),), True)
             return StopUpdate(here, (), True)
-        self._go = False
         if along_m is None:
             return StopUpdate(None)
         for i, point in enumerate(self.points):
@@ -152,7 +162,7 @@ class LandmarkStops:
             if along_m - point.along_m > c.passed_m:
                 self._done.add(i)
                 self.skipped += 1
-                continue
+                return StopUpdate(None, (f"stop_skipped:{point.kind}:{point.direction}",))
             if abs(speed_m_s) <= STOPPED_M_S and along_m >= point.along_m - c.reached_m:
                 self._waiting, self._prompted_at = i, now
                 return StopUpdate(min(point.along_m, along_m), (stop_event(point),), True)

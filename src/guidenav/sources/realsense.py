@@ -10,6 +10,7 @@ Intrinsics come from the device's factory calibration.
 from __future__ import annotations
 
 import importlib
+import logging
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from guidenav.sources import SOURCES, SourceBase, SourceOptions
 from guidenav.types import CameraIntrinsics, Frame
 
 COLOR_WIDTH, COLOR_HEIGHT, DEFAULT_FPS = 640, 480, 30
+log = logging.getLogger(__name__)
 
 
 def _import_pyrealsense2():
@@ -48,25 +50,40 @@ class RealSenseSource(SourceBase):
         devices = rs.context().query_devices()
         if len(devices) == 0:
             raise SourceError("realsense: no RealSense camera is connected")
-        streams = rs.config()
-        if serial:
-            streams.enable_device(serial)
         rate = DEFAULT_FPS if fps is None else int(round(fps))
-        streams.enable_stream(rs.stream.color, COLOR_WIDTH, COLOR_HEIGHT, rs.format.rgb8, rate)
-        if self.config.depth:
-            streams.enable_stream(rs.stream.depth, COLOR_WIDTH, COLOR_HEIGHT, rs.format.z16, rate)
         self._pipeline = rs.pipeline()
         try:
-            profile = self._pipeline.start(streams)
+            profile = self._pipeline.start(self._streams(rs, serial, rate, self.config.depth))
+            depth = self.config.depth
         except RuntimeError as exc:
-            raise SourceError(f"realsense: cannot start the camera's streams ({exc})") from exc
-        self._align = rs.align(rs.stream.color) if self.config.depth else None
-        self._depth_scale = (
-            profile.get_device().first_depth_sensor().get_depth_scale() if self.config.depth else 0.0
-        )
+            if not self.config.depth:
+                raise SourceError(f"realsense: cannot start the colour stream ({exc})") from exc
+            log.warning("realsense: cannot start depth (%s); colour only, no path-blocked stop", exc)
+            try:
+                profile = self._pipeline.start(self._streams(rs, serial, rate, False))
+            except RuntimeError as again:
+                raise SourceError(f"realsense: cannot start the colour stream ({again})") from again
+            depth = False
+        self._align, self._depth_scale = None, 0.0
+        if depth:
+            try:
+                self._depth_scale = profile.get_device().first_depth_sensor().get_depth_scale()
+                self._align = rs.align(rs.stream.color)
+            except RuntimeError as exc:  # a colour-only model: the path-blocked stop has no depth
+                log.warning("realsense: no depth sensor (%s); colour only, no path-blocked stop", exc)
         intr = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
         self.intrinsics = CameraIntrinsics(intr.fx, intr.fy, intr.ppx, intr.ppy, intr.width, intr.height)
         self.frame_count = None
+
+    @staticmethod
+    def _streams(rs, serial: str, rate: int, depth: bool):
+        streams = rs.config()
+        if serial:
+            streams.enable_device(serial)
+        streams.enable_stream(rs.stream.color, COLOR_WIDTH, COLOR_HEIGHT, rs.format.rgb8, rate)
+        if depth:
+            streams.enable_stream(rs.stream.depth, COLOR_WIDTH, COLOR_HEIGHT, rs.format.z16, rate)
+        return streams
 
     def __iter__(self) -> Iterator[Frame]:
         index = 0
