@@ -72,12 +72,15 @@ class PathBlockedConfig:
             raise GuideNavError("safety.path needs hard_stop_m <= standoff_m <= stop_distance_m")
 
     def stop_distance(self, speed_m_s: float) -> float:
-        v = max(0.0, speed_m_s) if math.isfinite(speed_m_s) else 0.0
-        return self.stop_distance_m + v * v / (2.0 * self.decel) + v * self.reaction_s
+        return self._stopping(self.stop_distance_m, speed_m_s, self.decel)
 
     def hard_stop_distance(self, speed_m_s: float, emergency_decel: float) -> float:
+        return self._stopping(self.hard_stop_m, speed_m_s, emergency_decel)
+
+    def _stopping(self, standing_m: float, speed_m_s: float, decel: float) -> float:
+        """``standing_m`` plus the reaction and braking distance from ``speed_m_s`` at ``decel``."""
         v = max(0.0, speed_m_s) if math.isfinite(speed_m_s) else 0.0
-        return self.hard_stop_m + v * v / (2.0 * emergency_decel) + v * self.reaction_s
+        return standing_m + v * v / (2.0 * decel) + v * self.reaction_s
 
 
 def corridor_obstacle(

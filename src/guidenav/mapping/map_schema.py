@@ -13,18 +13,24 @@ STAGING_PREFIX = ".staging/"
 
 
 
+def offset_value(value: object) -> float | None:
+    """``value`` as a landmark's ``at_m`` (a finite number within ``MAX_LANDMARK_OFFSET_M``), or
+    None where it cannot be one."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        offset = float(value)  # an integer beyond a float's range raises here
+    except OverflowError:
+        return None
+    return offset if math.isfinite(offset) and abs(offset) <= MAX_LANDMARK_OFFSET_M else None
+
+
 def landmark_offset(mark: dict) -> float:
     """A landmark entry's ``at_m``: how far along the path past its keyframe it lies (a curb where
     the trainer stood the robot, a turn's middle); 0 when it was marked on the keyframe itself or
     the entry is damaged (a damaged note must not keep a route from being repeated)."""
-    value = mark.get("at_m", 0.0)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return 0.0
-    try:
-        offset = float(value)  # an integer beyond a float's range raises here
-    except OverflowError:
-        return 0.0
-    return offset if math.isfinite(offset) and abs(offset) <= MAX_LANDMARK_OFFSET_M else 0.0
+    offset = offset_value(mark.get("at_m", 0.0))
+    return 0.0 if offset is None else offset
 
 
 SCHEMA = """

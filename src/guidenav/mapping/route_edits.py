@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +21,7 @@ from guidenav.mapping.map_schema import (
     MAX_LANDMARK_OFFSET_M,
     STAGING_PREFIX,
     STRUCTURE_COLUMNS,
+    offset_value,
 )
 
 
@@ -201,8 +201,7 @@ class RouteEdits:
         where the robot stands rather than where the last keyframe was taken."""
         if landmark not in LANDMARKS:
             raise MapFileError(f"landmark must be one of {', '.join(LANDMARKS)}, got {landmark!r}")
-        number = isinstance(at_m, int | float) and not isinstance(at_m, bool) and abs(at_m) < 1e300
-        if not (number and math.isfinite(at_m) and abs(at_m) <= MAX_LANDMARK_OFFSET_M):
+        if offset_value(at_m) is None:
             raise MapFileError(
                 f"a landmark's at_m must be a number within {MAX_LANDMARK_OFFSET_M:g} m of its keyframe, "
                 f"got {at_m!r}"

@@ -22,6 +22,12 @@ from guidenav.sim.paths import Polyline
 PEDESTRIAN_RADIUS_M = 0.25  # a walker's footprint: the rendered body (0.22 m capsule) plus swinging arms
 
 
+def beside(route: Polyline, s: float, offset_m: float) -> np.ndarray:
+    """The point ``offset_m`` to the left of ``route`` at arc length ``s`` (negative: right)."""
+    h = route.heading_at(s)
+    return route.point_at(s) + offset_m * np.array([-np.sin(h), np.cos(h)])
+
+
 class Crowd:
     def __init__(
         self,
@@ -43,9 +49,7 @@ class Crowd:
         length = self.route.length_m
         out = np.empty((len(self.start_s), 2))
         for k, (s0, v, off) in enumerate(zip(self.start_s, self.speed, self.offset, strict=True)):
-            s = (s0 + v * t) % length
-            h = self.route.heading_at(s)
-            out[k] = self.route.point_at(s) + off * np.array([-np.sin(h), np.cos(h)])
+            out[k] = beside(self.route, (s0 + v * t) % length, off)
         return out
 
 
@@ -72,8 +76,7 @@ class Crossers:
         self._standing_robot: tuple[np.ndarray, float] | None = None  # a robot they walk round
 
     def _on_line(self, k: int, lateral: float) -> np.ndarray:
-        h = self.route.heading_at(float(self.at_s[k]))
-        return self.route.point_at(float(self.at_s[k])) + lateral * np.array([-np.sin(h), np.cos(h)])
+        return beside(self.route, float(self.at_s[k]), lateral)
 
     def positions(self) -> np.ndarray:
         out = np.array([self._on_line(k, float(lat)) for k, lat in enumerate(self.lateral)]).reshape(-1, 2)
