@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from guidenav.perception.absolute_pose import PnPConfig, project, solve_pnp
+from guidenav.perception.absolute_pose import PnPConfig, planar_jacobian, project, solve_pnp
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.types import CameraIntrinsics, Pose2D
 
@@ -46,3 +46,21 @@ def test_too_few_matches_or_inliers_are_refused():
     nan = pixels.copy()
     nan[0, 0] = np.nan
     assert "non-finite" in solve_pnp(nan, points, K, MOUNT, PnPConfig()).reason
+
+
+def test_the_planar_jacobian_is_the_derivative_of_the_projection():
+    """The closed-form derivatives against central differences of ``project``."""
+    pose = Pose2D(0.4, -0.3, 0.7)
+    rng = np.random.default_rng(5)
+    points = np.column_stack([rng.uniform(2, 12, 50), rng.uniform(-4, 4, 50), rng.uniform(0, 3, 50)])
+    points[:, :2] = points[:, :2] @ np.array([[np.cos(0.7), np.sin(0.7)], [-np.sin(0.7), np.cos(0.7)]])
+    pixels, jacobian = planar_jacobian(points, pose, MOUNT, K)
+    base, depth = project(points, pose, MOUNT, K)
+    assert np.all(depth > 1.0)
+    np.testing.assert_allclose(pixels, base, atol=1e-9)
+    for axis, eps in enumerate((1e-6, 1e-6, 1e-7)):
+        delta = np.zeros(3)
+        delta[axis] = eps
+        ahead = project(points, Pose2D(*(np.array([pose.x, pose.y, pose.yaw]) + delta)), MOUNT, K)[0]
+        behind = project(points, Pose2D(*(np.array([pose.x, pose.y, pose.yaw]) - delta)), MOUNT, K)[0]
+        np.testing.assert_allclose(jacobian[:, :, axis], (ahead - behind) / (2 * eps), rtol=1e-4, atol=1e-3)

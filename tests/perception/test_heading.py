@@ -80,3 +80,29 @@ def test_shift_of_an_image_against_its_rolled_copy(shared_data):
     est = HeadingEstimator(config, create_extractor("orb"))
     out = est.shift(image, np.roll(image, 40, axis=1))
     assert out.valid and out.shift_px == pytest.approx(40.0, abs=2.0)
+
+
+def _all_pairs_vote(d, window_x, window_y, max_hypotheses):
+    """The vote by comparing every hypothesis with every displacement (the reference)."""
+    step = max(1, int(np.ceil(len(d) / max_hypotheses)))
+    h = d[::step]
+    close = (np.abs(h[:, None, 0] - d[None, :, 0]) <= window_x) & (
+        np.abs(h[:, None, 1] - d[None, :, 1]) <= window_y
+    )
+    best = close[int(np.argmax(close.sum(axis=1)))]
+    centre = np.median(d[best], axis=0)
+    inliers = (np.abs(d[:, 0] - centre[0]) <= window_x) & (np.abs(d[:, 1] - centre[1]) <= window_y)
+    return float(np.median(d[inliers, 0])), inliers
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_shift2d_band_equals_the_all_pairs_vote(seed):
+    rng = np.random.default_rng(seed)
+    d = _displacements(seed=seed)
+    d[rng.random(len(d)) < 0.1, 0] = 37.0  # exact repeats of one dx, at a window's edge for some
+    rng.shuffle(d)
+    for hypotheses in (2048, 50):
+        shift, inliers = vote_shift2d(d, 10.0, 20.0, hypotheses)
+        ref_shift, ref_inliers = _all_pairs_vote(d, 10.0, 20.0, hypotheses)
+        assert shift == ref_shift
+        assert np.array_equal(inliers, ref_inliers)

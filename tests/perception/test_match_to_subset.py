@@ -3,7 +3,7 @@
 import numpy as np
 
 from guidenav.perception.features.base import LocalFeatures
-from guidenav.perception.features.mnn import MnnConfig, MnnMatcher, match_to_subset
+from guidenav.perception.features.mnn import MnnConfig, MnnMatcher, match_to_subset, mutual_best
 
 
 def _unit(rng, n):
@@ -29,3 +29,21 @@ def test_subset_match_equals_the_full_mutual_match_on_the_subset():
     assert len(expected) > 20  # the scene has true partners in the subset
     empty = match_to_subset(live, keyframe, np.zeros(0, np.int64), 0.8)
     assert len(empty[0]) == 0
+
+
+def test_mutual_best_is_the_mutual_check_of_two_argmaxes():
+    """One maximum across rows gives the same mutual pairs as an argmax down every column."""
+    rng = np.random.default_rng(3)
+    for rows, columns in ((300, 500), (500, 300), (1, 7), (7, 1)):
+        sim = rng.normal(size=(rows, columns)).astype(np.float32)
+        best01, mutual = mutual_best(sim)
+        assert np.array_equal(best01, np.argmax(sim, axis=1))
+        assert np.array_equal(mutual, np.argmax(sim, axis=0)[best01] == np.arange(rows))
+        assert mutual.sum() > 0
+
+
+def test_mutual_best_gives_a_tied_column_to_its_first_row():
+    sim = np.array([[0.2, 0.9], [0.1, 0.9], [0.8, 0.3]], np.float32)
+    best01, mutual = mutual_best(sim)
+    assert best01.tolist() == [1, 1, 0]
+    assert mutual.tolist() == [True, False, True]

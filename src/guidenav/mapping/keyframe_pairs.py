@@ -5,7 +5,6 @@ odometry where there is one (see ``mapping.structure`` for why vision and not od
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,6 +14,7 @@ from guidenav.geometry import wrap_angle
 from guidenav.mapping.bundle_adjustment import Camera, rz, step_in_a
 from guidenav.mapping.structure_config import StructureConfig
 from guidenav.perception.features import LocalFeatures
+from guidenav.perception.features.mnn import cosine_similarity, mutual_best
 from guidenav.perception.twoview.essential import camera_dict, solve_poselib
 from guidenav.perception.twoview.mounting import CameraMount, keyframe_in_robot, tilt_deg
 from guidenav.perception.twoview.rotation import angular_residuals, kabsch
@@ -65,24 +65,13 @@ def choose_pairs(count: int, distances: np.ndarray | None, config: StructureConf
 
 def mutual_nearest(d0: np.ndarray, d1: np.ndarray, min_similarity: float) -> tuple[np.ndarray, np.ndarray]:
     """Mutual nearest neighbours of unit descriptor rows with a cosine floor: the matches repeat's
-    ``mnn`` matcher finds (without its ratio test), from one product instead of two."""
+    ``mnn`` matcher finds (without its ratio test)."""
     if len(d0) == 0 or len(d1) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    a, b = np.ascontiguousarray(d0, np.float32), np.ascontiguousarray(d1, np.float32)
-    if "torch" in sys.modules:  # torch is there with XFeat: one thread, and a fast column argmax
-        import torch
-
-        with torch.inference_mode():
-            sim_t = torch.from_numpy(a) @ torch.from_numpy(b).T
-            best01 = sim_t.argmax(dim=1).numpy()
-            best10 = sim_t.argmax(dim=0).numpy()
-            sim = sim_t.numpy()
-    else:
-        sim = a @ b.T
-        best01 = np.argmax(sim, axis=1)
-        best10 = np.argmax(b @ a.T, axis=1)  # a second product beats a strided column argmax
-    index0 = np.arange(len(a))
-    keep = (best10[best01] == index0) & (sim[index0, best01] >= min_similarity)
+    sim = cosine_similarity(d0, d1)
+    best01, mutual = mutual_best(sim)
+    index0 = np.arange(len(d0))
+    keep = mutual & (sim[index0, best01] >= min_similarity)
     return index0[keep].astype(np.int64), best01[keep].astype(np.int64)
 
 

@@ -81,6 +81,34 @@ def _planar_from_camera(R: np.ndarray, t: np.ndarray, mount: CameraMount) -> tup
     return Pose2D(float(centre[0]), float(centre[1]), yaw), tilt
 
 
+def planar_jacobian(
+    points: np.ndarray, pose: Pose2D, mount: CameraMount, k: CameraIntrinsics
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of world ``points`` (M, 2), and their derivatives by the robot's (x, y, yaw) (M, 2, 3).
+
+    In closed form, from one projection: the refinement below runs on every PnP fix, and four
+    projections per step for finite differences were most of a solve's time.
+    """
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    to_robot = mount.camera_to_robot()
+    r_wc = rotation_z(pose.yaw) @ to_robot
+    relative = points - np.array([pose.x, pose.y, mount.height_m])
+    cam = relative @ r_wc  # R^T (X - C) for every row
+    d_rotation = np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]]) @ to_robot
+    # d cam / d (x, y, yaw), (M, 3 cam axes, 3 pose axes): moving the camera by +x is the
+    # points moving by -x
+    d_cam = np.empty((len(points), 3, 3))
+    d_cam[:, :, 0] = -r_wc[0]
+    d_cam[:, :, 1] = -r_wc[1]
+    d_cam[:, :, 2] = relative @ d_rotation
+    z = np.where(cam[:, 2] > 1e-6, cam[:, 2], 1e-6)
+    pixels = np.stack([k.fx * cam[:, 0] / z + k.cx, k.fy * cam[:, 1] / z + k.cy], axis=1)
+    jac = np.empty((len(points), 2, 3))
+    jac[:, 0] = k.fx * (d_cam[:, 0] / z[:, None] - (cam[:, 0] / z**2)[:, None] * d_cam[:, 2])
+    jac[:, 1] = k.fy * (d_cam[:, 1] / z[:, None] - (cam[:, 1] / z**2)[:, None] * d_cam[:, 2])
+    return pixels, jac
+
+
 def _refine_planar(
     pixels: np.ndarray,
     points: np.ndarray,
@@ -90,20 +118,11 @@ def _refine_planar(
     iterations: int,
 ) -> tuple[Pose2D, np.ndarray]:
     """Gauss-Newton over (x, y, yaw) on the inliers; returns the pose and J^T J (in pixels^-2 units)."""
-    eps = (1e-4, 1e-4, 1e-5)
     jtj = np.eye(3) * 1e-9
     for _ in range(iterations):
-        base, _ = project(points, pose, mount, k)
+        base, jacobian = planar_jacobian(points, pose, mount, k)
         r = (pixels - base).reshape(-1)
-        cols = []
-        for axis in range(3):
-            delta = [0.0, 0.0, 0.0]
-            delta[axis] = eps[axis]
-            moved, _ = project(
-                points, Pose2D(pose.x + delta[0], pose.y + delta[1], pose.yaw + delta[2]), mount, k
-            )
-            cols.append(((moved - base) / eps[axis]).reshape(-1))
-        jac = np.stack(cols, axis=1)
+        jac = jacobian.reshape(-1, 3)
         jtj = jac.T @ jac
         try:
             step = np.linalg.solve(jtj + 1e-9 * np.eye(3), jac.T @ r)

@@ -58,16 +58,36 @@ class ShiftEstimate:
 def vote_shift2d(
     displacements: np.ndarray, window_x: float, window_y: float, max_hypotheses: int = 2048
 ) -> tuple[float, np.ndarray]:
-    """Common (dx, dy) shift of most displacements; returns (dx, inlier mask)."""
+    """Common (dx, dy) shift of most displacements; returns (dx, inlier mask).
+
+    Each hypothesis counts the displacements inside its window. Sorted by dx, those lie in one
+    run of the sorted order, so only that band is compared, not every pair: a match's window is
+    a few pixels of an image hundreds wide, and the all-pairs comparison took several
+    milliseconds on the frames where the heading is measured alone (``bench/repeat.py --parts``).
+    The counts, and so the winner (the first hypothesis with most), are the all-pairs ones.
+    """
     d = np.asarray(displacements, np.float64)
-    if d.shape[0] == 0:
+    n = d.shape[0]
+    if n == 0:
         return 0.0, np.zeros(0, bool)
-    step = max(1, int(math.ceil(d.shape[0] / max_hypotheses)))
+    step = max(1, int(math.ceil(n / max_hypotheses)))
     hypotheses = d[::step]
-    close = (np.abs(hypotheses[:, None, 0] - d[None, :, 0]) <= window_x) & (
-        np.abs(hypotheses[:, None, 1] - d[None, :, 1]) <= window_y
+    order = np.argsort(d[:, 0], kind="stable")
+    sorted_x, sorted_y = d[order, 0], d[order, 1]
+    # the band, a little wide against rounding in the bounds; the exact test follows
+    slack = 1e-9 * (1.0 + np.abs(hypotheses[:, 0]) + window_x)
+    lo = np.searchsorted(sorted_x, hypotheses[:, 0] - window_x - slack, side="left")
+    hi = np.searchsorted(sorted_x, hypotheses[:, 0] + window_x + slack, side="right")
+    index = lo[:, None] + np.arange(int((hi - lo).max()))[None, :]
+    inside = index < hi[:, None]
+    index = np.minimum(index, n - 1)
+    close = (
+        inside
+        & (np.abs(sorted_x[index] - hypotheses[:, None, 0]) <= window_x)
+        & (np.abs(sorted_y[index] - hypotheses[:, None, 1]) <= window_y)
     )
-    best = close[int(np.argmax(close.sum(axis=1)))]
+    winner = hypotheses[int(np.argmax(close.sum(axis=1)))]
+    best = (np.abs(d[:, 0] - winner[0]) <= window_x) & (np.abs(d[:, 1] - winner[1]) <= window_y)
     centre = np.median(d[best], axis=0)
     inliers = (np.abs(d[:, 0] - centre[0]) <= window_x) & (np.abs(d[:, 1] - centre[1]) <= window_y)
     return float(np.median(d[inliers, 0])), inliers

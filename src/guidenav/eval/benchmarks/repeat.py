@@ -45,6 +45,8 @@ import cv2
 
 from guidenav.config import merge, parse_overrides
 from guidenav.errors import GuideNavError
+from guidenav.eval.benchmarks.tick_parts import TickParts, instrumented
+from guidenav.eval.benchmarks.tick_parts import table as parts_table
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
 from guidenav.mapping.teach import teach
@@ -82,6 +84,7 @@ def run(
     descriptor_name: str,
     overrides: dict | None = None,
     runtimes: tuple[str, ...] = RUNTIMES,
+    parts: bool = False,
 ) -> dict:
     teach_frames = load_frames(teach_dir, width, height, fps=10.0)
     repeat_frames = load_frames(repeat_dir, width, height, fps=10.0)
@@ -98,7 +101,9 @@ def run(
                 progress=False,
             )
         base = merge({"pipeline": {"move_while_localizing": True}}, overrides or {})
-        per_runtime = _time_runtimes(map_path, "bench", base, runtimes, repeat_frames, passes, warmup)
+        per_runtime = _time_runtimes(
+            map_path, "bench", base, runtimes, repeat_frames, passes, warmup, parts
+        )
     return _runtime_report(per_runtime) | {
         "map_keyframes": result.keyframes,
         "descriptor": descriptor_name,
@@ -118,6 +123,7 @@ class _Timed:
     full: StageStats = field(default_factory=StageStats)
     every: StageStats = field(default_factory=StageStats)
     alone: StageStats = field(default_factory=StageStats)
+    parts: TickParts | None = None  # the pose stage's parts per tick (``--parts``), default runtime only
 
 
 def _time_runtimes(
@@ -128,12 +134,19 @@ def _time_runtimes(
     frames: list[Frame],
     passes: int,
     warmup: int,
+    parts: bool = False,
 ) -> dict[str, _Timed]:
     timed = {}
     for runtime in runtimes:
         settings = settings_from_dict(merge(base, {"pose": {"extractor": {"runtime": runtime}}}))
         timed[runtime] = _Timed(build_pipeline(map_path, route, settings, robot=NullRobot(), progress=False))
-    _time_ticks(timed, frames, passes, warmup)
+    if not parts:
+        _time_ticks(timed, frames, passes, warmup)
+        return timed
+    first = timed[runtimes[0]]
+    first.parts = TickParts()
+    with instrumented(first.pipeline, first.parts):
+        _time_ticks(timed, frames, passes, warmup)
     return timed
 
 
@@ -157,9 +170,14 @@ def _tick(entry: _Timed, frame: Frame, tick: int, warmup: int) -> None:
     # Reloc3r's pose stage extracts no features: then there is no extraction to time alone
     stage = pipeline.pose_estimator
     extractor = navigation.extractor if navigation is not None else getattr(stage, "extractor", None)
+    if entry.parts is not None:
+        entry.parts.start_tick()
     cpu_start = time.process_time()
     step = pipeline.step(frame, now=0.1 * tick)
     cpu_ms = (time.process_time() - cpu_start) * 1e3
+    full = step.pose is not None and step.pose.reason not in ("lost", "localizing")
+    if entry.parts is not None and tick >= warmup and full:
+        entry.parts.end_tick(step.timings_ms["total"])
     alone = {}
     if extractor is not None:
         image = pipeline.prepare(frame.image)
@@ -172,7 +190,7 @@ def _tick(entry: _Timed, frame: Frame, tick: int, warmup: int) -> None:
     if tick < warmup:
         return
     entry.every.add(step.timings_ms)
-    if step.pose is not None and step.pose.reason not in ("lost", "localizing"):
+    if full:
         entry.full.add({**step.timings_ms, "cpu_total": cpu_ms})
         if alone:
             entry.alone.add(alone)
@@ -195,6 +213,8 @@ def _runtime_report(timed: dict[str, _Timed]) -> dict:
         if entry.full.count == 0:
             raise GuideNavError(f"{runtime}: the pose stage never ran on a localized frame; nothing to time")
         per_runtime[runtime] = _report_dict(entry.full.summary(), entry.every, entry.full, entry.alone)
+        if entry.parts is not None:
+            per_runtime[runtime]["tick_parts"] = entry.parts.summary()
     first = next(iter(per_runtime.values()))
     return first | {"runtime": next(iter(per_runtime)), "runtimes": per_runtime}
 
@@ -230,6 +250,7 @@ def run_sim(
     overrides: dict | None = None,
     seed: int = 3,
     runtimes: tuple[str, ...] = RUNTIMES,
+    parts: bool = False,
 ) -> dict:
     """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
     from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
@@ -257,7 +278,7 @@ def run_sim(
         with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
             frames = list(source)
         per_runtime = _time_runtimes(
-            taught.map_path, taught.route_name, overrides or {}, runtimes, frames, passes, warmup
+            taught.map_path, taught.route_name, overrides or {}, runtimes, frames, passes, warmup, parts
         )
         keyframes = taught.teach_result.keyframes
     return _runtime_report(per_runtime) | {
@@ -303,6 +324,11 @@ def main(argv: list[str] | None = None) -> int:
         default=",".join(RUNTIMES),
         help="XFeat network runtimes, timed interleaved in one run; the first is reported at the top level",
     )
+    parser.add_argument(
+        "--parts",
+        action="store_true",
+        help="time the pose stage's parts per tick on the first runtime: typical ticks against the slowest",
+    )
     parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON here")
     args = parser.parse_args(argv)
     try:
@@ -322,7 +348,7 @@ def _report(args: argparse.Namespace) -> int:
     if not runtimes or any(r not in RUNTIMES for r in runtimes) or len(set(runtimes)) != len(runtimes):
         raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")
     if args.scene == "sim":
-        report = run_sim(args.passes, args.warmup, overrides, runtimes=runtimes)
+        report = run_sim(args.passes, args.warmup, overrides, runtimes=runtimes, parts=args.parts)
     else:
         for folder in (args.teach, args.repeat):
             if not folder.is_dir():
@@ -339,6 +365,7 @@ def _report(args: argparse.Namespace) -> int:
             args.descriptor,
             overrides,
             runtimes,
+            args.parts,
         )
     print(
         f"repeat loop at 320x240, {report['scene']}, map of {report['map_keyframes']} keyframes, "
@@ -365,6 +392,10 @@ def _report(args: argparse.Namespace) -> int:
         ratio = r["tick_over_extraction_p95"]
         extraction = f"{ratio}x the extraction p95" if ratio else "no feature extraction in this pose stage"
         print(f"{name}: end to end p50 {r['p50_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms, {extraction}{network}")
+    first = report["runtimes"][names[0]]
+    if "tick_parts" in first:
+        print(f"{names[0]}: the pose stage's parts per tick")
+        print(parts_table(first["tick_parts"]))
     print(f"load average {report['load_average_1min'][0]} -> {report['load_average_1min'][1]}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")

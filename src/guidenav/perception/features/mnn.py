@@ -21,7 +21,7 @@ class MnnConfig:
     max_ratio: float = setting(1.0, gt=0, le=1)  # Lowe ratio on distances; 1.0 disables it
 
 
-def _similarity(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+def cosine_similarity(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
     """Cosine similarities (rows of unit vectors).
 
     Through torch when it is installed: numpy's OpenBLAS threads spin against the other
@@ -55,6 +55,24 @@ def _binary_best(d0: np.ndarray, d1: np.ndarray, second: bool) -> tuple[np.ndarr
     return best, sim1, sim2
 
 
+def mutual_best(sim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's best column of a similarity matrix, and whether that column's best row is this row.
+
+    A row is its column's best when it holds the column's maximum: one maximum across the rows (a
+    vectorised reduction) and a comparison, instead of an argmax down the columns, which is slow
+    over a row-major matrix in numpy and torch alike (several times the 1024 x 1024 product itself
+    on a 2-core machine), or a second, transposed product, which costs as much as the first.
+    Where rows tie for a column's maximum, the first of them whose best it is keeps it.
+    """
+    rows = np.arange(sim.shape[0])
+    best01 = np.argmax(sim, axis=1)
+    holders = np.flatnonzero(sim[rows, best01] >= sim.max(axis=0)[best01])
+    _, first = np.unique(best01[holders], return_index=True)
+    mutual = np.zeros(sim.shape[0], bool)
+    mutual[holders[first]] = True
+    return best01, mutual
+
+
 @MATCHERS.register(MnnConfig, "mutual nearest neighbours with a similarity floor (float or binary)")
 class MnnMatcher:
 
@@ -68,13 +86,11 @@ class MnnMatcher:
         if d0.dtype == np.uint8:
             ratio = self.config.max_ratio < 1.0
             best01, best_sim, second = _binary_best(d0, d1, ratio)
-            best10 = _binary_best(d1, d0, False)[0]
+            mutual = _binary_best(d1, d0, False)[0][best01] == np.arange(len(d0))
             dist1, dist2 = 1.0 - best_sim, 1.0 - second
         else:
-            sim = _similarity(d0, d1)
-            best01 = np.argmax(sim, axis=1)
-            # a second product is cheaper than a column-wise argmax over a large strided matrix
-            best10 = np.argmax(_similarity(d1, d0), axis=1)
+            sim = cosine_similarity(d0, d1)
+            best01, mutual = mutual_best(sim)
             best_sim = sim[np.arange(len(d0)), best01]
             second = (
                 np.partition(sim, -2, axis=1)[:, -2]
@@ -85,7 +101,7 @@ class MnnMatcher:
             dist1 = np.sqrt(np.maximum(2.0 - 2.0 * best_sim, 0.0))
             dist2 = np.sqrt(np.maximum(2.0 - 2.0 * second, 0.0))
         index0 = np.arange(len(d0))
-        keep = (best10[best01] == index0) & (best_sim >= self.config.min_similarity)
+        keep = mutual & (best_sim >= self.config.min_similarity)
         if self.config.max_ratio < 1.0:
             keep &= dist1 <= self.config.max_ratio * dist2
         index0 = index0[keep]
@@ -108,9 +124,9 @@ def match_to_subset(
     """
     if len(subset) == 0 or len(live) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    forward = _similarity(keyframe[subset], live)  # (S, L)
+    forward = cosine_similarity(keyframe[subset], live)  # (S, L)
     best_live = np.argmax(forward, axis=1)
     best_sim = forward[np.arange(len(subset)), best_live]
-    back = _similarity(live[best_live], keyframe)  # (S, K): is the subset row that live feature's best?
+    back = cosine_similarity(live[best_live], keyframe)  # (S, K): is the subset row that live feature's best?
     keep = (np.argmax(back, axis=1) == subset) & (best_sim >= min_similarity)
     return best_live[keep].astype(np.int64), np.flatnonzero(keep).astype(np.int64)
