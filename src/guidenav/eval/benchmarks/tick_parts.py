@@ -91,7 +91,7 @@ def instrumented(pipeline: Any, parts: TickParts):
     measurer = navigation.fine.measurer
     extractor = navigation.extractor
     solve_pnp = route_measurement.solve_pnp
-    originals = {"extract": extractor.extract}
+    own_extract = vars(extractor).get("extract")  # an attribute of the object itself, kept as it was
     extractor.extract = parts.timed("extraction", extractor.extract)
     pnp = parts.timed("pnp", solve_pnp)
     route_measurement.solve_pnp = pnp
@@ -113,7 +113,10 @@ def instrumented(pipeline: Any, parts: TickParts):
         yield parts
     finally:
         route_measurement.solve_pnp = solve_pnp
-        extractor.extract = originals["extract"]
+        if own_extract is not None:
+            extractor.extract = own_extract
+        else:
+            vars(extractor).pop("extract", None)
         for name in ("_solve", "_heading", "verify"):
             measurer.__dict__.pop(name, None)
 
