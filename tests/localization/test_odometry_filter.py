@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from guidenav.errors import GuideNavError
-from guidenav.localization.bayes_filter import FILTERS, descriptor_distances, node_positions, step
+from guidenav.localization.bayes_filter import (
+    FILTERS,
+    OdometryFilter,
+    OdometryFilterConfig,
+    descriptor_distances,
+    node_positions,
+    step,
+)
 
 
 def one_hot(n: int, i: int) -> np.ndarray:
@@ -151,3 +158,35 @@ def test_scale_hypotheses_learn_a_speed_mismatch_that_a_fixed_scale_drags_behind
 def test_with_an_exact_odometry_the_scale_stays_near_one():
     _, f = _track({}, 1.0)
     assert float(f.scale_weights @ f.scales) == pytest.approx(1.0, abs=0.03)
+
+
+def _moved_one_scale_at_a_time(belief, delta_m, positions_m, scales, weights):
+    """The prediction hypothesis by hypothesis (the reference for the one over all of them)."""
+    n = belief.size
+    index = np.arange(n, dtype=np.float64)
+    rows, travelled = [], 0.0
+    for weight, scale in zip(weights, scales, strict=True):
+        target = np.interp(positions_m + scale * delta_m, positions_m, index)
+        travelled += weight * float(np.dot(belief, np.abs(target - index)))
+        low = np.floor(target).astype(np.int64)
+        frac = target - low
+        row = np.bincount(low, belief * (1.0 - frac), minlength=n)
+        row += np.bincount(np.minimum(low + 1, n - 1), belief * frac, minlength=n)
+        rows.append(row)
+    return weights @ np.array(rows), travelled
+
+
+@pytest.mark.parametrize("delta_m", [0.0, 0.37, 2.5, -0.4, 40.0])
+def test_the_prediction_over_all_scale_hypotheses_equals_one_at_a_time(delta_m):
+    rng = np.random.default_rng(2)
+    positions = np.cumsum(rng.uniform(0.5, 1.0, 60))
+    belief = rng.random(60)
+    belief /= belief.sum()
+    filt = OdometryFilter(OdometryFilterConfig(odometry_scale_drift_per_m=0.0))
+    assert filt.scales.size > 1
+    moved, travelled = filt._move_by_odometry(belief, delta_m, positions)
+    expected, expected_travelled = _moved_one_scale_at_a_time(
+        belief, delta_m, positions, filt.scales, filt.scale_weights
+    )
+    np.testing.assert_allclose(moved, expected, atol=1e-12)
+    assert travelled == pytest.approx(expected_travelled, abs=1e-9)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import textwrap
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -18,6 +19,7 @@ from guidenav.errors import GuideNavError, ModelWeightsError
 from guidenav.perception.descriptors import DESCRIPTORS, create_descriptor
 from guidenav.perception.descriptors.cosplace import CosPlaceConfig, CosPlaceDescriptor, CosPlaceNet
 from guidenav.perception.descriptors.dinov3 import DinoV3Config, DinoV3Descriptor
+from guidenav.perception.descriptors.thumbnail import ThumbnailConfig, ThumbnailDescriptor
 
 
 def images(n: int, h: int = 90, w: int = 120, seed: int = 0) -> list[np.ndarray]:
@@ -173,3 +175,27 @@ def test_cosplace_missing_garbage_or_pickled_checkpoints_are_one_line_errors(tmp
     torch.save({"state_dict": _Pickled()}, pickled)
     with pytest.raises(ModelWeightsError, match="weights-only"):
         create_descriptor("cosplace", {"weights": str(pickled)})
+
+
+def _patch_loop(image: np.ndarray, config: ThumbnailConfig) -> np.ndarray:
+    """The thumbnail normalised patch by patch (the reference for the whole-array version)."""
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    small = cv2.resize(gray, (config.width, config.height), interpolation=cv2.INTER_AREA).astype(np.float32)
+    out = np.empty_like(small)
+    p = config.patch
+    for y in range(0, small.shape[0], p):
+        for x in range(0, small.shape[1], p):
+            block = small[y : y + p, x : x + p]
+            out[y : y + p, x : x + p] = (block - block.mean()) / (block.std() + 1e-3)
+    v = out.ravel()
+    return v / np.linalg.norm(v)
+
+
+@pytest.mark.parametrize("size", [(32, 16, 8), (30, 20, 8), (16, 16, 4)])
+def test_thumbnail_patches_normalised_at_once_equal_the_patch_loop(size):
+    width, height, patch = size
+    config = ThumbnailConfig(width=width, height=height, patch=patch)
+    rng = np.random.default_rng(width)
+    image = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    got = ThumbnailDescriptor(config).describe([image])[0]
+    np.testing.assert_allclose(got, _patch_loop(image, config), atol=1e-6)

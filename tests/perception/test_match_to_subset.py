@@ -1,6 +1,7 @@
 """Matching a frame to a keyframe's 3D-point features gives the full mutual match restricted to them."""
 
 import numpy as np
+import pytest
 
 from guidenav.perception.features.base import LocalFeatures
 from guidenav.perception.features.mnn import MnnConfig, MnnMatcher, match_to_subset, mutual_best
@@ -16,17 +17,18 @@ def _features(descriptors):
     return LocalFeatures(np.zeros((n, 2), np.float32), descriptors, np.ones(n, np.float32), (320, 240))
 
 
-def test_subset_match_equals_the_full_mutual_match_on_the_subset():
+@pytest.mark.parametrize("floor", [0.0, MnnConfig().min_similarity, 0.995])
+def test_subset_match_equals_the_full_mutual_match_on_the_subset(floor):
     rng = np.random.default_rng(0)
     keyframe = _unit(rng, 1024)
     live = np.concatenate([keyframe[:500] + 0.05 * _unit(rng, 500), _unit(rng, 524)])
     live /= np.linalg.norm(live, axis=1, keepdims=True)
     subset = np.sort(rng.choice(1024, 100, replace=False))
-    full = MnnMatcher(MnnConfig()).match(_features(live), _features(keyframe))
+    full = MnnMatcher(MnnConfig(min_similarity=floor)).match(_features(live), _features(keyframe))
     expected = {(int(a), int(b)) for a, b in zip(full.index0, full.index1, strict=True) if b in set(subset)}
-    live_index, position = match_to_subset(live, keyframe, subset, MnnConfig().min_similarity)
+    live_index, position = match_to_subset(live, keyframe, subset, floor)
     assert {(int(a), int(subset[p])) for a, p in zip(live_index, position, strict=True)} == expected
-    assert len(expected) > 20  # the scene has true partners in the subset
+    assert len(expected) > 20 or floor > 0.99  # the scene has true partners in the subset
     empty = match_to_subset(live, keyframe, np.zeros(0, np.int64), 0.8)
     assert len(empty[0]) == 0
 

@@ -373,16 +373,19 @@ class OdometryFilter:
             w = self.scale_weights
             spread = np.r_[w[:1], w[:-1]] + np.r_[w[1:], w[-1:]]  # neighbours, reflected at the ends
             self.scale_weights = (1.0 - q) * w + 0.5 * q * spread
-        moved_by_scale = np.empty((self.scales.size, n))
-        travelled = 0.0
-        for k, scale in enumerate(self.scales):
-            target = np.interp(positions_m + scale * odom_delta_m, positions_m, index)  # clamps at both ends
-            travelled += self.scale_weights[k] * float(np.dot(belief, np.abs(target - index)))
-            low = np.floor(target).astype(np.int64)
-            frac = target - low
-            high = np.minimum(low + 1, n - 1)
-            moved_by_scale[k] = np.bincount(low, belief * (1.0 - frac), minlength=n)
-            moved_by_scale[k] += np.bincount(high, belief * frac, minlength=n)
+        # every hypothesis at once: one interpolation and one scatter over (scales x nodes)
+        count = self.scales.size
+        shifted = positions_m[None, :] + self.scales[:, None] * odom_delta_m
+        target = np.interp(shifted.ravel(), positions_m, index).reshape(count, n)  # clamps at both ends
+        travelled = float(self.scale_weights @ (np.abs(target - index) @ belief))
+        low = np.floor(target).astype(np.int64)
+        frac = target - low
+        high = np.minimum(low + 1, n - 1)
+        offset = (np.arange(count) * n)[:, None]
+        size = count * n
+        moved = np.bincount((low + offset).ravel(), (belief * (1.0 - frac)).ravel(), minlength=size)
+        moved += np.bincount((high + offset).ravel(), (belief * frac).ravel(), minlength=size)
+        moved_by_scale = moved.reshape(count, n)
         self._moved_by_scale = moved_by_scale if self.scales.size > 1 else None
         return self.scale_weights @ moved_by_scale, travelled
 

@@ -49,9 +49,15 @@ class ThumbnailDescriptor:
         small = cv2.resize(gray, (self.config.width, self.config.height), interpolation=cv2.INTER_AREA)
         small = small.astype(np.float32)
         p = self.config.patch
+        height, width = small.shape
+        if height % p == 0 and width % p == 0:  # whole patches: one reduction over all of them
+            blocks = small.reshape(height // p, p, width // p, p)
+            mean = blocks.mean(axis=(1, 3), keepdims=True)
+            std = blocks.std(axis=(1, 3), keepdims=True)
+            return ((blocks - mean) / (std + 1e-3)).ravel()
         out = np.empty_like(small)
-        for y in range(0, small.shape[0], p):
-            for x in range(0, small.shape[1], p):
+        for y in range(0, height, p):  # edge patches are smaller
+            for x in range(0, width, p):
                 block = small[y : y + p, x : x + p]
                 out[y : y + p, x : x + p] = (block - block.mean()) / (block.std() + 1e-3)
         return out.ravel()

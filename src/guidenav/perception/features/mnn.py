@@ -118,15 +118,19 @@ def match_to_subset(
     """Mutual nearest neighbours of the keyframe rows ``subset`` among all of ``live``, checked
     back against all of ``keyframe``; returns (live index, position in ``subset``).
 
-    The same pairs as a full mutual match restricted to ``subset``, for two products of
+    The same pairs as a full mutual match restricted to ``subset``, for two products of at most
     len(subset) rows instead of one of len(keyframe): the 3D points of a keyframe are a tenth
-    of its features, and matching a frame to three keyframes' points runs every tick.
+    of its features, and matching a frame to three keyframes' points runs every tick. The check
+    back runs only for the rows whose best similarity clears the floor.
     """
     if len(subset) == 0 or len(live) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     forward = cosine_similarity(keyframe[subset], live)  # (S, L)
     best_live = np.argmax(forward, axis=1)
-    best_sim = forward[np.arange(len(subset)), best_live]
-    back = cosine_similarity(live[best_live], keyframe)  # (S, K): is the subset row that live feature's best?
-    keep = (np.argmax(back, axis=1) == subset) & (best_sim >= min_similarity)
-    return best_live[keep].astype(np.int64), np.flatnonzero(keep).astype(np.int64)
+    # only the rows above the floor can be kept: the check back is made for those alone
+    above = np.flatnonzero(forward[np.arange(len(subset)), best_live] >= min_similarity)
+    if len(above) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    back = cosine_similarity(live[best_live[above]], keyframe)  # is the subset row that live feature's best?
+    kept = above[np.argmax(back, axis=1) == subset[above]]
+    return best_live[kept].astype(np.int64), kept.astype(np.int64)
