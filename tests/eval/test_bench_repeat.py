@@ -32,3 +32,11 @@ def test_absent_reloc3r_weights_are_one_line_and_exit_2(shared_data, tmp_path, c
     assert main([*args, "--weights", str(tmp_path / "none.pth")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not exist" in err[-1]
+
+
+def test_parts_of_a_route_without_a_metric_path_are_one_line_and_exit_2(shared_data, capsys):
+    nordland = shared_data("nordland_640x360_f900-950")
+    args = ["--scene", "nordland", "--teach", str(nordland / "summer"), "--repeat", str(nordland / "winter")]
+    assert main([*args, "--runtimes", "onnx", "--parts"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no metric path" in err[-1]

@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 
+from guidenav.errors import GuideNavError
 from guidenav.eval.benchmarks import tick_parts
 from guidenav.eval.benchmarks.tick_parts import TickParts, instrumented
 from guidenav.localization import route_measurement
@@ -65,5 +66,5 @@ def test_parts_are_timed_apart_and_the_wrappers_are_removed(monkeypatch):
 
 def test_a_route_without_a_metric_path_has_no_parts():
     no_path = SimpleNamespace(navigation=None)
-    with pytest.raises(ValueError, match="route-frame"), instrumented(no_path, TickParts()):
+    with pytest.raises(GuideNavError, match="route-frame"), instrumented(no_path, TickParts()):
         pass

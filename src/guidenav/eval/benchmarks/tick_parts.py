@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from guidenav.errors import GuideNavError
 from guidenav.localization import route_measurement
 
 PARTS = ("extraction", "matching", "pnp", "heading", "verify")
@@ -44,6 +45,10 @@ class TickParts:
         for part in PARTS:
             self.ms[part].append(self._ms[part])
             self.calls[part].append(self._calls[part])
+
+    def so_far_ms(self, part: str) -> float:
+        """What ``part`` has taken in this tick until now."""
+        return self._ms[part]
 
     def add(self, part: str, ms: float) -> None:
         self._ms[part] += ms
@@ -87,7 +92,10 @@ def instrumented(pipeline: Any, parts: TickParts):
     """
     navigation = pipeline.navigation
     if navigation is None:
-        raise ValueError("the tick parts are those of the route-frame path; this route has no metric path")
+        raise GuideNavError(
+            "--parts times the parts of the route-frame path, and this route has no metric path "
+            "(the sim scene has one)"
+        )
     measurer = navigation.fine.measurer
     extractor = navigation.extractor
     solve_pnp = route_measurement.solve_pnp
@@ -98,12 +106,12 @@ def instrumented(pipeline: Any, parts: TickParts):
     solve = measurer._solve
 
     def matching_then_pnp(*args: Any, **kwargs: Any) -> Any:
-        before = parts._ms["pnp"]
+        before = parts.so_far_ms("pnp")
         t0 = time.perf_counter()
         try:
             return solve(*args, **kwargs)
         finally:
-            spent = (time.perf_counter() - t0) * 1e3 - (parts._ms["pnp"] - before)
+            spent = (time.perf_counter() - t0) * 1e3 - (parts.so_far_ms("pnp") - before)
             parts.add("matching", spent)
 
     measurer._solve = matching_then_pnp
