@@ -86,10 +86,12 @@ def vote_shift2d(
         & (np.abs(sorted_x[index] - hypotheses[:, None, 0]) <= window_x)
         & (np.abs(sorted_y[index] - hypotheses[:, None, 1]) <= window_y)
     )
+
+    def inside_window(centre: np.ndarray) -> np.ndarray:
+        return (np.abs(d[:, 0] - centre[0]) <= window_x) & (np.abs(d[:, 1] - centre[1]) <= window_y)
+
     winner = hypotheses[int(np.argmax(close.sum(axis=1)))]
-    best = (np.abs(d[:, 0] - winner[0]) <= window_x) & (np.abs(d[:, 1] - winner[1]) <= window_y)
-    centre = np.median(d[best], axis=0)
-    inliers = (np.abs(d[:, 0] - centre[0]) <= window_x) & (np.abs(d[:, 1] - centre[1]) <= window_y)
+    inliers = inside_window(np.median(d[inside_window(winner)], axis=0))
     return float(np.median(d[inliers, 0])), inliers
 
 

@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
-from guidenav.mapping.map_store import MapStore
+from guidenav.mapping.map_blobs import encode_keyframe_image
+from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
 from guidenav.perception.features import EXTRACTORS, MATCHERS
 from guidenav.provenance import source_commit
 from guidenav.recording.topics import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
@@ -41,9 +42,11 @@ def _grey_mean(rgb: np.ndarray) -> np.ndarray:
 
 
 def encodings() -> dict[str, Callable[[np.ndarray], np.ndarray]]:
-    """Name -> encoder of an RGB image; the first is the map file's (colour JPEG, quality 60)."""
+    """Name -> encoder of an RGB image; the first is the map file's own (``encode_keyframe_image``)."""
     out: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-        "colour jpeg q60 (map file)": lambda im: _jpeg(cv2.cvtColor(im, cv2.COLOR_RGB2BGR), 60),
+        "colour jpeg q60 (map file)": lambda im: np.frombuffer(
+            encode_keyframe_image(im, KeyframeImageConfig()), np.uint8
+        ),
         "grey (luma) jpeg q60": lambda im: _jpeg(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY), 60),
         "grey (mean) jpeg q60": lambda im: _jpeg(_grey_mean(im), 60),
     }
