@@ -11,6 +11,7 @@ array operations, because at 320x240 the decoding was a third of an extraction.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,25 +72,50 @@ def _source_coordinate(position: np.ndarray, input_extent: int, map_extent: int)
     return ((normalised + 1.0) * map_extent - 1.0) / 2.0
 
 
+@functools.lru_cache(maxsize=32)
+def axis_taps(input_extent: int, map_extent: int, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """For every input pixel along one axis: the map pixels a sample there reads, (extent, taps)
+    and clipped into the map, and their float32 weights, zero for taps outside it (zero padding).
+
+    Keypoints sit on whole pixels of the network input, so each axis has only that many
+    sampling positions: the weights are computed once per image size and looked up per
+    keypoint. Computing them per keypoint was half of the descriptors' sampling time.
+    ``kind``: "nearest" (one tap, weight 1), "linear" (two) or "cubic" (four, A = -0.75).
+    """
+    source = _source_coordinate(np.arange(input_extent), input_extent, map_extent)
+    if kind == "nearest":
+        index = np.rint(source).astype(np.int64)[:, None]
+        weight = np.ones(index.shape, np.float32)
+    else:
+        start = np.floor(source)
+        weights_of, offset = (_linear_weights, 0) if kind == "linear" else (_cubic_weights, -1)
+        weight = weights_of((source - start).astype(np.float32))
+        index = start.astype(np.int64)[:, None] + offset + np.arange(weight.shape[1])
+    weight = np.where((index >= 0) & (index < map_extent), weight, 0.0).astype(np.float32)
+    index = np.clip(index, 0, map_extent - 1)
+    index.flags.writeable = weight.flags.writeable = False  # shared by every call: read-only
+    return index, weight
+
+
 def sample_nearest(image: np.ndarray, points: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
-    """(N,) values of a (H, W) map at the nearest pixel, zero outside."""
+    """(N,) values of a (H, W) map at the nearest pixel, zero outside; ``points`` (N, 2) int
+    (x, y) pixels of the network input, whose size (width, height) is ``input_size``."""
     height, width = image.shape
-    x = np.rint(_source_coordinate(points[:, 0], input_size[0], width)).astype(np.int64)
-    y = np.rint(_source_coordinate(points[:, 1], input_size[1], height)).astype(np.int64)
-    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
-    out = np.zeros(len(points), image.dtype)
-    out[inside] = image[y[inside], x[inside]]
-    return out
+    columns, inside_x = axis_taps(input_size[0], width, "nearest")
+    rows, inside_y = axis_taps(input_size[1], height, "nearest")
+    x, y = points[:, 0], points[:, 1]
+    inside = (inside_x[x, 0] > 0) & (inside_y[y, 0] > 0)
+    return np.where(inside, image[rows[y, 0], columns[x, 0]], image.dtype.type(0))
 
 
 def sample_bilinear(maps: np.ndarray, points: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
-    """(N, C) values of (C, H, W) maps, bilinear with zero padding."""
-    return _sample_separable(maps, points, input_size, _linear_weights, offset=0)
+    """(N, C) values of (C, H, W) maps, bilinear with zero padding, at int pixels as above."""
+    return _sample_separable(maps, points, input_size, "linear")
 
 
 def sample_bicubic(maps: np.ndarray, points: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
-    """(N, C) values of (C, H, W) maps, bicubic (A = -0.75) with zero padding."""
-    return _sample_separable(maps, points, input_size, _cubic_weights, offset=-1)
+    """(N, C) values of (C, H, W) maps, bicubic (A = -0.75) with zero padding, at int pixels."""
+    return _sample_separable(maps, points, input_size, "cubic")
 
 
 def _linear_weights(t: np.ndarray) -> np.ndarray:
@@ -108,27 +134,20 @@ def _cubic_weights(t: np.ndarray) -> np.ndarray:
     return np.stack([far(t + 1), near(t), near(1 - t), far(2 - t)], axis=1)
 
 
-def _sample_separable(maps, points, input_size, weights_of, offset: int) -> np.ndarray:
+def _sample_separable(
+    maps: np.ndarray, points: np.ndarray, input_size: tuple[int, int], kind: str
+) -> np.ndarray:
     channels, height, width = maps.shape
-    x = _source_coordinate(points[:, 0], input_size[0], width)
-    y = _source_coordinate(points[:, 1], input_size[1], height)
-    x0 = np.floor(x)
-    y0 = np.floor(y)
-    wx = weights_of((x - x0).astype(np.float32))  # (N, taps)
-    wy = weights_of((y - y0).astype(np.float32))
-    taps = wx.shape[1]
-    columns = x0.astype(np.int64)[:, None] + offset + np.arange(taps)  # (N, taps)
-    rows = y0.astype(np.int64)[:, None] + offset + np.arange(taps)
-    wx = np.where((columns >= 0) & (columns < width), wx, 0.0)  # zero padding: taps outside read 0
-    wy = np.where((rows >= 0) & (rows < height), wy, 0.0)
-    columns = np.clip(columns, 0, width - 1)
-    rows = np.clip(rows, 0, height - 1)
-    # pixels as contiguous rows of C, so each tap gathers one row (a strided gather was 2x slower)
+    columns, weight_x = axis_taps(input_size[0], width, kind)
+    rows, weight_y = axis_taps(input_size[1], height, kind)
+    x, y = points[:, 0], points[:, 1]
+    taps = columns.shape[1]
+    index = (rows[y][:, :, None] * width + columns[x][:, None, :]).reshape(len(points), taps * taps)
+    weight = (weight_y[y][:, :, None] * weight_x[x][:, None, :]).reshape(len(points), 1, taps * taps)
+    # pixels as contiguous rows of C, so each tap gathers one row; np.take gathers them in half the
+    # time of fancy indexing (a strided gather was 2x slower still)
     flat = np.ascontiguousarray(maps.reshape(channels, height * width).T)  # (H*W, C)
-    index = (rows[:, :, None] * width + columns[:, None, :]).reshape(len(points), taps * taps)
-    values = flat[index]  # (N, taps^2, C)
-    weight = (wy[:, :, None] * wx[:, None, :]).astype(np.float32).reshape(len(points), 1, taps * taps)
-    return np.matmul(weight, values)[:, 0]
+    return np.matmul(weight, np.take(flat, index, axis=0))[:, 0]
 
 
 def _unit_rows(array: np.ndarray, axis: int) -> np.ndarray:
