@@ -62,6 +62,10 @@ def test_parts_are_timed_apart_and_the_wrappers_are_removed(monkeypatch):
     assert summary["all"]["matching_ms"] == pytest.approx(4.0, abs=3.0)
     assert summary["all"]["matching_ms"] < summary["all"]["pnp_ms"] + 1.0
     assert "ticks >= p95" in tick_parts.table(summary)
+    # were the heading free, the slowest ticks would lose its 3 ms; a part that never ran changes nothing
+    without = summary["p95_without_ms"]
+    assert without["heading"] == pytest.approx(summary["tick_p95_ms"] - 3.0, abs=1.5)
+    assert without["verify"] == pytest.approx(summary["tick_p95_ms"])
 
 
 def test_a_route_without_a_metric_path_has_no_parts():

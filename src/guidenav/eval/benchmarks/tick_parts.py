@@ -80,6 +80,10 @@ class TickParts:
                 row[f"{part}_calls"] = float(np.asarray(self.calls[part])[mask].mean())
             row["rest_ms"] = row["total_ms"] - sum(row[f"{p}_ms"] for p in PARTS if p != "verify")
             out[name] = row
+        # the tick p95 were a part free: which part the tail waits on, not only what it costs
+        out["p95_without_ms"] = {
+            part: float(np.percentile(totals - np.asarray(self.ms[part]), 95)) for part in PARTS
+        }
         return out
 
 
@@ -144,4 +148,9 @@ def table(summary: dict) -> str:
             cells.append(f"{cell:>20}")
         lines.append(f"{part:<28}" + "".join(cells))
     lines.append(f"{'total':<28}" + "".join(f"{summary[k]['total_ms']:>20.2f}" for k in heads))
+    without = summary.get("p95_without_ms", {})
+    lines.append(
+        f"tick p95 {summary['tick_p95_ms']:.2f} ms; were one part free: "
+        + ", ".join(f"{part} {ms:.2f}" for part, ms in without.items() if part != "verify")
+    )
     return "\n".join(lines)
