@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from guidenav.eval.benchmarks.repeat import main
+from guidenav.errors import GuideNavError
+from guidenav.eval.benchmarks.repeat import main, parse_variants
 
 
 def test_the_timing_bench_runs_the_pipeline_on_reloc3r(shared_data, tmp_path, capsys):
@@ -40,3 +41,23 @@ def test_parts_of_a_route_without_a_metric_path_are_one_line_and_exit_2(shared_d
     assert main([*args, "--runtimes", "onnx", "--parts"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no metric path" in err[-1]
+
+
+def test_a_variant_is_a_pipeline_of_its_own_timed_beside_the_runtime(shared_data, tmp_path):
+    nordland = shared_data("nordland_640x360_f900-950")
+    args = ["--scene", "nordland", "--teach", str(nordland / "summer"), "--repeat", str(nordland / "winter")]
+    out = tmp_path / "bench.json"
+    variant = ["--variant", "few:pose.extractor.max_keypoints=256"]
+    assert main([*args, "--runtimes", "onnx", *variant, "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert list(report["runtimes"]) == ["onnx", "few"] and report["runtime"] == "onnx"
+    assert report["variants"] == {"few": {"pose": {"extractor": {"max_keypoints": 256}}}}
+    assert report["runtimes"]["few"]["frames_timed"] == report["runtimes"]["onnx"]["frames_timed"] > 0
+
+
+def test_variants_merge_by_name_and_a_runtime_name_is_refused():
+    variants = parse_variants(["a:pipeline.extract_early=false", "a:pose.extractor.threads=2"], ("onnx",))
+    assert variants == {"a": {"pipeline": {"extract_early": False}, "pose": {"extractor": {"threads": 2}}}}
+    for bad in ("onnx:pipeline.extract_early=false", "nosetting", ":a=1"):
+        with pytest.raises(GuideNavError, match="--variant"):
+            parse_variants([bad], ("onnx",))

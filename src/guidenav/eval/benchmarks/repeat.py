@@ -13,7 +13,9 @@ stage), control (follower + safety + send) and the total.
 
 Each XFeat runtime (``--runtimes``, ONNX Runtime and torch by default) has its own pipeline
 on the same map, and the frames go through them interleaved (frame 1 on each, then frame 2 on
-each), so both are measured under one load. After each tick the feature extractor alone
+each), so both are measured under one load. ``--variant NAME:KEY=VALUE`` adds a pipeline on the
+first runtime with settings of its own, interleaved the same way: an A/B of one setting in one
+run, which a shared machine's drift between two runs cannot tilt. After each tick the feature extractor alone
 (``extraction``: network and decoding) and the network alone (``network``) are timed on the
 same frame: the design targets are tick p95 <= 1.5x extraction p95 (route-frame work) and
 <= 1.5x network p95 (speed work).
@@ -85,6 +87,7 @@ def run(
     overrides: dict | None = None,
     runtimes: tuple[str, ...] = RUNTIMES,
     parts: bool = False,
+    variants: dict[str, dict] | None = None,
 ) -> dict:
     teach_frames = load_frames(teach_dir, width, height, fps=10.0)
     repeat_frames = load_frames(repeat_dir, width, height, fps=10.0)
@@ -102,12 +105,13 @@ def run(
             )
         base = merge({"pipeline": {"move_while_localizing": True}}, overrides or {})
         per_runtime = _time_runtimes(
-            map_path, "bench", base, runtimes, repeat_frames, passes, warmup, parts
+            map_path, "bench", base, runtimes, repeat_frames, passes, warmup, parts, variants
         )
     return _runtime_report(per_runtime) | {
         "map_keyframes": result.keyframes,
         "descriptor": descriptor_name,
         "settings": overrides or {},
+        "variants": variants or {},
         "scene": "nordland",
         "teach": str(teach_dir),
         "repeat": str(repeat_dir),
@@ -135,11 +139,16 @@ def _time_runtimes(
     passes: int,
     warmup: int,
     parts: bool = False,
+    variants: dict[str, dict] | None = None,
 ) -> dict[str, _Timed]:
+    """One pipeline per runtime, then one per variant (the first runtime, with the variant's settings)."""
+    runs = {runtime: {"pose": {"extractor": {"runtime": runtime}}} for runtime in runtimes}
+    for name, overrides in (variants or {}).items():
+        runs[name] = merge(runs[runtimes[0]], overrides)
     timed = {}
-    for runtime in runtimes:
-        settings = settings_from_dict(merge(base, {"pose": {"extractor": {"runtime": runtime}}}))
-        timed[runtime] = _Timed(build_pipeline(map_path, route, settings, robot=NullRobot(), progress=False))
+    for name, settings_of_run in runs.items():
+        settings = settings_from_dict(merge(base, settings_of_run))
+        timed[name] = _Timed(build_pipeline(map_path, route, settings, robot=NullRobot(), progress=False))
     if not parts:
         _time_ticks(timed, frames, passes, warmup)
         return timed
@@ -251,6 +260,7 @@ def run_sim(
     seed: int = 3,
     runtimes: tuple[str, ...] = RUNTIMES,
     parts: bool = False,
+    variants: dict[str, dict] | None = None,
 ) -> dict:
     """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
     from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
@@ -278,12 +288,14 @@ def run_sim(
         with open_source(f"bag:{bag}#{RECORD_IMAGE_TOPIC}", odom_topic=RECORD_ODOM_TOPIC) as source:
             frames = list(source)
         per_runtime = _time_runtimes(
-            taught.map_path, taught.route_name, overrides or {}, runtimes, frames, passes, warmup, parts
+            taught.map_path, taught.route_name, overrides or {}, runtimes, frames, passes, warmup, parts,
+            variants,
         )
         keyframes = taught.teach_result.keyframes
     return _runtime_report(per_runtime) | {
         "map_keyframes": keyframes,
         "settings": overrides or {},
+        "variants": variants or {},
         "scene": f"sim: 60 m route, dev seed {seed}, teach noon, repeat bag overcast+moved",
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
@@ -325,6 +337,14 @@ def main(argv: list[str] | None = None) -> int:
         help="XFeat network runtimes, timed interleaved in one run; the first is reported at the top level",
     )
     parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME:KEY=VALUE",
+        help="a pipeline on the first runtime with this setting besides, timed interleaved with the "
+        "others (repeat a NAME for more settings)",
+    )
+    parser.add_argument(
         "--parts",
         action="store_true",
         help="time the pose stage's parts per tick on the first runtime: typical ticks against the slowest",
@@ -338,6 +358,20 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
 
 
+def parse_variants(texts: list[str], runtimes: tuple[str, ...]) -> dict[str, dict]:
+    """``NAME:KEY=VALUE`` items to {name: settings}; one name's items are merged."""
+    variants: dict[str, dict] = {}
+    for text in texts:
+        name, _, setting = text.partition(":")
+        name = name.strip()
+        if not name or not setting or name in runtimes:
+            raise GuideNavError(
+                f"--variant takes NAME:KEY=VALUE with a NAME other than the runtimes', got {text!r}"
+            )
+        variants[name] = merge(variants.get(name, {}), parse_overrides([setting]))
+    return variants
+
+
 def _report(args: argparse.Namespace) -> int:
     if args.passes < 1 or args.warmup < 0 or args.width < 16 or args.height < 16:
         raise GuideNavError("--passes >= 1, --warmup >= 0 and an image of at least 16x16 are needed")
@@ -347,8 +381,11 @@ def _report(args: argparse.Namespace) -> int:
     runtimes = tuple(r.strip() for r in args.runtimes.split(",") if r.strip())
     if not runtimes or any(r not in RUNTIMES for r in runtimes) or len(set(runtimes)) != len(runtimes):
         raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")
+    variants = parse_variants(args.variant, runtimes)
     if args.scene == "sim":
-        report = run_sim(args.passes, args.warmup, overrides, runtimes=runtimes, parts=args.parts)
+        report = run_sim(
+            args.passes, args.warmup, overrides, runtimes=runtimes, parts=args.parts, variants=variants
+        )
     else:
         for folder in (args.teach, args.repeat):
             if not folder.is_dir():
@@ -366,6 +403,7 @@ def _report(args: argparse.Namespace) -> int:
             overrides,
             runtimes,
             args.parts,
+            variants,
         )
     print(
         f"repeat loop at 320x240, {report['scene']}, map of {report['map_keyframes']} keyframes, "
