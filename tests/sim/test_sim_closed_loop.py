@@ -2,14 +2,13 @@
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
 from guidenav.eval.closed_loop.metrics import summarise
 from guidenav.eval.closed_loop.scenario import ScenarioConfig, repeat_route, teach_route
 from guidenav.mapping.map_store import MapStore
-from guidenav.runtime.pipeline import PipelineConfig, RepeatSettings
+from guidenav.runtime.pipeline import RepeatSettings
 from guidenav.sim.conditions import parse_conditions
 from guidenav.sim.world import TownConfig
 
@@ -58,14 +57,6 @@ def test_short_route_repeats_without_interventions(tmp_path: Path):
     assert result.collisions == 0
     assert result.turns_ok == 2
     assert log.completed
-    # The extraction started early, on its worker thread, changes nothing the robot did: the same
-    # route repeated with it off gives the same ticks (all but their wall-clock milliseconds).
-    sequential = RepeatSettings(pipeline=PipelineConfig(extract_early=False))
-    again, _, _ = repeat_route(cfg, taught, sequential, seed=3, progress=False)
-    assert set(again.ticks) == set(log.ticks)
-    for column in set(log.ticks) - {"ms"}:
-        values = log.ticks[column]
-        assert np.array_equal(again.ticks[column], values, equal_nan=values.dtype.kind == "f"), column
 
 
 def _bag_reads_as_a_recording(mcap: Path) -> None:

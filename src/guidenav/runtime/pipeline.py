@@ -55,7 +55,6 @@ from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator,
 from guidenav.perception.twoview.mounting import CameraMount
 from guidenav.progress import progress_bar
 from guidenav.runtime.cues import CueConfig, LandmarkCues, route_landmarks
-from guidenav.runtime.early_features import EarlyFeatures
 from guidenav.runtime.robots import ROBOTS, Robot
 from guidenav.runtime.stops import LandmarkStops, StopConfig, stop_points
 from guidenav.types import (
@@ -132,10 +131,6 @@ class PipelineConfig:
     # threads that wait on each other made XFeat's p95 several times worse than one (measured
     # on this machine under load: median 88 ms with 1 thread vs 757 ms with 2).
     torch_threads: int = setting(1, ge=1, le=1024)
-    # On a route with a metric path, the pose stage's feature extraction starts on a worker thread
-    # before the coarse stage runs, which then runs beside it on the other core (``runtime.
-    # early_features``): the same results, a tick shorter by the coarse stage. Off for one core.
-    extract_early: bool = True
     # "Arrived" is earned. Without a metric path: the last keyframe confirmed by a valid pose on
     # this many frames in a row (a belief that jumps to the end on look-alike views has none).
     arrival_confirm_frames: int = setting(3, ge=1)
@@ -244,7 +239,6 @@ class RepeatPipeline:
         self.path_check = path_check  # the path-blocked stop's obstacle distance (depth, or vision)
         self.keyframe_images: list[np.ndarray] = []  # for the rerun log; set by build_pipeline
         self._memory = _Memory()
-        self._early_features = EarlyFeatures(navigation.extractor) if navigation is not None else None
 
     def prepare(self, image: np.ndarray) -> np.ndarray:
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
@@ -407,8 +401,6 @@ class RepeatPipeline:
             self.cues.reset()
         if self.stops is not None:
             self.stops.reset()
-        if self._early_features is not None:
-            self._early_features.drop()
         self._memory = _Memory()
 
     def _subgoal_steering(
@@ -442,18 +434,14 @@ class RepeatPipeline:
         memory = self._memory
         fine = navigation.fine
         started = fine.estimator.status is not EstimatorStatus.UNINITIALISED
-        early = self._early_features
-        assert early is not None  # made with the navigation
         if belief.state is not LocalizerState.LOST:  # tracking, or searching: the fine stage tests places
-            features = early.take(image)
+            features = navigation.extractor.extract(image)
             localization = fine.update(belief, features, motion, dt if dt is not None else 0.0)
             memory.pose_estimated = True
         elif started:  # the coarse stage lost the place: the fine pose goes with it
             localization = fine.update(belief, None, motion, dt if dt is not None else 0.0)
         else:
             localization = Localization(LocalizerState.LOST, None, None)
-        if belief.state is LocalizerState.LOST:
-            early.drop()
         if localization.relocalize and belief.state is not LocalizerState.LOST:
             self._relocalize()
         if localization.anchor is not None:
@@ -543,10 +531,6 @@ class RepeatPipeline:
         memory.measurement = None
         memory.pose_estimated = False
         memory.obstacle_m = self._obstacle(frame, image)
-        lost_before = memory.belief is not None and memory.belief.state is LocalizerState.LOST
-        early = self._early_features
-        if early is not None and self.config.extract_early and not lost_before:  # lost ticks seldom use them
-            early.start(image)
         t0 = time.perf_counter()
         descriptor = self.descriptor.describe([image])[0]
         t1 = time.perf_counter()
