@@ -56,8 +56,8 @@ def test_a_variant_is_a_pipeline_of_its_own_timed_beside_the_runtime(shared_data
 
 
 def test_variants_merge_by_name_and_a_runtime_name_is_refused():
-    variants = parse_variants(["a:pipeline.extract_early=false", "a:pose.extractor.threads=2"], ("onnx",))
-    assert variants == {"a": {"pipeline": {"extract_early": False}, "pose": {"extractor": {"threads": 2}}}}
-    for bad in ("onnx:pipeline.extract_early=false", "nosetting", ":a=1"):
+    variants = parse_variants(["a:pipeline.torch_threads=2", "a:pose.extractor.threads=2"], ("onnx",))
+    assert variants == {"a": {"pipeline": {"torch_threads": 2}, "pose": {"extractor": {"threads": 2}}}}
+    for bad in ("onnx:pipeline.torch_threads=2", "nosetting", ":a=1"):
         with pytest.raises(GuideNavError, match="--variant"):
             parse_variants([bad], ("onnx",))
