@@ -55,10 +55,10 @@ def _fused_module(size: tuple[int, int]) -> Any:
         def __init__(self) -> None:
             super().__init__()
             self.net = load_torch_model()
-            self.reliability_x = torch.from_numpy(dense(width, width // 8, "linear", near_x[1][:, 0]))
-            self.reliability_y = torch.from_numpy(dense(height, height // 8, "linear", near_y[1][:, 0]))
-            columns, self.cubic_x = (torch.from_numpy(a) for a in axis_taps(width, width // 8, "cubic"))
-            rows, self.cubic_y = (torch.from_numpy(a) for a in axis_taps(height, height // 8, "cubic"))
+            self.reliability_x = torch.tensor(dense(width, width // 8, "linear", near_x[1][:, 0]))
+            self.reliability_y = torch.tensor(dense(height, height // 8, "linear", near_y[1][:, 0]))
+            columns, self.cubic_x = (torch.tensor(a) for a in axis_taps(width, width // 8, "cubic"))
+            rows, self.cubic_y = (torch.tensor(a) for a in axis_taps(height, height // 8, "cubic"))
             self.columns, self.row_starts = columns, rows * (width // 8)
 
         def forward(self, image, top_k, threshold):
@@ -160,7 +160,8 @@ def run(folder: Path, frames_limit: int, repeats: int, top_k: int, threshold: fl
 
 
 def _decoding_profile(model: bytes, images: list[np.ndarray], feeds: dict) -> dict[str, float]:
-    """ONNX Runtime's own per-node times for the operations outside the network, per frame."""
+    """ONNX Runtime's own per-node times for the operations outside XFeat's network, per frame: the
+    decoding, and the input's uint8-to-float and resize, which the shipped graph has too."""
     with tempfile.TemporaryDirectory() as folder:
         session = _session(model, profile_into=str(Path(folder) / "trial"))
         for image in images:
@@ -172,7 +173,8 @@ def _decoding_profile(model: bytes, images: list[np.ndarray], feeds: dict) -> di
         if event.get("cat") == "Node" and name.endswith("_kernel_time") and not name.startswith("/net/"):
             totals[f"{event['args'].get('op_name')} {name[: -len('_kernel_time')]}"] += event["dur"]
     out = {name: round(us / len(images) / 1e3, 3) for name, us in totals.most_common(8)}
-    out["all operations outside the network"] = round(sum(totals.values()) / len(images) / 1e3, 3)
+    every = sum(totals.values()) / len(images) / 1e3
+    out["all operations outside the network (input resize included)"] = round(every, 3)
     return out
 
 
