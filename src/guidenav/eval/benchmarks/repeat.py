@@ -15,10 +15,10 @@ Each XFeat runtime (``--runtimes``, ONNX Runtime and torch by default) has its o
 on the same map, and the frames go through them interleaved (frame 1 on each, then frame 2 on
 each), so both are measured under one load. ``--variant NAME:KEY=VALUE`` adds a pipeline on the
 first runtime with settings of its own, interleaved the same way: an A/B of one setting in one
-run, which a shared machine's drift between two runs cannot tilt. After each tick the feature extractor alone
-(``extraction``: network and decoding) and the network alone (``network``) are timed on the
-same frame: the design targets are tick p95 <= 1.5x extraction p95 (route-frame work) and
-<= 1.5x network p95 (speed work).
+run, which a shared machine's drift between two runs cannot tilt. After each tick the feature
+extractor alone (``extraction``: network and decoding) and the network alone (``network``) are
+timed on the same frame: the design targets are tick p95 <= 1.5x extraction p95 (route-frame
+work) and <= 1.5x network p95 (speed work).
 
 Every frame takes the full path: ``pipeline.move_while_localizing`` is on, so the pose stage
 runs while the localizer is still LOCALIZING (the live default skips it then, which would make
