@@ -321,12 +321,13 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
-    """``["a.b=1", "c=x"]`` -> nested dict, values parsed as YAML scalars."""
+def parse_overrides(pairs: list[str] | None, option: str = "--set") -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` -> nested dict, values parsed as YAML scalars; ``option`` names the
+    command-line option in the errors."""
     out: dict[str, Any] = {}
     for pair in pairs or []:
         if "=" not in pair:
-            raise GuideNavError(f"--set expects key=value, got {pair!r}")
+            raise GuideNavError(f"{option} expects key=value, got {pair!r}")
         key, raw = pair.split("=", 1)
         node = out
         parts = key.strip().split(".")
@@ -336,7 +337,7 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
                 section = ".".join(parts[: depth + 1])
-                raise GuideNavError(f"--set {key.strip()}: {section} was already set to {node!r}")
+                raise GuideNavError(f"{option} {key.strip()}: {section} was already set to {node!r}")
         node[parts[-1]] = overlay(node.get(parts[-1]), yaml.safe_load(raw))
     return out
 

@@ -47,9 +47,10 @@ def test_a_variant_is_a_pipeline_of_its_own_timed_beside_the_runtime(shared_data
     nordland = shared_data("nordland_640x360_f900-950")
     args = ["--scene", "nordland", "--teach", str(nordland / "summer"), "--repeat", str(nordland / "winter")]
     out = tmp_path / "bench.json"
-    variant = ["--variant", "few:pose.extractor.max_keypoints=256"]
+    variant = ["--variant", "few:pose.extractor.max_keypoints=256", "--teach-set", "batch_size=4"]
     assert main([*args, "--runtimes", "onnx", *variant, "--json", str(out)]) == 0
     report = json.loads(out.read_text())
+    assert report["teach_settings"] == {"batch_size": 4}
     assert list(report["runtimes"]) == ["onnx", "few"] and report["runtime"] == "onnx"
     assert report["variants"] == {"few": {"pose": {"extractor": {"max_keypoints": 256}}}}
     assert report["runtimes"]["few"]["frames_timed"] == report["runtimes"]["onnx"]["frames_timed"] > 0
@@ -61,3 +62,9 @@ def test_variants_merge_by_name_and_a_runtime_name_is_refused():
     for bad in ("onnx:pipeline.torch_threads=2", "nosetting", ":a=1"):
         with pytest.raises(GuideNavError, match="--variant"):
             parse_variants([bad], ("onnx",))
+
+
+def test_a_wrong_teach_setting_is_one_line_and_exit_2_before_any_teaching(capsys):
+    assert main(["--teach-set", "structure.extractor.max_keypoint=512"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown setting(s) max_keypoint" in err[-1]

@@ -12,6 +12,8 @@ from guidenav.cli import main
         (["sim", "eval", "--km", "-1"], "--km must be positive"),
         (["sim", "eval", "--xte-limit", "0"], "--xte-limit must be positive"),
         (["sim", "eval", "--seed", "-1", "--split", "dev"], "--seed must be >= 0"),
+        (["sim", "eval", "--teach-set", "structure.bogus=1"], "teach.structure: unknown setting(s) bogus"),
+        (["sim", "eval", "--teach-set", "structure.extractor"], "--teach-set expects key=value"),
         (["sim", "world", "--views", "0"], "--views must be at least 1"),
         (["demo", "--route-length", "5"], "--route-length must be at least 20 m"),
         (["demo", "--conditions", "pedestrians=x"], "expected a number"),

@@ -82,6 +82,14 @@ def register(sub) -> None:
         help="repeat setting override, e.g. controller.v_max=0.7 (see guidenav repeat --help)",
     )
     ev.add_argument(
+        "--teach-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="teach setting of every route's map, e.g. structure.extractor.max_keypoints=512 to go with "
+        "--set pose.extractor.max_keypoints=512 (see guidenav teach --help)",
+    )
+    ev.add_argument(
         "--jobs", type=int, default=1, help="routes simulated at once, in worker processes (one per core)"
     )
     ev.add_argument(

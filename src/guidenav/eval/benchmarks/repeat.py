@@ -15,7 +15,9 @@ Each XFeat runtime (``--runtimes``, ONNX Runtime and torch by default) has its o
 on the same map, and the frames go through them interleaved (frame 1 on each, then frame 2 on
 each), so both are measured under one load. ``--variant NAME:KEY=VALUE`` adds a pipeline on the
 first runtime with settings of its own, interleaved the same way: an A/B of one setting in one
-run, which a shared machine's drift between two runs cannot tilt. After each tick the feature
+run, which a shared machine's drift between two runs cannot tilt. ``--teach-set KEY=VALUE``
+teaches the bench's map with a setting of its own, for a repeat setting the map must match
+(the pose stage's features against the structure's). After each tick the feature
 extractor alone (``extraction``: network and decoding) and the network alone (``network``) are
 timed on the same frame: the design targets are tick p95 <= 1.5x extraction p95 (route-frame
 work) and <= 1.5x network p95 (speed work).
@@ -45,13 +47,13 @@ from typing import Any
 
 import cv2
 
-from guidenav.config import merge, parse_overrides
+from guidenav.config import dataclass_from_dict, merge, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.eval.benchmarks.tick_parts import TickParts, instrumented
 from guidenav.eval.benchmarks.tick_parts import table as parts_table
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.teach import teach
+from guidenav.mapping.teach import TeachConfig, teach
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.provenance import source_commit
 from guidenav.runtime.pipeline import build_pipeline, settings_from_dict
@@ -88,6 +90,7 @@ def run(
     runtimes: tuple[str, ...] = RUNTIMES,
     parts: bool = False,
     variants: dict[str, dict] | None = None,
+    teach_settings: dict | None = None,
 ) -> dict:
     teach_frames = load_frames(teach_dir, width, height, fps=10.0)
     repeat_frames = load_frames(repeat_dir, width, height, fps=10.0)
@@ -101,6 +104,7 @@ def run(
                 SELECTORS.create(DEFAULT_SELECTOR),
                 store,
                 "bench",
+                config=dataclass_from_dict(TeachConfig, teach_settings or {}, where="teach"),
                 progress=False,
             )
         base = merge({"pipeline": {"move_while_localizing": True}}, overrides or {})
@@ -111,6 +115,7 @@ def run(
         "map_keyframes": result.keyframes,
         "descriptor": descriptor_name,
         "settings": overrides or {},
+        "teach_settings": teach_settings or {},
         "variants": variants or {},
         "scene": "nordland",
         "teach": str(teach_dir),
@@ -261,6 +266,7 @@ def run_sim(
     runtimes: tuple[str, ...] = RUNTIMES,
     parts: bool = False,
     variants: dict[str, dict] | None = None,
+    teach_settings: dict | None = None,
 ) -> dict:
     """The route-frame path on a 60 m simulated route (dev seed ``seed``): teach bag, repeat bag."""
     from guidenav.eval.closed_loop.scenario import ScenarioConfig, teach_route
@@ -269,7 +275,12 @@ def run_sim(
     from guidenav.sim.trainer import record_teach
     from guidenav.sim.world import TownConfig
 
-    cfg = ScenarioConfig(town=TownConfig(blocks=4, block_m=12.0), route_length_m=60.0, min_turns=2)
+    cfg = ScenarioConfig(
+        town=TownConfig(blocks=4, block_m=12.0),
+        route_length_m=60.0,
+        min_turns=2,
+        teach=dataclass_from_dict(TeachConfig, teach_settings or {}, where="teach"),
+    )
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         taught, _ = teach_route(cfg, Path(tmp), "bench", seed, progress=False)
@@ -295,6 +306,7 @@ def run_sim(
     return _runtime_report(per_runtime) | {
         "map_keyframes": keyframes,
         "settings": overrides or {},
+        "teach_settings": teach_settings or {},
         "variants": variants or {},
         "scene": f"sim: 60 m route, dev seed {seed}, teach noon, repeat bag overcast+moved",
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
@@ -325,6 +337,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--warmup", type=int, default=5, help="first frames left out of the statistics")
     parser.add_argument("--descriptor", default=DEFAULT_DESCRIPTOR, help="global descriptor of the map")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="repeat setting")
+    parser.add_argument(
+        "--teach-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="teach setting of the bench's map, e.g. structure.extractor.max_keypoints=512 to go with "
+        "--set pose.extractor.max_keypoints=512",
+    )
     parser.add_argument(
         "--weights",
         default=None,
@@ -382,9 +402,17 @@ def _report(args: argparse.Namespace) -> int:
     if not runtimes or any(r not in RUNTIMES for r in runtimes) or len(set(runtimes)) != len(runtimes):
         raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")
     variants = parse_variants(args.variant, runtimes)
+    teach_settings = parse_overrides(args.teach_set, "--teach-set")
+    dataclass_from_dict(TeachConfig, teach_settings, where="teach")  # wrong ones fail before teaching
     if args.scene == "sim":
         report = run_sim(
-            args.passes, args.warmup, overrides, runtimes=runtimes, parts=args.parts, variants=variants
+            args.passes,
+            args.warmup,
+            overrides,
+            runtimes=runtimes,
+            parts=args.parts,
+            variants=variants,
+            teach_settings=teach_settings,
         )
     else:
         for folder in (args.teach, args.repeat):
@@ -404,6 +432,7 @@ def _report(args: argparse.Namespace) -> int:
             runtimes,
             args.parts,
             variants,
+            teach_settings,
         )
     print(
         f"repeat loop at 320x240, {report['scene']}, map of {report['map_keyframes']} keyframes, "

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidenav.config import Choice, choice
+from guidenav.config import Choice, choice, dataclass_from_dict, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.loop import (
     ClosedLoopConfig,
@@ -27,7 +27,7 @@ from guidenav.eval.closed_loop.loop import (
 )
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.teach import TeachResult, teach
+from guidenav.mapping.teach import TeachConfig, TeachResult, teach
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
@@ -58,6 +58,9 @@ class ScenarioConfig:
     selector: Choice = choice(SELECTORS, DEFAULT_SELECTOR)
     descriptor: Choice = choice(DESCRIPTORS, DEFAULT_DESCRIPTOR)
     mark_curbs: bool = True  # the trainer marks every curb the route steps off at (sim.curbs)
+    # the map's teach settings (``guidenav teach --set``): a repeat setting that must match the
+    # map, such as the pose stage's features, is only measurable with the teach set to match
+    teach: TeachConfig = field(default_factory=TeachConfig)
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,7 @@ def teach_from_bag(
     selector: Choice,
     descriptor: Choice,
     progress: bool,
+    config: TeachConfig | None = None,
 ) -> TeachResult:
     """``guidenav teach bag:BAG#/camera/image_raw --odom-topic /odom``, called as a library."""
     spec = f"bag:{bag}#{RECORD_IMAGE_TOPIC}"
@@ -93,6 +97,7 @@ def teach_from_bag(
             SELECTORS.build(selector),
             store,
             route_name,
+            config=config,
             source_spec=spec,
             overwrite=True,
             progress=progress,
@@ -125,14 +130,14 @@ def teach_route(
         progress=progress,
     )
     map_path = work_dir / "routes.gnav"
-    result = teach_from_bag(bag, map_path, name, cfg.selector, cfg.descriptor, progress)
+    result = teach_from_bag(bag, map_path, name, cfg.selector, cfg.descriptor, progress, cfg.teach)
     if cfg.mark_curbs:
         mark_curbs(map_path, name, town, run, cfg.robot.footprint_radius_m)
     main = TaughtRoute(town, route, run, map_path, name, result)
     extra = {}
     for sel in extra_selectors:
         rname = f"{name}-{sel}"
-        res = teach_from_bag(bag, map_path, rname, Choice(sel), cfg.descriptor, progress)
+        res = teach_from_bag(bag, map_path, rname, Choice(sel), cfg.descriptor, progress, cfg.teach)
         extra[sel] = TaughtRoute(town, route, run, map_path, rname, res)
     return main, extra
 
@@ -185,6 +190,12 @@ def repeat_route(
     return log, topomap, town
 
 
+def teach_config(texts: list[str]) -> TeachConfig:
+    """``--teach-set KEY=VALUE`` items as the teach's config; an unknown key is a one-line error.
+    The global descriptor and the keyframe selector are the scenario's own, not teach settings."""
+    return dataclass_from_dict(TeachConfig, parse_overrides(texts, "--teach-set"), where="teach")
+
+
 def scenario_from_args(args) -> ScenarioConfig:
     """The scenario of ``sim eval``'s options (route length, turns, conditions, optional xte limit
     and start offset), so every command that rebuilds one of its routes builds the same one."""
@@ -197,6 +208,7 @@ def scenario_from_args(args) -> ScenarioConfig:
         min_turns=args.turns,
         teach_conditions=parse_conditions(args.teach_conditions),
         repeat_conditions=parse_conditions(args.conditions),
+        teach=teach_config(getattr(args, "teach_set", [])),
     )
     if getattr(args, "xte_limit", None) is not None:
         if args.xte_limit <= 0:
