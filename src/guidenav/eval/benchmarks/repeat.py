@@ -92,6 +92,7 @@ def run(
     variants: dict[str, dict] | None = None,
     teach_settings: dict | None = None,
 ) -> dict:
+    teach_config = dataclass_from_dict(TeachConfig, teach_settings or {}, where="teach")
     teach_frames = load_frames(teach_dir, width, height, fps=10.0)
     repeat_frames = load_frames(repeat_dir, width, height, fps=10.0)
     load_before = os.getloadavg()[0]
@@ -104,7 +105,7 @@ def run(
                 SELECTORS.create(DEFAULT_SELECTOR),
                 store,
                 "bench",
-                config=dataclass_from_dict(TeachConfig, teach_settings or {}, where="teach"),
+                config=teach_config,
                 progress=False,
             )
         base = merge({"pipeline": {"move_while_localizing": True}}, overrides or {})
@@ -403,7 +404,6 @@ def _report(args: argparse.Namespace) -> int:
         raise GuideNavError(f"--runtimes takes a comma-separated list of {', '.join(RUNTIMES)}")
     variants = parse_variants(args.variant, runtimes)
     teach_settings = parse_overrides(args.teach_set, "--teach-set")
-    dataclass_from_dict(TeachConfig, teach_settings, where="teach")  # wrong ones fail before teaching
     if args.scene == "sim":
         report = run_sim(
             args.passes,
