@@ -83,13 +83,13 @@ def _bag_reads_as_a_recording(mcap: Path) -> None:
 def test_the_scenario_teaches_its_maps_with_its_teach_settings(tmp_path: Path):
     """``sim eval --teach-set``: the map's 3D points come from the structure extractor set there,
     so a repeat setting that must match the map (the pose stage's features) can be measured."""
-    from guidenav.eval.closed_loop.scenario import teach_config
+    from guidenav.mapping.teach import teach_config
 
     cfg = ScenarioConfig(
         town=TownConfig(blocks=4, block_m=12.0),
         route_length_m=30.0,
         min_turns=0,
-        teach=teach_config(["structure.extractor.max_keypoints=512"]),
+        teach=teach_config({"structure": {"extractor": {"max_keypoints": 512}}}),
     )
     taught, _ = teach_route(cfg, tmp_path, "few", seed=3, progress=False)
     assert taught.teach_result.keyframes_with_points > 0

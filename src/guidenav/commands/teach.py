@@ -13,7 +13,7 @@ from guidenav.config import Choice, choice, dataclass_from_dict, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.teach import TeachConfig, teach
+from guidenav.mapping.teach import TeachConfig, teach, teach_config
 from guidenav.mapping.teach_marks import MARK_KEY_HELP, KeyboardMarks, MarkSource
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.recording.topics import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC, bag_directory
@@ -109,7 +109,7 @@ def build_teach_config(overrides: dict) -> tuple[TeachBackends, TeachConfig]:
     backends = {k: overrides.pop(k) for k in ("descriptor", "selector") if k in overrides}
     return (
         dataclass_from_dict(TeachBackends, backends, where="teach"),
-        dataclass_from_dict(TeachConfig, overrides, where="teach"),
+        teach_config(overrides),
     )
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from guidenav.config import check_ranges, setting
+from guidenav.config import check_ranges, dataclass_from_dict, setting
 from guidenav.errors import GuideNavError, SourceError
 from guidenav.mapping.map_schema import MAX_LANDMARK_OFFSET_M
 from guidenav.mapping.map_store import KeyframeImageConfig, MapStore
@@ -68,6 +68,13 @@ class TeachConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self, "teach")
+
+
+def teach_config(settings: dict) -> TeachConfig:
+    """Nested settings, as ``--set`` gives them to ``guidenav teach``, as the teach's config; an
+    unknown key or a wrong type is a one-line error. Every caller that teaches from settings
+    (the teach command, the simulator's scenarios, the benches) builds its config here."""
+    return dataclass_from_dict(TeachConfig, settings, where="teach")
 
 
 @dataclass(frozen=True)

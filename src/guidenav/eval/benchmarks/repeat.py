@@ -47,13 +47,13 @@ from typing import Any
 
 import cv2
 
-from guidenav.config import dataclass_from_dict, merge, parse_overrides
+from guidenav.config import merge, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.eval.benchmarks.tick_parts import TickParts, instrumented
 from guidenav.eval.benchmarks.tick_parts import table as parts_table
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.teach import TeachConfig, teach
+from guidenav.mapping.teach import teach, teach_config
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, create_descriptor
 from guidenav.provenance import source_commit
 from guidenav.runtime.pipeline import build_pipeline, settings_from_dict
@@ -92,7 +92,7 @@ def run(
     variants: dict[str, dict] | None = None,
     teach_settings: dict | None = None,
 ) -> dict:
-    teach_config = dataclass_from_dict(TeachConfig, teach_settings or {}, where="teach")
+    config = teach_config(teach_settings or {})  # a wrong setting fails before the frames load
     teach_frames = load_frames(teach_dir, width, height, fps=10.0)
     repeat_frames = load_frames(repeat_dir, width, height, fps=10.0)
     load_before = os.getloadavg()[0]
@@ -105,7 +105,7 @@ def run(
                 SELECTORS.create(DEFAULT_SELECTOR),
                 store,
                 "bench",
-                config=teach_config,
+                config=config,
                 progress=False,
             )
         base = merge({"pipeline": {"move_while_localizing": True}}, overrides or {})
@@ -280,7 +280,7 @@ def run_sim(
         town=TownConfig(blocks=4, block_m=12.0),
         route_length_m=60.0,
         min_turns=2,
-        teach=dataclass_from_dict(TeachConfig, teach_settings or {}, where="teach"),
+        teach=teach_config(teach_settings or {}),
     )
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:

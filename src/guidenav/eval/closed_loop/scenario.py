@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidenav.config import Choice, choice, dataclass_from_dict, parse_overrides
+from guidenav.config import Choice, choice, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.loop import (
     ClosedLoopConfig,
@@ -27,7 +27,7 @@ from guidenav.eval.closed_loop.loop import (
 )
 from guidenav.mapping.map_store import MapStore
 from guidenav.mapping.selection import DEFAULT_SELECTOR, SELECTORS
-from guidenav.mapping.teach import TeachConfig, TeachResult, teach
+from guidenav.mapping.teach import TeachConfig, TeachResult, teach, teach_config
 from guidenav.mapping.topomap import TopoMap
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
 from guidenav.recording.bag_writer import RECORD_IMAGE_TOPIC, RECORD_ODOM_TOPIC
@@ -190,12 +190,6 @@ def repeat_route(
     return log, topomap, town
 
 
-def teach_config(texts: list[str]) -> TeachConfig:
-    """``--teach-set KEY=VALUE`` items as the teach's config; an unknown key is a one-line error.
-    The global descriptor and the keyframe selector are the scenario's own, not teach settings."""
-    return dataclass_from_dict(TeachConfig, parse_overrides(texts, "--teach-set"), where="teach")
-
-
 def scenario_from_args(args) -> ScenarioConfig:
     """The scenario of ``sim eval``'s options (route length, turns, conditions, optional xte limit
     and start offset), so every command that rebuilds one of its routes builds the same one."""
@@ -208,7 +202,8 @@ def scenario_from_args(args) -> ScenarioConfig:
         min_turns=args.turns,
         teach_conditions=parse_conditions(args.teach_conditions),
         repeat_conditions=parse_conditions(args.conditions),
-        teach=teach_config(getattr(args, "teach_set", [])),
+        # the global descriptor and the keyframe selector are the scenario's own, not teach settings
+        teach=teach_config(parse_overrides(getattr(args, "teach_set", []), "--teach-set")),
     )
     if getattr(args, "xte_limit", None) is not None:
         if args.xte_limit <= 0:
