@@ -7,13 +7,14 @@ import os
 import pty
 import time
 
+import numpy as np
 import pytest
 
 from guidenav.mapping.store import MapStore
 from guidenav.perception.descriptors import create_descriptor
 from guidenav.sources import FrameListSource
-from guidenav.teach.marks import KeyboardMarks, PlacedMark, TeachMark, place_marks
-from guidenav.teach.run import teach
+from guidenav.teach.marks import KeyboardMarks, PlacedMark, RecentFrames, TeachMark, backdated, place_marks
+from guidenav.teach.run import teach, teach_config
 from guidenav.teach.selection import SELECTORS
 from guidenav.types import CameraIntrinsics
 from walk_frames import pan_frames
@@ -47,7 +48,8 @@ def test_marks_are_placed_on_the_nearest_keyframe_with_the_distance_from_it():
     assert place_marks([TeachMark("curb", 99, 40.0)], keyframes, True, 10.0) == [PlacedMark(2, "curb", 10.0)]
 
 
-def test_teach_stores_the_trainers_marks_where_the_robot_stood(tmp_path):
+@pytest.mark.parametrize("reaction_s", [0.0, 0.5])
+def test_teach_stores_the_trainers_marks_where_the_robot_was_a_reaction_time_before(tmp_path, reaction_s):
     trainer = _Trainer({20: "curb", 29: "crossing"})
     with MapStore(tmp_path / "m.gnav", create=True) as store:
         result = teach(
@@ -56,16 +58,27 @@ def test_teach_stores_the_trainers_marks_where_the_robot_stood(tmp_path):
             SELECTORS.create("distance"),
             store,
             "r",
+            config=teach_config({"mark_reaction_s": reaction_s}),
             progress=False,
             marks=[trainer],
         )
         keyframes = store.load_route("r").keyframes
     assert [m.kind for m in result.marks] == ["curb", "crossing"]
+    frames_back = round(reaction_s * 10)  # the frames come at 10 Hz, STEP_M apart
     for mark, frame in zip(result.marks, (20, 29), strict=True):
         entry = next(e for e in keyframes[mark.keyframe].annotations["landmarks"] if e["type"] == mark.kind)
-        stood = keyframes[mark.keyframe].distance_m + entry.get("at_m", 0.0)
-        assert stood == pytest.approx(STEP_M * frame, abs=1e-6)  # the odometry distance at the mark
+        placed = keyframes[mark.keyframe].distance_m + entry.get("at_m", 0.0)
+        assert placed == pytest.approx(STEP_M * (frame - frames_back), abs=1e-6)
         assert abs(entry.get("at_m", 0.0)) <= STEP_M * 4
+
+
+def test_a_mark_is_backdated_by_time_so_a_standing_robot_keeps_its_place():
+    recent = RecentFrames(keep_s=2.0)
+    for i in range(30):  # walks 1 m/s for 2 s, then stands
+        recent.add(i / 10.0, i, min(i, 20) / 10.0)
+    assert recent.mark("curb", 1.5, 0.5) == TeachMark("curb", 10, pytest.approx(1.0))
+    assert recent.mark("curb", 2.9, 0.5).distance_m == pytest.approx(2.0)  # stood: where it stands
+    assert backdated(np.array([5.0, 6.0]), np.array([1.0, 2.0]), 5.2, 0.5) == 1.0  # no older frame
 
 
 def test_the_terminal_keys_mark_landmarks():
@@ -109,5 +122,3 @@ def test_the_trainer_topic_marks_landmarks_over_dds(dds_domain):
         marks.close()
     assert got == ["curb", "crossing"]  # the word that is no landmark is dropped with a warning
     assert marks.poll() == []
-
-

@@ -78,15 +78,16 @@ class TeachRun:
 def hand_marked(
     run: TeachRun, true_s: np.ndarray, reaction_s: tuple[float, float], rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Where a trainer's key presses land for spots at arc lengths ``true_s`` of the teach run, and
-    how late each came (s): at the robot's position a reaction time, drawn per mark from
-    ``reaction_s``, after it passed the spot, so at walking speed 0.3-0.7 m on, and nothing on
-    while it stood."""
+    """When a trainer's key presses come for spots at arc lengths ``true_s`` of the teach run (the
+    run's stamps), and how late each came (s): a reaction time, drawn per mark from
+    ``reaction_s``, after the robot passed the spot. Where the robot is at the press is
+    ``np.interp(pressed, run.times_s, run.arc_m)``: at walking speed 0.3-0.7 m on, and nothing
+    on while it stood; the teach places the mark from the press (``teach.marks.backdated``)."""
     spots = np.asarray(true_s, np.float64).reshape(-1)
     arc, times = run.arc_m, run.times_s
     passed = times[np.clip(np.searchsorted(arc, spots, side="left"), 0, len(times) - 1)]
     delays = rng.uniform(reaction_s[0], reaction_s[1], spots.size)
-    return np.interp(passed + delays, times, arc), delays
+    return passed + delays, delays
 
 
 def teach_start_pose(route: Route) -> tuple[float, float, float]:

@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from guidenav.errors import GuideNavError, SourceError
 from guidenav.sources import FrameSource
-from guidenav.teach.marks import MarkSource, TeachMark
+from guidenav.teach.marks import MarkSource, RecentFrames, TeachMark
 from guidenav.teach.quality import FrameQuality, assess
 from guidenav.teach.selection import Candidate
 from guidenav.types import Frame, Keyframe, Pose2D
@@ -66,7 +66,8 @@ class RouteBuilder:
         self.first_skipped = ""
         self.strict = strict  # the first unusable frame is fatal
         self.mark_sources: Sequence[MarkSource] = marks
-        self.marks: list[TeachMark] = []  # as the trainer marked them
+        self.marks: list[TeachMark] = []  # as the trainer marked them, back-dated by the reaction time
+        self.recent = RecentFrames(keep_s=2.0 * config.mark_reaction_s + 1.0)
         self.kept_frames: list[tuple[int, int, float]] = []  # keyframe index, source frame, distance
 
     def add(self, pending: PendingFrame, reason: str) -> None:
@@ -124,8 +125,10 @@ class RouteBuilder:
             if self.prev_odometry is not None:
                 self.distance_m += math.hypot(odom.x - self.prev_odometry.x, odom.y - self.prev_odometry.y)
             self.prev_odometry = odom
-        for source in self.mark_sources:  # the trainer's marks, where the robot stands at this frame
-            self.marks += [TeachMark(kind, frame.index, self.distance_m) for kind in source.poll()]
+        self.recent.add(frame.timestamp, frame.index, self.distance_m)
+        reaction_s = self.config.mark_reaction_s
+        for source in self.mark_sources:  # the trainer's marks: where the robot was a reaction time ago
+            self.marks += [self.recent.mark(kind, frame.timestamp, reaction_s) for kind in source.poll()]
         return assess(frame.image, self.config.quality), self.distance_m
 
     def process(self, batch: list[Frame]) -> None:

@@ -3,7 +3,9 @@
 Teaching a route for a blind traveller is walking it with someone who knows where the curbs,
 the crossings and the doors are. The trainer stands the robot where it must stop (its front at
 the curb edge) and presses a key (``MARK_KEYS``), or a handheld app publishes the landmark's
-name; the mark is taken at that frame. Marks are rarely on a keyframe, so each one is placed on
+name. A key pressed while the robot still walks comes a reaction time late, so the mark is
+placed where the robot was that long before the press (``backdated``); standing still, that is
+where it stands. Marks are rarely on a keyframe, so each one is placed on
 the keyframe nearest it and carries ``at_m``, the teach-odometry distance from that keyframe to
 where the robot stood (without odometry: the nearest keyframe by frame number, ``at_m`` 0).
 Repeat stops the robot's centre on that place (``traveller.stops``).
@@ -11,9 +13,12 @@ Repeat stops the robot's centre on that place (``traveller.stops``).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import IO, Protocol
+
+import numpy as np
 
 from guidenav.mapping.map_schema import LANDMARKS
 from guidenav.terminal import KeyPresses
@@ -33,8 +38,36 @@ class MarkSource(Protocol):
 @dataclass(frozen=True)
 class TeachMark:
     kind: str
-    frame_index: int  # the source frame it was marked at
-    distance_m: float  # teach odometry distance at that frame (0 without odometry)
+    frame_index: int  # the source frame it is placed at (``reaction_s`` before the key press)
+    distance_m: float  # teach odometry distance at that moment (0 without odometry)
+
+
+class RecentFrames:
+    """The last few seconds of the teach's frames (stamp, source index, odometry distance), so
+    that a mark can be placed where the robot was a reaction time before the key press."""
+
+    def __init__(self, keep_s: float) -> None:
+        self.keep_s = keep_s
+        self.frames: deque[tuple[float, int, float]] = deque()
+
+    def add(self, stamp_s: float, index: int, distance_m: float) -> None:
+        self.frames.append((stamp_s, index, distance_m))
+        while self.frames[0][0] < stamp_s - self.keep_s:
+            self.frames.popleft()
+
+    def mark(self, kind: str, pressed_s: float, reaction_s: float) -> TeachMark:
+        stamps, indices, distances = (np.array(column) for column in zip(*self.frames, strict=True))
+        at_s = pressed_s - reaction_s
+        nearest = int(np.argmin(np.abs(stamps - at_s)))
+        return TeachMark(kind, int(indices[nearest]), backdated(stamps, distances, pressed_s, reaction_s))
+
+
+def backdated(stamps_s: np.ndarray, distances_m: np.ndarray, pressed_s: float, reaction_s: float) -> float:
+    """The distance the robot had driven ``reaction_s`` before a key press at ``pressed_s``
+    (clamped to the first stamp given). A trainer watching a walking robot presses a mark key
+    late, and a late curb mark is the dangerous side: repeat would stop the robot past the edge.
+    Standing still, the distance did not change, so a stopped robot's mark is where it stands."""
+    return float(np.interp(pressed_s - reaction_s, stamps_s, distances_m))
 
 
 @dataclass(frozen=True)
@@ -80,6 +113,8 @@ __all__ = [
     "KeyboardMarks",
     "MarkSource",
     "PlacedMark",
+    "RecentFrames",
     "TeachMark",
+    "backdated",
     "place_marks",
 ]

@@ -48,6 +48,11 @@ class TeachConfig:
     turns: TurnConfig = field(default_factory=TurnConfig)  # turn landmarks proposed from the motion
     frames: FrameLimits = field(default_factory=FrameLimits)  # checked in each frame's header
     batch_size: int = setting(16, ge=1, le=1024)  # frames per descriptor call
+    # how late a trainer's mark key comes while the robot walks (s): the mark is placed where the
+    # robot was this long before the press (teach.marks.backdated). A simple visual reaction is
+    # 0.2-0.3 s; judging a moving robot's front against the edge and pressing a remote's key
+    # takes longer. Erring long stops the robot short of a curb, the safe side. 0: as pressed
+    mark_reaction_s: float = setting(0.5, ge=0, le=2)
     keep_last_frame: bool = True  # the route's end (the destination) is always a keyframe
     # share of the frames that must be usable (neither damaged nor of another size) for the
     # route to be saved: a teach that skipped most of its recording has not taught that route

@@ -34,6 +34,7 @@ from guidenav.sim.robot import RobotConfig
 from guidenav.sim.trainer import TeachRun, TrainerConfig, hand_marked, record_teach
 from guidenav.sim.world import Route, Town, TownConfig, generate_town, plan_route, without_props_near
 from guidenav.sources import open_source
+from guidenav.teach.marks import backdated
 from guidenav.teach.run import TeachConfig, TeachResult, teach, teach_config
 from guidenav.teach.selection import DEFAULT_SELECTOR, SELECTORS
 
@@ -130,7 +131,9 @@ def teach_route(
     map_path = work_dir / "routes.gnav"
     result = teach_from_bag(bag, map_path, name, cfg.selector, cfg.descriptor, progress, cfg.teach)
     if cfg.mark_curbs:
-        mark_curbs(map_path, name, town, run, cfg.robot.footprint_radius_m, mark_reaction(cfg), seed)
+        reaction = mark_reaction(cfg)
+        backdate_s = cfg.teach.mark_reaction_s
+        mark_curbs(map_path, name, town, run, cfg.robot.footprint_radius_m, reaction, seed, backdate_s)
     main = TaughtRoute(town, route, run, map_path, name, result)
     extra = {}
     for sel in extra_selectors:
@@ -148,16 +151,25 @@ def mark_reaction(cfg: ScenarioConfig) -> tuple[float, float] | None:
 
 
 def curb_marks(
-    town: Town, run: TeachRun, front_m: float, reaction_s: tuple[float, float] | None, seed: int
+    town: Town,
+    run: TeachRun,
+    front_m: float,
+    reaction_s: tuple[float, float] | None,
+    seed: int,
+    backdate_s: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Where the trainer marks each curb the teach run stepped off at (arc length of the robot's
-    centre, its front at the edge), and how late each mark came (s). With ``reaction_s`` the
-    trainer marks by hand and each mark lands a reaction time late (``sim.trainer.hand_marked``);
-    without, at the simulator's ground truth."""
+    """Where the trainer's mark of each curb the teach run stepped off at is placed (arc length of
+    the robot's centre; at the truth, its front is at the edge), and how late each key press came
+    (s). With ``reaction_s`` the trainer marks by hand: each press comes a reaction time late
+    (``sim.trainer.hand_marked``), and the teach places the mark where the robot was
+    ``backdate_s`` before the press, as ``guidenav teach`` does (``teach.marks.backdated``, its
+    ``mark_reaction_s``). Without, the marks are at the simulator's ground truth."""
     stands = curb_edges(town.config, run.path) - front_m
     if reaction_s is None:
         return stands, np.zeros(len(stands))
-    return hand_marked(run, stands, reaction_s, np.random.default_rng([seed, 2]))
+    pressed, delays = hand_marked(run, stands, reaction_s, np.random.default_rng([seed, 2]))
+    placed = [backdated(run.times_s, run.arc_m, float(t), backdate_s) for t in pressed]
+    return np.array(placed, np.float64), delays
 
 
 def mark_curbs(
@@ -168,18 +180,21 @@ def mark_curbs(
     front_m: float,
     reaction_s: tuple[float, float] | None = None,
     seed: int = 0,
+    backdate_s: float = 0.0,
 ) -> int:
     """Mark each curb as a ``curb`` landmark where the trainer marked it (``curb_marks``): on the
     nearest keyframe, ``at_m`` from it. The closed loop judges the stops against the true edges
     either way. Returns how many were marked."""
-    stands, delays = curb_marks(town, run, front_m, reaction_s, seed)
+    stands, delays = curb_marks(town, run, front_m, reaction_s, seed, backdate_s)
     with MapStore(map_path) as store:
         topomap = store.load_route(route_name)
         keyframe_s = keyframe_positions(topomap, run)
         for stand, delay in zip(stands, delays, strict=True):
             nearest = int(np.argmin(np.abs(keyframe_s - stand)))
             at_m = float(stand) - float(keyframe_s[nearest])
-            by = f"trainer's key, {delay:.2f} s late" if reaction_s else "simulator ground truth"
+            by = "simulator ground truth"
+            if reaction_s:
+                by = f"trainer's key, {delay:.2f} s late, placed {backdate_s:.2f} s before it"
             note = f"curb edge ({by})"
             store.annotate(route_name, nearest, "curb", note=note, at_m=at_m)
     return len(stands)
@@ -250,6 +265,10 @@ def scenario_from_args(args) -> ScenarioConfig:
             raise GuideNavError("--start-lateral and --start-yaw must be numbers")
         if abs(args.start_lateral) > 0.7 or abs(args.start_yaw) > 45:
             raise GuideNavError("--start-lateral must lie within 0.7 m and --start-yaw within 45 deg")
-        cfg = dataclasses.replace(cfg, closed_loop=dataclasses.replace(
-            cfg.closed_loop, start_lateral_m=args.start_lateral, start_yaw_deg=args.start_yaw))
+        cfg = dataclasses.replace(
+            cfg,
+            closed_loop=dataclasses.replace(
+                cfg.closed_loop, start_lateral_m=args.start_lateral, start_yaw_deg=args.start_yaw
+            ),
+        )
     return cfg
