@@ -62,10 +62,16 @@ def _true_poses(n: int = 8, step: float = 1.0) -> np.ndarray:
 
 
 def _camera_points(world: np.ndarray, pose: np.ndarray, height: float) -> np.ndarray:
-    """World points in the optical frame of a camera on ``pose`` at ``height``."""
+    """World points in the optical frame of a camera on ``pose`` (x, y, yaw[, pitch, roll]: the
+    body tilted nose down by pitch, then rolled) at ``height``."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     d = world - np.array([pose[0], pose[1], height])
     robot = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+    if len(pose) == 5:
+        cp, sp, cr, sr = math.cos(pose[3]), math.sin(pose[3]), math.cos(pose[4]), math.sin(pose[4])
+        pitch = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+        roll = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+        robot = robot @ (pitch @ roll)  # (pitch roll)^T per row: level -> body
     return robot @ mount_of(StructureConfig()).camera_to_robot()  # M^T per row
 
 
@@ -181,7 +187,7 @@ def _point_errors(structure, world, poses, features, visible):
         # which scene point each stored keypoint came from
         lookup = {tuple(np.round(features[k].keypoints[n], 3)): visible[k][n] for n in range(len(visible[k]))}
         ids = np.array([lookup[tuple(np.round(p, 3))] for p in pts.keypoints])
-        truth = _camera_points(world[ids], poses[k], height)
+        truth = _camera_points(world[ids], poses[k][:3], height)  # stored level
         errors.append(np.column_stack([np.linalg.norm(pts.xyz - truth, axis=1), truth[:, 2]]))
     return np.concatenate(errors)  # (N, 2): error (m), true depth (m)
 
@@ -225,6 +231,28 @@ def test_points_and_path_poses_recover_the_truth_without_the_odometry_yaw_bias(s
         assert pts.xyz.dtype == np.float32 and pts.descriptors.shape[1] == DIM
         np.testing.assert_allclose(np.linalg.norm(pts.descriptors, axis=1), 1.0, atol=1e-5)
         assert np.all(pts.xyz[:, 2] > 0)
+
+
+def test_a_walking_cameras_tilt_is_solved_and_its_points_are_stored_level():
+    rng = np.random.default_rng(4)
+    world = _scene(rng)
+    planar = _true_poses(n=10, step=0.8)
+    tilt = np.radians(rng.normal(0.0, 2.0, (len(planar), 2)))  # a trot's pitch and roll, per keyframe
+    poses = np.column_stack([planar, tilt])
+    features, visible = _views(world, poses, rng)
+    keyframes = _keyframes(planar, _drifting_odometry(planar))
+    results = {}
+    for sigma in (2.0, 0.0):
+        structure = build_structure(
+            keyframes, K, StructureConfig(tilt_sigma_deg=sigma), extractor=_Stub(features)
+        )
+        error, depth = _point_errors(structure, world, poses, features, visible).T
+        results[sigma] = (structure, np.median(error / depth), len(error))
+    solved, pinned = results[2.0], results[0.0]
+    assert solved[0].info["tilt_deg_p95"] >= 1.0  # it found the tilt, not a level camera
+    assert solved[1] < 0.02  # points as good as a level camera's (the test above)
+    assert solved[1] < 0.5 * pinned[1]  # pinned level, the tilt bends every point
+    assert solved[2] > pinned[2]  # and fewer pass the reprojection gates
 
 
 def test_without_odometry_the_floor_gives_the_scale(street):
@@ -384,8 +412,15 @@ def test_a_refined_step_the_odometry_contradicts_takes_the_odometry_step():
     # keyframes 0.8 m apart along x, turning 2 deg a step; the refinement snapped step 3 by 40 deg
     truth = np.array([(0.8 * i, 0.0, math.radians(2.0 * i)) for i in range(8)])
     keyframes = [
-        Keyframe(i, np.zeros((4, 4, 3), np.uint8), np.zeros(4, np.float32), float(i), 0.8 * i, 1.0,
-                 odometry=Pose2D(*truth[i]))
+        Keyframe(
+            i,
+            np.zeros((4, 4, 3), np.uint8),
+            np.zeros(4, np.float32),
+            float(i),
+            0.8 * i,
+            1.0,
+            odometry=Pose2D(*truth[i]),
+        )
         for i in range(8)
     ]
     refined = truth.copy()

@@ -25,7 +25,11 @@ better; what it cannot see is the scale. So:
    pose towards the odometry (``anchor_sigma_m``) re-imports the odometry's drift and is off.
 4. Tracks (matches chained over pairs), triangulated from the pose graph, then a bundle
    adjustment of poses and points together (Levenberg-Marquardt with the points eliminated by
-   the Schur complement, Huber loss), with the same odometry priors.
+   the Schur complement, Huber loss), with the same odometry priors. Here each keyframe's pose
+   also takes its body's pitch and roll, under a level prior (``tilt_sigma_deg``): a walking
+   robot's camera tilts by degrees with each step, and points triangulated as if it were level
+   lie off by as much. The points are then stored in the frame of a level camera at the
+   keyframe, which is the frame repeat solves the live camera's tilt against.
 5. Only well-conditioned points are kept: seen in two or more keyframes, reprojection error
    within ``max_reprojection_px`` in every view, a triangulation angle of at least
    ``min_triangulation_deg``, in front of every camera within a sane depth, depth known to
@@ -61,7 +65,7 @@ import numpy as np
 from guidenav.config import Choice
 from guidenav.errors import GuideNavError
 from guidenav.geometry import wrap_angle
-from guidenav.mapping.bundle_adjustment import Problem
+from guidenav.mapping.bundle_adjustment import PLANAR, Problem, tilt_terms, with_tilt
 from guidenav.mapping.keyframe_pairs import (
     PairBuilder,
     choose_pairs,
@@ -223,6 +227,9 @@ def build_structure(
         at = obs_cam == k
         obs_uv[at] = features[k].keypoints[obs_kp[at]]
     tracks = (obs_cam, obs_pt, obs_uv, track_count)
+    if config.tilt_sigma_deg > 0:
+        poses = with_tilt(poses)
+        terms = [*terms, tilt_terms(count, np.radians(config.tilt_sigma_deg))]
     poses, points, keep_obs = bundle_adjust(builder.camera, poses, terms, tracks, config)
     if scale_source == "ground_plane":
         scales = ground_scales(builder.camera, poses, points, obs_cam, obs_pt, keep_obs, config)
@@ -233,7 +240,11 @@ def build_structure(
             )
             info["seconds"] = {k: round(v, 2) for k, v in timings.items()}
             return RouteStructure("none", [None] * count, [None] * count, info)
-        poses, terms = rescaled_chain(poses, fill_scales(scales), config)
+        planar, terms = rescaled_chain(poses[:, :PLANAR], fill_scales(scales), config)
+        if config.tilt_sigma_deg > 0:  # the tilt as the first adjustment found it
+            planar = np.column_stack([planar, poses[:, PLANAR:]])
+            terms = [*terms, tilt_terms(count, np.radians(config.tilt_sigma_deg))]
+        poses = planar
         points = triangulate_tracks(builder.camera, poses, obs_cam, obs_pt, obs_uv, track_count)
         poses, points, keep_obs = bundle_adjust(builder.camera, poses, terms, tracks, config)
     valid_pt = points_ok(builder.camera, poses, points, obs_cam, obs_pt, keep_obs, track_count, config)
@@ -243,6 +254,10 @@ def build_structure(
     points_out = per_keyframe_points(
         builder.camera, poses, points, information, features, obs_cam, obs_kp, obs_pt, keep_obs, count, config
     )
+    tilt = poses[:, PLANAR:]
+    poses = poses[:, :PLANAR]
+    if tilt.size:
+        info["tilt_deg_p95"] = round(float(np.degrees(np.percentile(np.abs(tilt), 95))), 2)
     if distances is not None:
         poses, repaired = repair_steps(poses, keyframes, config)
         info["steps_repaired"] = [int(n) for n in repaired]

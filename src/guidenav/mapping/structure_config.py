@@ -97,6 +97,11 @@ class StructureConfig:
     # robust loss: residuals beyond this many sigmas count linearly
     huber_sigmas: float = setting(2.0, gt=0, le=100)
     iterations: int = setting(20, ge=0, le=1000)
+    # each keyframe's body tilt (pitch, roll) solved in the bundle adjustment under this prior
+    # (deg; 0: the camera held level, as on wheels). A walking robot's camera pitches and rolls
+    # by degrees with each step: points triangulated as if level lie off by the tilt (2 deg is
+    # 0.35 m at 10 m) and fail the reprojection gates. As repeat's measurement.pnp.tilt_sigma_deg
+    tilt_sigma_deg: float = setting(2.0, ge=0, le=20)
 
     def __post_init__(self) -> None:
         check_ranges(self, "structure")

@@ -186,7 +186,9 @@ def point_information(camera, poses, points, obs_cam, obs_pt, keep_obs, config) 
 def per_keyframe_points(
     camera, poses, points, info_matrix, features, obs_cam, obs_kp, obs_pt, keep_obs, count, config
 ):
-    """Each keyframe's points in its optical frame: those whose depth is known well enough, best first.
+    """Each keyframe's points in its optical frame, level (a walking teach's tilt, solved in
+    ``poses``, taken out: repeat solves the live camera's tilt against a level keyframe): those
+    whose depth is known well enough, best first.
 
     A point's depth uncertainty (along the keyframe's ray, from its covariance) relative to its
     distance is what makes it useful to a metric PnP: far points on a forward-moving route have
@@ -215,7 +217,8 @@ def per_keyframe_points(
         if len(mine) == 0:
             out[k] = no_points(dim)
             continue
-        xyz = camera.to_camera(np.repeat(poses[k : k + 1], len(mine), axis=0), points[obs_pt[mine]])
+        level = np.repeat(poses[k : k + 1, :3], len(mine), axis=0)
+        xyz = camera.to_camera(level, points[obs_pt[mine]])
         desc = f.descriptors[obs_kp[mine]].astype(np.float32)
         desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
         out[k] = KeyframePoints(xyz.astype(np.float32), f.keypoints[obs_kp[mine]].astype(np.float32), desc)
