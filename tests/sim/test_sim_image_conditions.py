@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from guidenav.errors import GuideNavError
+from guidenav.eval.closed_loop.scenario import simulator_settings
 from guidenav.sim.conditions import LIGHTING, Conditions, parse_conditions
 from guidenav.sim.gait import Gait, GaitConfig
 from guidenav.sim.lighting import lamp_positions
@@ -32,8 +33,8 @@ def _sidewalk_y(town) -> float:
     return town.config.pitch_m + town.config.walk_offset_m
 
 
-def _frames(town, conditions: Conditions, poses, **kwargs) -> list[np.ndarray]:
-    with TownRenderer(town, conditions, CameraConfig(), seed=5, **kwargs) as renderer:
+def _frames(town, conditions: Conditions, poses, camera: CameraConfig | None = None) -> list[np.ndarray]:
+    with TownRenderer(town, conditions, camera or CameraConfig(), seed=5) as renderer:
         return [renderer.render(x, y, yaw, time_s=0.1 * k) for k, (x, y, yaw) in enumerate(poses)]
 
 
@@ -125,12 +126,16 @@ def test_snow_and_leaves_change_ground_and_crowns(town):
     assert snow[ground].mean() > summer[ground].mean() + 15
     warmth = lambda img: float((img[ground, :, 0] - img[ground, :, 2]).mean())  # noqa: E731  red minus blue
     assert warmth(leaves) > warmth(summer) + 3
-    models = {season: build_model(town, LIGHTING["noon"], hfov_deg=70, width=32, height=24,
-                                  weather=Weather(season)) for season in ("summer", "snow")}
+    models = {
+        season: build_model(town, LIGHTING["noon"], hfov_deg=70, width=32, height=24, weather=Weather(season))
+        for season in ("summer", "snow")
+    }
     buildings = sum(p.kind in ("building", "core") for p in town.props)
     assert models["snow"].ngeom - models["summer"].ngeom == buildings  # a roof on every building
-    crowns = [models[season].tex_data[models[season].tex_adr[models[season].texture("foliage").id]:][:3000]
-              for season in ("summer", "snow")]
+    crowns = [
+        models[season].tex_data[models[season].tex_adr[models[season].texture("foliage").id] :][:3000]
+        for season in ("summer", "snow")
+    ]
     assert np.mean(crowns[1]) > np.mean(crowns[0]) + 40  # green crowns turned snowy
 
 
@@ -144,13 +149,20 @@ def test_gait_shakes_the_view_between_frames(town):
     y = _sidewalk_y(town)
     walk = [(3.0 + 0.1 * k, y, 0.0) for k in range(10)]  # 1 m/s at 10 Hz
 
-    def vertical_shifts(text: str) -> np.ndarray:
-        frames = _frames(town, parse_conditions(text), walk)
+    def vertical_shifts(text: str, camera: CameraConfig | None = None) -> np.ndarray:
+        frames = _frames(town, parse_conditions(text), walk, camera)
         grey = [cv2.cvtColor(f, cv2.COLOR_RGB2GRAY).astype(np.float32)[:120] for f in frames]
         return np.array([cv2.phaseCorrelate(a, b)[0][1] for a, b in zip(grey, grey[1:], strict=False)])
 
     assert np.std(vertical_shifts("noon")) < 0.5
-    assert np.std(vertical_shifts("noon,gait")) > 2.0
+    gait = np.std(vertical_shifts("noon,gait"))
+    assert gait > 2.0
+    # the gait's magnitudes are the camera's settings (sim eval --sim-set camera.gait.pitch_deg=...)
+    calm = simulator_settings(["camera.gait.pitch_deg=0.3", "camera.gait.jolt_probability=0"])["camera"]
+    assert np.std(vertical_shifts("noon,gait", calm)) < 0.5 * gait
+    for bad in (["gait.pitch_deg=1"], ["camera.gait.pitch=1"], ["camera.gait.pitch_deg=99"]):
+        with pytest.raises(GuideNavError, match="gait"):
+            simulator_settings(bad)
 
 
 def test_gait_is_locked_to_the_stride_and_stops_with_the_robot():

@@ -125,6 +125,15 @@ def register(sub) -> None:
         "--set pose.extractor.max_keypoints=512 (see guidenav teach --help)",
     )
     ev.add_argument(
+        "--sim-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="simulator setting, in teach and repeat alike: camera.* (camera.gait.pitch_deg=2.5, "
+        "camera.sensor.read_noise_e=5; sim.gait.GaitConfig, sim.sensor.SensorConfig), robot.* "
+        "(sim.robot.RobotConfig) or trainer.* (trainer.mark_reaction_s=[0.2,0.9]; sim.trainer.TrainerConfig)",
+    )
+    ev.add_argument(
         "--jobs",
         default=1,
         **number_option(int, "routes simulated at once, in worker processes (one per core)", ge=1, le=256),

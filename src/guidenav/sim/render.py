@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +44,11 @@ class CameraConfig:
     height_m: float = 0.4  # above the ground
     pitch_deg: float = 0.0  # positive looks down
     depth: bool = False  # also render depth (as a RealSense gives it), for the path-blocked stop
+    # how a walking robot moves the camera (the ``gait`` condition scales it) and what its
+    # sensor makes of the light (``shot``, ``autoexposure``, ``motionblur``): ``sim eval
+    # --sim-set camera.gait.pitch_deg=2.5`` changes them
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
 
     def intrinsics(self) -> CameraIntrinsics:
         return CameraIntrinsics.from_fov(self.width, self.height, self.hfov_deg)
@@ -59,8 +64,6 @@ class TownRenderer:
         camera: CameraConfig,
         seed: int = 0,
         *,
-        gait: GaitConfig | None = None,
-        sensor: SensorConfig | None = None,
         lamps: LampConfig | None = None,
         frame_interval_s: float = 0.1,
     ) -> None:
@@ -103,11 +106,11 @@ class TownRenderer:
         self._fx = camera.intrinsics().fx
         self._eye = self.model.camera("eye").id
         self._lamps = StreetLamps(town, self.model, lamps) if lamps is not None else None
-        gait = (gait or GaitConfig()).with_scale(conditions.gait)
+        gait = camera.gait.with_scale(conditions.gait)
         self._gait = Gait(gait, seed) if conditions.gait > 0 else None
         c = conditions
         model = SensorModel(c.auto_exposure, c.shot_noise, c.pose_blur, c.jpeg_quality)
-        self.sensor = Sensor(model, sensor or SensorConfig(), self._fx, seed)
+        self.sensor = Sensor(model, camera.sensor, self._fx, seed)
         self._frame_interval_s = frame_interval_s
         self._time_s = -frame_interval_s
 

@@ -13,10 +13,11 @@ import math
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from guidenav.config import Choice, choice, parse_overrides
+from guidenav.config import Choice, choice, dataclass_from_dict, parse_overrides
 from guidenav.errors import GuideNavError
 from guidenav.eval.closed_loop.loop import RepeatLog, SimRobotLink, run_closed_loop
 from guidenav.eval.closed_loop.rules import ClosedLoopConfig
@@ -232,6 +233,24 @@ def repeat_route(
     return log, topomap, town
 
 
+SIMULATOR_SECTIONS = {"camera": CameraConfig, "robot": RobotConfig, "trainer": TrainerConfig}
+
+
+def simulator_settings(pairs: list[str]) -> dict[str, Any]:
+    """``sim eval --sim-set`` as the scenario's camera, robot and trainer configs (only those
+    named); an unknown section or key is a one-line error."""
+    data = parse_overrides(pairs, "--sim-set")
+    unknown = sorted(set(data) - set(SIMULATOR_SECTIONS))
+    if unknown:
+        known = ", ".join(SIMULATOR_SECTIONS)
+        raise GuideNavError(f"--sim-set: unknown section(s) {', '.join(unknown)}; known: {known}")
+    return {
+        name: dataclass_from_dict(cls, data[name], where=f"--sim-set {name}")
+        for name, cls in SIMULATOR_SECTIONS.items()
+        if name in data
+    }
+
+
 def scenario_from_args(args) -> ScenarioConfig:
     """The scenario of ``sim eval``'s options (route length, turns, conditions, optional xte limit
     and start offset), so every command that rebuilds one of its routes builds the same one."""
@@ -251,6 +270,7 @@ def scenario_from_args(args) -> ScenarioConfig:
         conditions_set=set_name or "",
         # the global descriptor and the keyframe selector are the scenario's own, not teach settings
         teach=teach_config(parse_overrides(getattr(args, "teach_set", []), "--teach-set")),
+        **simulator_settings(getattr(args, "sim_set", [])),
     )
     if getattr(args, "xte_limit", None) is not None:
         if args.xte_limit <= 0:
