@@ -55,6 +55,44 @@ def test_something_in_the_corridor_is_found_at_its_distance_and_the_floor_is_not
     assert corridor_obstacle(half, INTR, MOUNT, config) == pytest.approx(1.5, abs=0.03)
 
 
+def _tilted_depth(pitch_deg: float, roll_deg: float, box=None) -> np.ndarray:
+    """Depth of the camera 0.4 m above a flat floor when the body pitches (nose down) and rolls,
+    with an optional upright box (forward distance, lateral centre, half width, height)."""
+    v, u = np.mgrid[0:240, 0:320].astype(np.float64)
+    optical = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], axis=-1)
+    p, r = math.radians(pitch_deg), math.radians(roll_deg)
+    pitch = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    roll = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
+    ray = optical @ (pitch @ roll @ MOUNT.camera_to_robot()).T  # robot axes: x ahead, y left, z up
+    down = -ray[..., 2]
+    depth = np.where(down > 1e-6, MOUNT.height_m / np.maximum(down, 1e-6), 0.0)
+    if box is not None:
+        ahead, left, half, tall = box
+        t = ahead / np.maximum(ray[..., 0], 1e-6)
+        lateral, height = t * ray[..., 1], MOUNT.height_m + t * ray[..., 2]
+        hit = (np.abs(lateral - left) <= half) & (height >= 0.0) & (height <= tall)
+        depth = np.where(hit & ((depth == 0) | (depth > t)), t, depth)
+    return depth.astype(np.float32)
+
+
+def test_a_walking_cameras_pitch_and_roll_do_not_raise_the_floor_into_the_corridor():
+    config, fixed = PathBlockedConfig(), PathBlockedConfig(floor_max_tilt_deg=0.0)
+    for pitch, roll in ((3.0, 0.0), (4.0, 1.5), (2.5, -2.0)):  # nose down
+        floor = _tilted_depth(pitch, roll)
+        assert corridor_obstacle(floor, INTR, MOUNT, fixed) < 3.5  # through the static mount: a wall
+        assert corridor_obstacle(floor, INTR, MOUNT, config) == math.inf  # the frame's own floor
+        person = _tilted_depth(pitch, roll, (1.8, 0.0, 0.25, 1.7))
+        assert corridor_obstacle(person, INTR, MOUNT, config) == pytest.approx(1.8, abs=0.05)
+        low = _tilted_depth(pitch, roll, (1.5, 0.1, 0.3, 0.25))  # a low box is not taken for floor
+        assert corridor_obstacle(low, INTR, MOUNT, config) == pytest.approx(1.5, abs=0.05)
+    # nose up, the static mount sinks the floor, and with it a low box, under the clearance
+    low = _tilted_depth(-3.0, 0.0, (2.5, 0.0, 0.3, 0.22))
+    assert corridor_obstacle(low, INTR, MOUNT, fixed) == math.inf
+    assert corridor_obstacle(low, INTR, MOUNT, config) == pytest.approx(2.5, abs=0.05)
+    step = _tilted_depth(0.0, 0.0, (0.6, 0.0, 2.0, 0.2))  # a 0.2 m step filling the view ahead
+    assert corridor_obstacle(step, INTR, MOUNT, config) == pytest.approx(0.6, abs=0.05)
+
+
 def test_the_block_starts_within_the_stop_distance_and_holds_until_clear_for_a_while():
     config = PathBlockedConfig(clear_for_s=2.0)
     monitor = PathMonitor(config)

@@ -9,6 +9,10 @@ stop and nothing else: localization stays vision-only.
   (``corridor_width_m`` wide, from ``ground_clearance_m`` to ``corridor_height_m`` high, in the
   robot frame through the camera mount), or ``inf`` when the corridor is clear. A few stray
   pixels are noise, so it takes ``min_points`` of them, and the distance is their low percentile.
+  Heights are measured from the floor as this depth frame sees it (``floor_plane``): a walking
+  robot's camera pitches and rolls by degrees with each step, and through the static mount the
+  floor 3 m ahead would rise 0.1-0.2 m at a 2-4 deg pitch, over the clearance, and stop the
+  robot for nothing.
 - ``appearance_obstacle``: without depth, a vision-only cue. The lower centre of the image, where
   the corridor's floor is, against the same region of the keyframe the robot is localized at:
   a large share of cells that differ strongly (after each image's own brightness and contrast are
@@ -64,6 +68,14 @@ class PathBlockedConfig:
     # deceleration; a person who steps in at arm's length is an emergency
     hard_stop_m: float = setting(0.5, ge=0, le=10)
     clear_for_s: float = setting(2.0, ge=0, le=60)  # the corridor clear this long: go on
+    # the floor's plane is fitted in each depth frame, from the points near the nominal floor
+    # within ``floor_reach_m`` ahead, and heights are taken from it; a fit that tilts more than
+    # ``floor_max_tilt_deg`` or lifts by more than ``floor_max_offset_m`` (a step, a low obstacle
+    # filling the view) is not believed, and the nominal floor of the mount is used. 0: no fit
+    floor_max_tilt_deg: float = setting(6.0, ge=0, le=30)
+    floor_max_offset_m: float = setting(0.05, ge=0, le=0.5)
+    floor_reach_m: float = setting(2.5, gt=0.5, le=20)
+    floor_min_points: int = setting(60, ge=3, le=4096 * 4096)
     # the vision-only cue: cells of the lower-centre region that differ by more than ``cell_z``
     # standard deviations; more than ``changed_share`` of them is an obstacle
     cell_z: float = setting(1.0, gt=0, le=100)
@@ -107,6 +119,9 @@ def corridor_obstacle(
     optical = np.stack([u * z, v * z, z], axis=1)
     robot = optical @ mount.camera_to_robot().T
     height = robot[:, 2] + mount.height_m
+    plane = floor_plane(robot, height, config)
+    if plane is not None:
+        robot, height = _levelled(robot, plane, mount.height_m)
     inside = (
         (robot[:, 0] > 0.0)
         & (np.abs(robot[:, 1]) <= 0.5 * config.corridor_width_m)
@@ -117,6 +132,58 @@ def corridor_obstacle(
     if ahead.size < config.min_points:
         return math.inf
     return float(np.percentile(ahead, 5))
+
+
+def floor_plane(robot: np.ndarray, height: np.ndarray, config: PathBlockedConfig) -> np.ndarray | None:
+    """The floor as this frame's depth sees it: ``height = a x + b y + c`` over the robot frame's
+    points (``robot`` (N, 3), ``height`` above the nominal floor), or None where too few points
+    lie near the nominal floor or the fit is not believable.
+
+    The candidates are the points within 0.25 m of the nominal floor, 0.4 m to ``floor_reach_m``
+    ahead and 1.5 m either side; a least-squares plane through them is refitted twice on the
+    points within 2.5 robust sigmas (3 cm at least) of the last, so that a person's feet or a
+    low box on the floor do not lift it. A camera's tilt error of a few degrees makes exactly
+    such a plane in the nominal frame (height error = pitch x ahead + roll x left), the bob its
+    offset."""
+    if config.floor_max_tilt_deg <= 0:
+        return None
+    near = (
+        (robot[:, 0] > 0.4)
+        & (robot[:, 0] < config.floor_reach_m)
+        & (np.abs(robot[:, 1]) < 1.5)
+        & (np.abs(height) < 0.25)
+    )
+    if near.sum() < config.floor_min_points:
+        return None
+    design = np.column_stack([robot[near, 0], robot[near, 1], np.ones(int(near.sum()))])
+    target = height[near]
+    keep = np.ones(len(target), bool)
+    plane = np.zeros(3)
+    for _ in range(3):
+        if keep.sum() < config.floor_min_points:
+            return None
+        plane = np.linalg.lstsq(design[keep], target[keep], rcond=None)[0]
+        residual = target - design @ plane
+        spread = 1.4826 * float(np.median(np.abs(residual[keep])))
+        keep = np.abs(residual) <= max(0.03, 2.5 * spread)
+    slope = math.tan(math.radians(config.floor_max_tilt_deg))
+    if abs(plane[0]) > slope or abs(plane[1]) > slope or abs(plane[2]) > config.floor_max_offset_m:
+        return None
+    return plane
+
+
+def _levelled(robot: np.ndarray, plane: np.ndarray, camera_height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The points turned about the camera so that the fitted floor is level (their forward
+    distance as the floor sees it), and their heights above that floor."""
+    a, b, c = plane
+    length = math.sqrt(a * a + b * b + 1.0)
+    normal = np.array([-a, -b, 1.0]) / length
+    axis = np.cross(normal, [0.0, 0.0, 1.0])  # turns the normal onto z
+    sin, cos = float(np.linalg.norm(axis)), float(normal[2])
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    turn = np.eye(3) + cross + (cross @ cross) * ((1.0 - cos) / sin**2 if sin > 1e-12 else 0.0)
+    level = robot @ turn.T  # ``robot`` is about the camera already: height = z + camera height
+    return level, level[:, 2] - (c - camera_height_m) / length
 
 
 def _normalised_cells(image: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
@@ -197,6 +264,7 @@ class PathMonitor:
 
 __all__ = [
     "PATH_MODES",
+    "floor_plane",
     "PathBlockedConfig",
     "PathCheck",
     "PathMonitor",
