@@ -326,6 +326,14 @@ RESULTS: list[Result] = [
            "crossing it, depth as a RealSense gives it.",
            f"{SIM} --split old-test --km 0.3 --depth --conditions evening,moved,pedestrians=4,crossing=8 "
            "--json docs/results/sim_test_crossing.json --force", "sim_test_crossing.json", render_sim),
+    Result("sim_harsh_before", "Closed loop, the new test split, the harsh set, before issue 31's mechanisms",
+           "Four 300 m routes of the new test split (seed 0) in the `harsh` set (a walking robot's camera, "
+           "noise, motion blur, exposure x0.6, crossing and non-yielding pedestrians, props near the "
+           "corridor, objects moved and added, the trainer's marks by hand, depth), the PnP's tilt pinned "
+           "level as before issue 31, at 56890a2: the table issue 31 starts from. Test run 1 of "
+           "docs/TEST_SPLIT.md.",
+           f"{SIM} --split test --seed 0 --km 1.0 --conditions-set harsh --set measurement.pnp.tilt_sigma_deg=0 "
+           "--jobs 2 --json docs/results/sim_harsh_before.json --force", "sim_harsh_before.json", render_sim),
     Result("eval_route_frame", "Route-frame localization on KITTI",
            "Even frames taught, odd frames localized: the PnP estimator against the two-view one and "
            "odometry alone.", "guidenav eval route-frame --json docs/results/eval_route_frame.json --force",
