@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from guidenav.cli import main
+from guidenav.eval.degradations import degrade, parse_degradations
+from guidenav.eval.kitti_route_frame import run as run_module
 from guidenav.eval.kitti_route_frame.protocol import OdometryNoise, noisy_odometry, planar_poses
 from guidenav.eval.kitti_route_frame.report import result_rows
 from guidenav.eval.kitti_route_frame.run import evaluate_sequence
@@ -58,11 +60,26 @@ def test_missing_data_is_one_line_and_exit_code_2(tmp_path, capsys):
     assert len(err) == 1 and "kitti_odometry_excerpts" in err[0]
 
 
-def test_short_kitti_run_pnp_beats_two_view_along_track(shared_data):
+def test_short_kitti_run_pnp_beats_two_view_along_track(shared_data, monkeypatch):
     sequences = {s.name: s for s in load_kitti(shared_data("kitti_odometry_excerpts"))}
+    degraded_keys = []
+
+    def recording_degrade(image, level, fx, key):
+        degraded_keys.append(key)
+        return degrade(image, level, fx, key)
+
+    monkeypatch.setattr(run_module, "degrade", recording_degrade)
     result = evaluate_sequence(
-        sequences["KITTI_sequence_1"], frames=31, modes=("pnp", "two_view"), progress=False
+        sequences["KITTI_sequence_1"],
+        frames=31,
+        modes=("pnp", "two_view"),
+        progress=False,
+        levels=tuple(parse_degradations("night")),
     )
+    # the odd (query) frames only, once each; the taught even frames are never degraded
+    assert degraded_keys == [f"KITTI_sequence_1/{f}" for f in range(1, 31, 2)]
+    assert list(result["degraded"]) == ["night"]
+    assert result["degraded"]["night"]["summary"]["frames"] == 15
     structure = result["structure"]
     assert structure["keyframes"] == 16 and structure["scale_source"] == "odometry"
     assert structure["path_source"] == "structure"

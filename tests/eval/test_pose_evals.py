@@ -65,15 +65,29 @@ def test_heading_eval_on_a_three_session_copy(shared_data, tmp_path, capsys):
     np.savetxt(root / "ground_truth" / "location_1.txt", truth, fmt="%d")
     out = tmp_path / "heading.json"
     args = argparse.Namespace(
-        data=str(tmp_path), json=str(out), xfeat_keypoints=1024, lighterglue_keypoints=256, force=False
+        data=str(tmp_path),
+        json=str(out),
+        xfeat_keypoints=1024,
+        lighterglue_keypoints=256,
+        force=False,
+        degrade="noise=4",
+        degrade_sessions=2,
     )
     assert heading_eval._main(args) == 0
-    rows = json.loads(out.read_text())["rows"]
+    written = json.loads(out.read_text())
+    rows = written["rows"]
     measured = [r for r in rows if not r["published"]]
     assert {r["method"] for r in measured} == {m.name for m in heading_eval.METHODS}
     assert all(r["pairs"] == 6 and 0.0 <= r["error_rate"] <= 1.0 for r in measured)
     assert sum(r["default"] for r in rows) == 1
-    assert "| method |" in capsys.readouterr().out
+    # a degraded row per level, on 2 query sessions each against the other 2
+    degraded = written["degraded_rows"]
+    assert [(r["level"], r["default"], r["pairs"]) for r in degraded] == [
+        ("none", True, 4),
+        ("noise=4", False, 4),
+    ]
+    printed = capsys.readouterr().out
+    assert "| method |" in printed and "| query images |" in printed
 
 
 def test_the_heading_default_row_is_what_the_robot_runs():

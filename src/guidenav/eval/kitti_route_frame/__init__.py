@@ -19,6 +19,11 @@ Protocol, per KITTI sequence:
   keyframes' 3D points), ``two_view`` (today's pose stage: the essential-matrix pose of one
   keyframe with its scale from the state) and ``odometry`` (for reference: dead reckoning
   with the repeat odometry from the coarse start, no measurement and no LOST check).
+- Degraded queries (``--degrade``): the odd frames again in ``pnp`` mode, each level of
+  ``eval.degradations`` applied to them (the keyframes untouched), on the same taught route.
+- Settings: the repeat defaults, edited by ``--set KEY=VALUE`` in the sections the protocol
+  reads (``pose``, ``measurement``, ``route_frame``), and the teach's structure defaults, edited
+  by ``--teach-set structure.KEY=VALUE``; the mount is KITTI's.
 
 Images: KITTI's 1241x376 frames are resized to 640 px wide (intrinsics scaled to match), the
 keyframes then pass the map file's JPEG encoding (its quality, at this width), and the 3D points

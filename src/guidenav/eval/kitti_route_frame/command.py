@@ -1,5 +1,10 @@
 """``guidenav eval route-frame``: runs every KITTI excerpt through the protocol, prints the
-structure and localization tables and writes the rows and per-frame records as JSON."""
+structure, localization and degradation tables and writes the rows and per-frame records as JSON.
+
+``--set KEY=VALUE`` edits the repeat settings the protocol reads (``pose.*``, ``measurement.*``,
+``route_frame.*``), as ``guidenav repeat --set`` does, and ``--teach-set structure.KEY=VALUE`` the
+teach's structure settings, as ``guidenav teach --set`` does; ``--degrade`` localizes the query
+frames again in ``pnp`` mode, degraded at each level (``eval.degradations``)."""
 
 from __future__ import annotations
 
@@ -7,8 +12,10 @@ import argparse
 import time
 
 from guidenav.arguments import add_parser
+from guidenav.config import parse_overrides
 from guidenav.data_root import FROM_ENV, data_root
 from guidenav.errors import GuideNavError
+from guidenav.eval.degradations import DEFAULT_LEVELS, parse_degradations
 from guidenav.eval.kitti_route_frame.protocol import (
     DEFAULT_WIDTH,
     DISTANCE_ERROR,
@@ -17,8 +24,10 @@ from guidenav.eval.kitti_route_frame.protocol import (
     YAW_DRIFT_DEG_PER_M,
 )
 from guidenav.eval.kitti_route_frame.report import (
+    DEGRADED_COLUMNS,
     RESULT_COLUMNS,
     STRUCTURE_COLUMNS,
+    degraded_rows,
     result_rows,
     structure_table_row,
 )
@@ -26,11 +35,47 @@ from guidenav.eval.kitti_route_frame.run import MODES, evaluate_sequence
 from guidenav.eval.pose_datasets import KITTI, load_kitti
 from guidenav.eval.pose_report import dataset_dir, markdown_table
 from guidenav.mapping.map_blobs import DESCRIPTOR_ENCODINGS, KeyframeImageConfig
+from guidenav.mapping.structure_config import StructureConfig
 from guidenav.output_paths import add_force_flag, claim
 from guidenav.provenance import write_json
+from guidenav.repeat.build import RepeatSettings, settings_from_dict
+from guidenav.teach.run import teach_config
+
+# the repeat settings this protocol reads (the mount is KITTI's, the coarse stage an oracle)
+READ_SECTIONS = ("pose", "measurement", "route_frame")
+
+
+def repeat_settings(pairs: list[str]) -> tuple[RepeatSettings, dict]:
+    """``--set`` pairs -> the repeat settings and the overrides as given; a section the protocol
+    does not read, or ``measurement.mode`` (each row sets its own), is a one-line error."""
+    overrides = parse_overrides(pairs)
+    unread = sorted(set(overrides) - set(READ_SECTIONS))
+    if unread:
+        raise GuideNavError(
+            f"--set {unread[0]}.*: eval route-frame reads only {', '.join(s + '.*' for s in READ_SECTIONS)}"
+        )
+    if "mode" in overrides.get("measurement", {}):
+        raise GuideNavError("--set measurement.mode: eval route-frame runs every mode, one row each")
+    return settings_from_dict(overrides), overrides
+
+
+def teach_structure(pairs: list[str]) -> tuple[StructureConfig, dict]:
+    """``--teach-set`` pairs -> the teach's structure settings and the overrides as given; any
+    section but ``structure``, or the camera mount (KITTI's own), is a one-line error."""
+    overrides = parse_overrides(pairs, "--teach-set")
+    unread = sorted(set(overrides) - {"structure"})
+    if unread:
+        raise GuideNavError(f"--teach-set {unread[0]}.*: eval route-frame reads only structure.*")
+    mount = sorted({"camera_height_m", "camera_pitch_deg"} & set(overrides.get("structure", {})))
+    if mount:
+        raise GuideNavError(f"--teach-set structure.{mount[0]}: the camera mount is KITTI's own")
+    return teach_config(overrides).structure, overrides
 
 
 def _main(args: argparse.Namespace) -> int:
+    settings, overrides = repeat_settings(args.set)
+    structure, teach_overrides = teach_structure(args.teach_set)
+    levels = parse_degradations(args.degrade)
     data = data_root(args.data)
     json_out = claim(args.json, "--json", force=args.force, folders=[data])
     start = time.perf_counter()
@@ -38,11 +83,19 @@ def _main(args: argparse.Namespace) -> int:
     if args.width < 160:
         raise GuideNavError(f"--width must be at least 160 px, got {args.width}")
     sequences = [
-        evaluate_sequence(seq, width=args.width, points_encoding=args.points_encoding)
+        evaluate_sequence(
+            seq,
+            width=args.width,
+            points_encoding=args.points_encoding,
+            settings=settings,
+            levels=tuple(levels),
+            structure=structure,
+        )
         for seq in load_kitti(root)
     ]
     elapsed = time.perf_counter() - start
     rows = result_rows(sequences, MODES)
+    degraded = degraded_rows(sequences, [level.name for level in levels])
     size = sequences[0]["image_size"]
     print(
         f"KITTI excerpts, route frame: even frames taught, odd frames localized; {size[0]}x{size[1]}; "
@@ -56,6 +109,11 @@ def _main(args: argparse.Namespace) -> int:
         "measurement)"
     )
     print(markdown_table(rows, RESULT_COLUMNS))
+    print(
+        "\npnp with degraded query frames (eval.degradations, the simulator's levels; keyframes untouched), "
+        f"pooled; settings: {' '.join(args.set + args.teach_set) or 'the defaults'}"
+    )
+    print(markdown_table(degraded, DEGRADED_COLUMNS))
     print(f"\n{elapsed:.0f} s")
     write_json(
         json_out,
@@ -71,8 +129,12 @@ def _main(args: argparse.Namespace) -> int:
                 "noise": "per run: distance scale error +-2 %, yaw drift +-0.5 deg/m, signs seeded",
                 "camera_height_m": KITTI_CAMERA_HEIGHT_M,
                 "coarse_stage": "oracle: the keyframe nearest the truth",
+                "settings": overrides,
+                "teach_settings": teach_overrides,
+                "degradations": [vars(level) for level in levels],
             },
             "rows": rows,
+            "degraded_rows": degraded,
             "sequences": sequences,
             "seconds": elapsed,
         },
@@ -100,5 +162,26 @@ def register(evsub) -> None:
         choices=["memory", *DESCRIPTOR_ENCODINGS],
         default=KeyframeImageConfig().descriptor_encoding,
         help="how the 3D points' descriptors are stored (memory: as built, no map-file round trip)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"repeat setting, as for guidenav repeat; read: {', '.join(s + '.*' for s in READ_SECTIONS)}",
+    )
+    parser.add_argument(
+        "--teach-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="teach setting, as for guidenav teach; read: structure.* (the camera mount is KITTI's)",
+    )
+    parser.add_argument(
+        "--degrade",
+        default=DEFAULT_LEVELS,
+        metavar="LIST",
+        help="query-frame degradations, one pnp row each (comma-separated; knobs of a level joined by +): "
+        "noise=S, exposure=G, motionblur=PX, dusk, night, harsh; none is the undegraded row",
     )
     parser.set_defaults(func=_main)

@@ -98,6 +98,9 @@ def points_as_stored(points: list[KeyframePoints | None], encoding: str) -> list
     ]
 
 
-def structure_config() -> StructureConfig:
-    """The teach-time structure settings for KITTI: the defaults, with KITTI's camera mount."""
-    return StructureConfig(camera_height_m=KITTI_CAMERA_HEIGHT_M, camera_pitch_deg=0.0)
+def structure_config(config: StructureConfig | None = None) -> StructureConfig:
+    """The teach-time structure settings for KITTI: ``config`` (the defaults when None), with
+    KITTI's camera mount."""
+    return dataclasses.replace(
+        config or StructureConfig(), camera_height_m=KITTI_CAMERA_HEIGHT_M, camera_pitch_deg=0.0
+    )

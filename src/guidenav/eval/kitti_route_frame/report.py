@@ -129,3 +129,31 @@ def result_rows(sequences: list[dict[str, Any]], modes: tuple[str, ...]) -> list
     ]
     rows += [{"sequence": "pooled", "mode": m, **summary} for m, summary in pooled(sequences, modes).items()]
     return rows
+
+
+DEGRADED_COLUMNS = [
+    ("level", "query images"),
+    ("frames", "frames"),
+    ("pnp_fix_share", "PnP fix"),
+    ("position_fix_share", "position fix"),
+    ("lost", "LOST"),
+    ("starts", "starts"),
+    ("along_m_p50", "|along| p50 (m)"),
+    ("along_m_p95", "|along| p95 (m)"),
+    ("lateral_m_p50", "|lateral| p50 (m)"),
+    ("lateral_m_p95", "|lateral| p95 (m)"),
+    ("heading_deg_p50", "|heading| p50 (°)"),
+    ("heading_deg_p95", "|heading| p95 (°)"),
+]
+
+
+def degraded_rows(sequences: list[dict[str, Any]], levels: list[str]) -> list[dict[str, Any]]:
+    """The ``pnp`` mode per degradation level, pooled over the sequences; ``none`` is the mode's
+    own run on the undegraded images (the pooled ``pnp`` row of the main table)."""
+    rows = []
+    for level in levels:
+        runs = [s["modes"]["pnp"] if level == "none" else s["degraded"][level] for s in sequences]
+        rows.append(
+            {"level": level, "default": level == "none", **summarise([r for m in runs for r in m["records"]])}
+        )
+    return rows

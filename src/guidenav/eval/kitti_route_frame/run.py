@@ -3,6 +3,7 @@ odd frames localized by each mode on the same features."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -12,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from guidenav.errors import GuideNavError
+from guidenav.eval.degradations import Degradation, degrade
 from guidenav.eval.kitti_route_frame.protocol import (
     DEFAULT_WIDTH,
     KITTI_CAMERA_HEIGHT_M,
@@ -29,18 +31,16 @@ from guidenav.eval.kitti_route_frame.protocol import (
 from guidenav.eval.kitti_route_frame.report import step_errors, summarise
 from guidenav.eval.pose_datasets import KittiSequence, read_rgb
 from guidenav.geometry import relative_odometry, wrap_angle
-from guidenav.localization.fine.route_frame import (
-    EstimatorStatus,
-    RouteFrameConfig,
-    RouteFrameEstimator,
-)
-from guidenav.localization.fine.route_measurement import MeasurementConfig, RouteMeasurer
+from guidenav.localization.fine.route_frame import EstimatorStatus, RouteFrameEstimator
+from guidenav.localization.fine.route_measurement import RouteMeasurer
 from guidenav.localization.fine.taught_path import TaughtPath
 from guidenav.mapping.map_blobs import KeyframeImageConfig
 from guidenav.mapping.structure import RouteStructure, build_structure
+from guidenav.mapping.structure_config import StructureConfig
 from guidenav.mounting import CameraMount
-from guidenav.perception.relative_pose import PoseConfig, RelativePoseEstimator
+from guidenav.perception.relative_pose import RelativePoseEstimator
 from guidenav.progress import progress_bar
+from guidenav.repeat.build import RepeatSettings
 from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Pose2D
 
 MODES = ("pnp", "two_view", "odometry")
@@ -64,6 +64,7 @@ def _teach(
     truth_all: np.ndarray,
     noise: OdometryNoise,
     pose_stage: RelativePoseEstimator,
+    config: StructureConfig,
     progress: bool,
 ) -> _Taught:
     truth = truth_all[frames]
@@ -86,7 +87,7 @@ def _teach(
     structure = build_structure(
         keyframes,
         intrinsics,
-        structure_config(),
+        config,
         extractor=pose_stage.extractor,
         progress=progress,
         label=f"{seq.name} structure",
@@ -110,14 +111,15 @@ def _run_mode(
     mount: CameraMount,
     pose_stage: RelativePoseEstimator,
     points: list[KeyframePoints | None],
+    settings: RepeatSettings,
 ) -> list[dict[str, Any]]:
     path = taught.path
-    estimator = RouteFrameEstimator(path, RouteFrameConfig())
+    estimator = RouteFrameEstimator(path, settings.route_frame)
     measurer = None
     if mode != "odometry":
         assert pose_stage.cache is not None
         measurer = RouteMeasurer(
-            MeasurementConfig(mode=mode),
+            dataclasses.replace(settings.measurement, mode=mode),
             path,
             points,
             intrinsics,
@@ -178,14 +180,21 @@ def evaluate_sequence(
     frames: int | None = None,
     seed: int = SEED,
     progress: bool = True,
-    pose_stage_config: PoseConfig | None = None,
     points_encoding: str | None = None,
+    settings: RepeatSettings | None = None,
+    levels: tuple[Degradation, ...] = (),
+    structure: StructureConfig | None = None,
 ) -> dict[str, Any]:
     """One sequence (its first ``frames`` frames, all by default): structure and per-mode records.
 
     ``points_encoding``: how the 3D points are stored (the map file's default when None), or
-    ``memory`` for the points exactly as the structure stage made them.
+    ``memory`` for the points exactly as the structure stage made them. ``settings``: the repeat
+    settings the pose stage, the measurements and the estimator take (the defaults when None);
+    ``structure``: the teach's structure settings (the defaults when None; the mount is KITTI's).
+    ``levels``: degradations of the query images (``eval.degradations``), each localized again
+    in ``pnp`` mode on the same taught route (``none`` is the ``pnp`` mode's own run).
     """
+    settings = settings or RepeatSettings()
     start = time.perf_counter()
     count = len(seq.image_paths) if frames is None else min(frames, len(seq.image_paths))
     if count < 4:
@@ -212,11 +221,19 @@ def evaluate_sequence(
         image = resized(read_rgb(seq.image_paths[f]), (width, height))
         images[f] = image_as_stored(image, stored) if f in teach_frames else image
     keyframe_images = [images[f] for f in teach_frames]
-    pose_stage = RelativePoseEstimator(
-        pose_stage_config or PoseConfig(), intrinsics, mount, keyframes=keyframe_images
-    )
+    pose_stage = RelativePoseEstimator(settings.pose, intrinsics, mount, keyframes=keyframe_images)
     t0 = time.perf_counter()
-    taught = _teach(seq, teach_frames, images, intrinsics, truth_all, teach_noise, pose_stage, progress)
+    taught = _teach(
+        seq,
+        teach_frames,
+        images,
+        intrinsics,
+        truth_all,
+        teach_noise,
+        pose_stage,
+        structure_config(structure),
+        progress,
+    )
     structure_s = time.perf_counter() - t0
     assert pose_stage.cache is not None
     pose_stage.cache.warm()
@@ -251,9 +268,35 @@ def evaluate_sequence(
             mount,
             pose_stage,
             points,
+            settings,
         )
         timings[f"{mode}_s"] = round(time.perf_counter() - t0, 2)
         results[mode] = {"summary": summarise(records), "records": records}
+    degraded = {}
+    t0 = time.perf_counter()
+    for level in levels:
+        if level.is_none:
+            continue
+        features = [
+            pose_stage.extractor.extract(degrade(images[f], level, intrinsics.fx, f"{seq.name}/{f}"))
+            for f in query_frames
+        ]
+        records = _run_mode(
+            "pnp",
+            taught,
+            query_frames,
+            features,
+            repeat_odometry,
+            truth_all,
+            intrinsics,
+            mount,
+            pose_stage,
+            points,
+            settings,
+        )
+        degraded[level.name] = {"summary": summarise(records), "records": records}
+    if degraded:
+        timings["degraded_s"] = round(time.perf_counter() - t0, 2)
     s = taught.structure
     points = [len(p) if p is not None else 0 for p in s.points]
     structure_row = {
@@ -284,5 +327,6 @@ def evaluate_sequence(
         "structure": structure_row,
         "structure_info": {k_: v for k_, v in s.info.items() if isinstance(v, (int, float, str, dict, list))},
         "modes": results,
+        "degraded": degraded,
         "seconds": {**timings, "total_s": round(time.perf_counter() - start, 2)},
     }
