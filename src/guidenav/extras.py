@@ -17,7 +17,7 @@ from guidenav.errors import GuideNavError
 # extra -> (what needs it, the modules it provides); pyproject.toml's [project.optional-dependencies]
 EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
     "sim": ("the simulator", ("mujoco", "imageio", "matplotlib")),
-    "review": ("the map review page", ("starlette", "uvicorn", "jinja2")),
+    "review": ("the map review page", ("starlette", "uvicorn", "jinja2", "psutil")),
     "eval": ("the experiments' plots", ("matplotlib",)),
 }
 

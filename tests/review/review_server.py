@@ -18,6 +18,13 @@ GUIDENAV = str(Path(sys.executable).with_name("guidenav"))
 @contextlib.contextmanager
 def review_server(path: Path, *args: str):
     """Yields the URL printed by ``map review FILE --port 0 --no-browser ARGS``; stops it after."""
+    with review_process(path, *args) as (url, _):
+        yield url
+
+
+@contextlib.contextmanager
+def review_process(path: Path, *args: str):
+    """Yields the first URL printed and the server's process (to measure its memory)."""
     process = subprocess.Popen(
         [GUIDENAV, "map", "review", str(path), "--port", "0", "--no-browser", *args],
         stdout=subprocess.PIPE,
@@ -31,7 +38,7 @@ def review_server(path: Path, *args: str):
         assert found, f"no URL printed: {line!r} {stderr}"
         url = found.group(0)
         _wait_ready(base_of(url))
-        yield url
+        yield url, process
     finally:
         process.terminate()
         process.wait(timeout=20)

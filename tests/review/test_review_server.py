@@ -30,7 +30,7 @@ def test_pages_images_and_refusals(review_map):
         assert url == f"{base}/route?name={ROUTE}"
         status, html = get(url)
         text = html.decode()
-        assert status == 200 and f"Keyframe {BLURRED}</a>" in text and "blurred: sharpness" in text
+        assert status == 200 and f"Keyframe {BLURRED}</a>" in text and "blurred" in text
         status, listing = get(base + "/")
         assert status == 200 and f"{FRAMES}</td>" in listing.decode()
         status, jpeg = get(f"{base}/image?name={ROUTE}&kf=3")
@@ -69,7 +69,8 @@ def test_pages_images_and_refusals(review_map):
         assert post(base, "drop", {**drop, "indices": ["--1"]}, token)[0] == 404
         assert post(base, "mark", {**drop, "index": "\u00b2", "landmark": "curb"}, token)[0] == 404
         assert post(base, "unmark", {**drop, "index": 2, "position": True}, token)[0] == 404
-        assert post(base, "drop", b"[" * 100000, token)[0] == 400
+        assert post(base, "drop", b"[" * 60000, token)[0] == 400  # nested past Python's recursion
+        assert post(base, "drop", b"[" * 100000, token)[0] == 413  # over the body size limit
         assert post(base, "drop", {**drop, "route": "nowhere"}, token)[0] == 404
         assert post(base, "drop", {**drop, "indices": list(range(FRAMES))}, token)[0] == 400
         assert post(base, "drop", {**drop, "revision": None}, token)[0] == 400
@@ -79,8 +80,9 @@ def test_pages_images_and_refusals(review_map):
         assert post(base, "rename", {**drop, "new_name": ""}, token)[0] == 400
         status, answer = post(base, "drop", {**drop, "revision": "0" * 16}, token)
         assert status == 409 and "reload it" in answer["error"]
-        status, answer = post(base, "undo", {}, token)
+        status, answer = post(base, "undo", {"route": ROUTE, "revision": revision}, token)
         assert status == 409 and answer["error"] == "nothing to undo in this session"
+        assert post(base, "undo", {}, token)[0] == 400  # an undo names the page's route and revision
         assert _digest(review_map) == digest  # nothing above changed the file
 
         status, answer = post(base, "drop", drop, token)
@@ -173,3 +175,67 @@ def test_a_bad_map_or_route_is_one_line_before_any_server(review_map, tmp_path):
         taken.listen()
         result = _review(str(review_map), "--port", str(taken.getsockname()[1]))
     assert result.returncode == 2 and "is in use" in result.stderr and "Traceback" not in result.stderr
+
+
+def _landmarks(path, index: int) -> list[str]:
+    with MapStore(path) as store:
+        return [m["type"] for m in store.load_route(ROUTE).keyframes[index].annotations.get("landmarks", [])]
+
+
+def test_undo_from_a_stale_tab_is_refused_and_keeps_its_entry(review_map):
+    """The issue's two tabs: A drops keyframe 5, B reloads, A marks a door, B's undo (on the
+    revision it shows) must not take the door away; fresh undos then revert both, in order."""
+    with review_server(review_map, "--route", ROUTE) as url:
+        base = base_of(url)
+        token, taught = page_state(base, ROUTE)
+        dropped = post(base, "drop", {"route": ROUTE, "revision": taught, "indices": [5]}, token)[1]
+        _, tab_b = page_state(base, ROUTE)  # tab B reloads: its button reads "Undo: dropped ... 5"
+        assert tab_b == dropped["revision"]
+        door = {"route": ROUTE, "revision": tab_b, "index": 2, "landmark": "door"}
+        assert post(base, "mark", door, token)[0] == 200  # tab A
+
+        status, answer = post(base, "undo", {"route": ROUTE, "revision": tab_b}, token)
+        assert status == 409 and "out of date" in answer["error"] and "reload" in answer["error"]
+        assert "kept" in answer["error"]
+        assert _landmarks(review_map, 2) == ["door"]
+
+        _, fresh = page_state(base, ROUTE)
+        status, answer = post(base, "undo", {"route": ROUTE, "revision": fresh}, token)
+        assert status == 200 and answer["message"] == "undid: marked a door on keyframe 2"
+        assert _landmarks(review_map, 2) == []
+        _, fresh = page_state(base, ROUTE)
+        status, answer = post(base, "undo", {"route": ROUTE, "revision": fresh}, token)
+        assert status == 200 and answer["index"] == 5 and answer["revision"] == taught
+        assert (
+            f"{FRAMES} keyframes" in answer["message"] and f"{FRAMES - 1} keyframes" not in answer["message"]
+        )
+    with MapStore(review_map) as store:
+        assert len(store.keyframe_indices(ROUTE)) == FRAMES
+
+
+def test_an_edit_from_another_process_reaches_the_running_page(review_map):
+    """The server keeps the route's revision between requests; a CLI edit (another connection)
+    must still show on the next page, refuse edits and undos made before it, and keep the undo."""
+    with review_server(review_map, "--route", ROUTE) as url:
+        base = base_of(url)
+        token, taught = page_state(base, ROUTE)
+        for kf in (0, 3, FRAMES - 1):  # the revision is read by image and keyframe requests too
+            assert get(f"{base}/thumb?name={ROUTE}&kf={kf}")[0] == 200
+        dropped = post(base, "drop", {"route": ROUTE, "revision": taught, "indices": [BLURRED]}, token)[1]
+        assert page_state(base, ROUTE)[1] == dropped["revision"]  # the page reloads: the server reads it
+        cli = subprocess.run(
+            [GUIDENAV, "map", "drop", str(review_map), ROUTE, "0"], capture_output=True, text=True, timeout=60
+        )
+        assert cli.returncode == 0, cli.stderr
+        _, seen = page_state(base, ROUTE)
+        assert seen != dropped["revision"]
+        assert f'data-count="{FRAMES - 2}"' in get(f"{base}/route?name={ROUTE}")[1].decode()
+        assert get(f"{base}/thumb?name={ROUTE}&kf={FRAMES - 2}")[0] == 404  # the last one moved up
+
+        stale = {"route": ROUTE, "revision": dropped["revision"], "index": 1, "landmark": "curb"}
+        assert post(base, "mark", stale, token)[0] == 409
+        status, answer = post(base, "undo", {"route": ROUTE, "revision": seen}, token)
+        assert status == 409 and "changed elsewhere" in answer["error"] and "kept" in answer["error"]
+        status, html = get(f"{base}/route?name={ROUTE}")
+        assert "Undo: dropped keyframe(s)" in html.decode()  # the entry is still there
+        assert post(base, "mark", {**stale, "revision": seen}, token)[0] == 200

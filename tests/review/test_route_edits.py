@@ -81,8 +81,9 @@ def test_drop_and_undo_bring_back_every_stored_byte(review_map):
         assert len(store.keyframe_indices(ROUTE)) == FRAMES - 3
         assert store.verify_route(ROUTE) == []
         assert session.undo_label == done.message
-        undone = session.undo()
-        assert undone.message.startswith("undid: dropped") and session.undo_label is None
+        undone = session.undo(ROUTE, done.revision)
+        assert undone.message == "undid: dropped keyframe(s) 3, 4, 9; the route has 24 keyframes again"
+        assert undone.revision == revision and session.undo_label is None
     assert _snapshot(review_map) == before
 
 
@@ -96,15 +97,16 @@ def test_landmarks_and_rename_undo_in_reverse_order(review_map):
         assert store.load_route(ROUTE).keyframes[2].annotations["landmarks"] == [{"type": "curb"}]
         done = session.rename(ROUTE, "corridor east", rev)
         assert done.route == "corridor east" and store.route_names() == ["corridor east"]
-        assert session.undo().route == ROUTE  # the rename
-        session.undo()  # the removal: the crossing is back in first place
+        done = session.undo(done.route, done.revision)  # the rename
+        assert done.route == ROUTE
+        done = session.undo(ROUTE, done.revision)  # the removal: the crossing is back in first place
         marks = store.load_route(ROUTE).keyframes[2].annotations["landmarks"]
         assert marks == [{"type": "crossing", "note": "zebra"}, {"type": "curb"}]
-        session.undo()
-        session.undo()
+        done = session.undo(ROUTE, done.revision)
+        session.undo(ROUTE, done.revision)
         assert store.load_route(ROUTE).keyframes[2].annotations == {}  # as taught, not an empty list
         with pytest.raises(MapConflictError, match="nothing to undo"):
-            session.undo()
+            session.undo(ROUTE, store.route_revision(ROUTE))
 
 
 def test_a_whole_session_of_mixed_edits_undoes_to_the_route_as_taught(review_map):
@@ -118,11 +120,11 @@ def test_a_whole_session_of_mixed_edits_undoes_to_the_route_as_taught(review_map
         rev = session.drop(ROUTE, [5, 6, 7], rev).revision
         rev = session.rename(ROUTE, "east", rev).revision
         rev = session.add_landmark("east", 0, "curb", "", rev).revision
-        rev = session.drop("east", [0, FRAMES - 5], rev).revision
+        done = session.drop("east", [0, FRAMES - 5], rev)
         assert len(store.keyframe_indices("east")) == FRAMES - 6
         landings = []
         while session.undo_label is not None:
-            done = session.undo()
+            done = session.undo(done.route, done.revision)
             landings.append(done.index)
             assert 0 <= done.index < len(store.keyframe_indices(done.route))
         assert store.route_names() == [ROUTE] and store.route_revision(ROUTE) == taught
@@ -166,22 +168,30 @@ def test_an_edit_from_a_stale_view_changes_nothing(review_map):
 
 
 def test_undo_is_refused_once_someone_else_changed_the_route(review_map):
+    taught = _snapshot(review_map)
     with MapStore(review_map) as page, MapStore(review_map) as cli:
         session = EditSession(page)
-        session.drop(ROUTE, [BLURRED], page.route_revision(ROUTE))
+        done = session.drop(ROUTE, [BLURRED], page.route_revision(ROUTE))
+        with pytest.raises(MapConflictError, match="out of date.*the undo is kept"):
+            session.undo(ROUTE, "0" * 16)  # a page that does not show the drop
         cli.annotate(ROUTE, 0, "door")  # the CLI, in between
         before = _snapshot(review_map)
-        with pytest.raises(MapConflictError, match="cannot undo"):
-            session.undo()
-        assert session.undo_label is None
-    assert _snapshot(review_map) == before
+        with pytest.raises(MapConflictError, match="changed elsewhere since that edit.*the undo is kept"):
+            session.undo(ROUTE, page.route_revision(ROUTE))
+        with pytest.raises(MapConflictError, match="out of date"):
+            session.undo(ROUTE, done.revision)  # the page as the drop left it: stale now
+        assert session.undo_label == done.message  # kept: undone once the route is back
+        assert _snapshot(review_map) == before
+        cli.remove_landmark(ROUTE, 0, 0)
+        assert session.undo(ROUTE, done.revision).message.startswith("undid: dropped")
+    assert _snapshot(review_map) == taught
 
 
 def test_rename_refuses_a_taken_or_hidden_name(review_map):
     with MapStore(review_map) as store:
-        with pytest.raises(MapFileError, match="non-empty"):
+        with pytest.raises(MapFileError, match="must not start with '.staging/'"):
             store.rename_route(ROUTE, ".staging/x")
-        with pytest.raises(MapFileError, match="non-empty"):
+        with pytest.raises(MapFileError, match="must not be empty"):
             store.rename_route(ROUTE, " ")
         store.rename_route(ROUTE, ROUTE)  # its own name: a no-op, not a clash
     teach_review_map(review_map.parent, route="second")

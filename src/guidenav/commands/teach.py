@@ -11,6 +11,7 @@ from pathlib import Path
 from guidenav.arguments import FPS, add_parser, number_option, settings_epilog, settings_lines
 from guidenav.config import Choice, choice, dataclass_from_dict, parse_overrides, with_settings
 from guidenav.errors import GuideNavError
+from guidenav.mapping.route_names import check_route_name
 from guidenav.mapping.store import MapStore
 from guidenav.output_paths import RunFiles
 from guidenav.perception.descriptors import DEFAULT_DESCRIPTOR, DESCRIPTORS
@@ -160,6 +161,7 @@ def _mark_sources(args, stack: ExitStack) -> list[MarkSource]:
 
 
 def run(args) -> int:
+    check_route_name(args.route)  # before any source is opened or model read
     overrides = parse_overrides(args.set)
     flags = {
         "descriptor": {"name": getattr(args, "descriptor", None), **model_files(args)},

@@ -21,8 +21,10 @@ import hashlib
 import json
 import platform
 import sqlite3
+from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TypeVar
 
 from guidenav import __version__
 from guidenav.errors import MapConflictError, MapFileError
@@ -35,6 +37,8 @@ from guidenav.mapping.map_file import (
     sqlite_failure,
 )
 from guidenav.mapping.map_schema import SCHEMA, SCHEMA_VERSION, migration
+
+T = TypeVar("T")
 
 
 def utc_now() -> str:
@@ -67,6 +71,8 @@ class MapConnection:
         self.version = SCHEMA_VERSION  # of the file as it is on disk
         self.revision_after_write: str | None = None  # of the route the last guarded edit changed
         self._writable = False  # readers stay read-only until their first write
+        self._kept: dict[object, object] = {}  # see ``kept``
+        self._kept_version: int | None = None  # SQLite's data_version when _kept was last valid
         try:
             if exists and not create:
                 self.db = open_reader(self.path, wal_header, recover=not self.read_only)
@@ -135,6 +141,7 @@ class MapConnection:
             raise sqlite_failure(self.path, exc, "write") from exc
         self.db.close()
         self.db, self._writable = writer, True
+        self._kept_version = None  # data_version counts per connection
         self.version = int(self.query("SELECT MAX(version) FROM schema_version")[0][0])
 
     def _rollback(self) -> None:
@@ -151,6 +158,7 @@ class MapConnection:
         made from a stale view of the route is refused rather than applied to another keyframe.
         The first write to an older file upgrades it to this schema in the same transaction."""
         self._become_writer()
+        self._kept.clear()  # whatever lands, or not, the values kept are read again
         migrate = self.version < SCHEMA_VERSION
         if migrate:
             statements = migration(self.version) + statements
@@ -178,6 +186,19 @@ class MapConnection:
             raise
         if migrate:
             self.version = SCHEMA_VERSION
+
+    def kept(self, key: object, read: Callable[[], T]) -> T:
+        """``read()``, kept under ``key`` until the file changes: a write through this connection,
+        or a commit by any other (another server, the CLI), which SQLite's ``PRAGMA data_version``
+        reports. The review server asks for a route's revision on every image request; reading
+        it goes over all of the route's keyframe rows, so on a long route it must be kept."""
+        version = self.query("PRAGMA data_version")[0][0]
+        if version != self._kept_version:
+            self._kept.clear()
+            self._kept_version = version
+        if key not in self._kept:
+            self._kept[key] = read()
+        return self._kept[key]
 
     def revision(self, route_id: int) -> str:
         """A token that changes with every edit of the route: its name, and which keyframes it has,

@@ -21,13 +21,13 @@ from guidenav.mapping.map_schema import (
     KEYFRAME_COLUMNS,
     LANDMARKS,
     MAX_LANDMARK_OFFSET_M,
-    STAGING_PREFIX,
     STRUCTURE_CHECKSUMS,
     STRUCTURE_COLUMNS,
     columns_with_checksums,
     offset_value,
 )
 from guidenav.mapping.reader import keyframe_indices
+from guidenav.mapping.route_names import check_route_name
 from guidenav.mapping.route_rows import check_numbering, route_row
 
 
@@ -47,8 +47,10 @@ class RemovedKeyframes:
 
 def route_revision(conn: MapConnection, route: str) -> str:
     """A token that changes with every edit of the route: its name, and which keyframes it has,
-    in what order, with what landmarks. Reading it touches no image."""
-    return conn.revision(route_row(conn, route)[0])
+    in what order, with what landmarks. Reading it touches no image, and it is kept until the
+    file changes (``MapConnection.kept``): asking again costs one pragma, however long the route.
+    Guarded writes never use the kept one: they read it again inside their transaction."""
+    return conn.kept(("revision", route), lambda: conn.revision(route_row(conn, route)[0]))
 
 
 def drop_keyframes(
@@ -231,11 +233,7 @@ def rename_route(conn: MapConnection, route: str, new_name: str, expect_revision
     """Give a route another name (its keyframes, structure and teach record stay as they are)."""
     route_id = route_row(conn, route)[0]
     expect_revision = expect_revision or conn.revision(route_id)
-    if not new_name.strip() or new_name.startswith(STAGING_PREFIX) or new_name != new_name.strip():
-        raise MapFileError(
-            f"a route name must be non-empty, without surrounding spaces, and not start with "
-            f"{STAGING_PREFIX!r}; got {new_name!r}"
-        )
+    check_route_name(new_name)
     if new_name != route and conn.query("SELECT 1 FROM routes WHERE name=?", (new_name,)):
         raise MapFileError(f"{conn.path} already has a route {new_name!r}; choose another name")
     conn.write(

@@ -32,6 +32,7 @@ from guidenav.mapping.map_blobs import KeyframeImageConfig, checksum, encode_key
 from guidenav.mapping.map_file import process_start
 from guidenav.mapping.map_schema import KEYFRAME_CHECKSUMS, STAGING_PREFIX, WRITERS_TABLE
 from guidenav.mapping.reader import teach_state
+from guidenav.mapping.route_names import check_route_name
 from guidenav.mapping.route_rows import route_row, structure_rows
 from guidenav.types import CameraIntrinsics, Keyframe, KeyframePoints, Pose2D
 
@@ -55,10 +56,7 @@ def begin_route(
     An existing name is an error unless ``overwrite``; then the returned name is a hidden
     staging route that ``finish_route`` swaps in, so the old route survives until then.
     """
-    if not name.strip():
-        raise MapFileError("route name must not be empty")
-    if name.startswith(STAGING_PREFIX):
-        raise MapFileError(f"route names must not start with {STAGING_PREFIX!r}")
+    check_route_name(name)
     exists = bool(conn.query("SELECT 1 FROM routes WHERE name=?", (name,)))
     if exists and not overwrite:
         raise _exists_error(conn, name)

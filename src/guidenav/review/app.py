@@ -5,13 +5,14 @@ inside the package: the page fetches nothing from the internet. What it serves c
 one map file it was opened on, through ``MapStore``; no part of a request is ever used as a
 path, so nothing else on the disk can be reached.
 
-Why each safety rule:
+Why each safety rule (the ones that hold for every request, whatever its path, are in
+review.http_guards: the headers that close every response to other sites, the Host check and
+the body size limit):
 - edits are POSTs that carry the session's random token in a header. Another web page open in
   the same browser can send a POST to localhost, but cannot read ours to learn the token;
-- the Host header must name the address we serve on, so a DNS-rebinding page cannot read ours
-  under its own name;
-- every edit names the route revision the page showed, so two pages (or the page and the CLI)
-  editing one route cannot apply an edit to a keyframe that has moved (see review.edits).
+- every edit, undo included, names the route and revision the page showed, so two pages (or
+  the page and the CLI) editing one route cannot apply an edit to a keyframe that has moved,
+  nor undo another edit than the one the page's button names (see review.edits).
 
 All handlers are ``async`` and run on the server's one event loop, so the one SQLite
 connection is never used from two threads; an edit takes milliseconds.
@@ -33,8 +34,6 @@ from urllib.parse import quote
 import cv2
 import numpy as np
 from starlette.applications import Starlette
-from starlette.middleware import Middleware
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
@@ -42,9 +41,11 @@ from starlette.templating import Jinja2Templates
 
 from guidenav.errors import GuideNavError, MapConflictError
 from guidenav.mapping.map_schema import LANDMARKS
+from guidenav.mapping.route_names import MAX_ROUTE_NAME, check_route_name
 from guidenav.mapping.store import MapStore
 from guidenav.review.edits import EditSession
 from guidenav.review.findings import ReviewConfig
+from guidenav.review.http_guards import BodyLimit, HostCheck, SecurityHeaders, ServeLimits
 from guidenav.review.route_view import VIEW_HEIGHT, VIEW_WIDTH, RouteView, route_rows, route_view
 
 _HERE = Path(__file__).parent
@@ -52,12 +53,6 @@ _HERE = Path(__file__).parent
 _STATIC = {
     "review.js": ("text/javascript", (_HERE / "static" / "review.js").read_bytes()),
     "review.css": ("text/css", (_HERE / "static" / "review.css").read_bytes()),
-}
-_SECURITY_HEADERS = {
-    "Content-Security-Policy": "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
-    "connect-src 'self'; form-action 'none'; frame-ancestors 'none'",
-    "X-Content-Type-Options": "nosniff",
-    "Referrer-Policy": "no-referrer",
 }
 THUMB_WIDTH = 160
 _THUMB_CACHE = 4096  # thumbnails kept in memory (about 5 kB each)
@@ -120,14 +115,17 @@ def create_app(
     read_only: bool = False,
     allowed_hosts: list[str] | None = None,
     config: ReviewConfig | None = None,
-) -> Starlette:
-    """The review app for the map file at ``path`` (opened when the app starts)."""
+    limits: ServeLimits | None = None,
+) -> SecurityHeaders:
+    """The review app for the map file at ``path`` (opened when the app starts), behind the
+    guards of review.http_guards; ``allowed_hosts``: the names the Host header may give (None:
+    any, for a caller that checks it itself)."""
     state = ReviewState(Path(path), token or secrets.token_urlsafe(24), read_only, config or ReviewConfig())
     templates = Jinja2Templates(directory=str(_HERE / "templates"))
 
     def page(request: Request, name: str, **context: Any) -> Response:
         context.update(token=state.token, read_only=state.read_only, path=state.path, quote=quote)
-        return _secured(templates.TemplateResponse(request, name, context))
+        return templates.TemplateResponse(request, name, context)
 
     async def index(request: Request) -> Response:
         return page(request, "routes.html", rows=route_rows(state.store))
@@ -147,6 +145,7 @@ def create_app(
             undo_label=state.session.undo_label,
             width=VIEW_WIDTH,
             height=VIEW_HEIGHT,
+            max_route_name=MAX_ROUTE_NAME,
         )
 
     async def keyframe_panel(request: Request) -> Response:
@@ -173,13 +172,13 @@ def create_app(
         return _image_response(state.thumbs[key])
 
     async def favicon(request: Request) -> Response:
-        return _secured(Response(status_code=204))  # none: browsers ask anyway
+        return Response(status_code=204)  # none: browsers ask anyway
 
     async def static(request: Request) -> Response:
         if request.path_params["name"] not in _STATIC:
             raise _HttpError(404, "no such file")
         media_type, content = _STATIC[request.path_params["name"]]
-        return _secured(Response(content, media_type=media_type))
+        return Response(content, media_type=media_type)
 
     def edit(handler):
         async def endpoint(request: Request) -> Response:
@@ -231,10 +230,13 @@ def create_app(
 
     def rename(body: dict):
         name = _route_name(state, body.get("route"))
-        return state.session.rename(name, _text(body, "new_name"), revision_of(body))
+        return state.session.rename(name, check_route_name(body.get("new_name")), revision_of(body))
 
     def undo(body: dict):
-        return state.session.undo()
+        route = body.get("route")
+        if not isinstance(route, str):
+            raise _HttpError(400, "an undo must name the route its page shows")
+        return state.session.undo(route, revision_of(body))
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette):
@@ -246,13 +248,13 @@ def create_app(
             state.store.close()
 
     async def http_error(request: Request, exc: _HttpError) -> Response:
-        return _secured(JSONResponse({"error": str(exc)}, status_code=exc.status))
+        return JSONResponse({"error": str(exc)}, status_code=exc.status)
 
     async def conflict(request: Request, exc: MapConflictError) -> Response:
-        return _secured(JSONResponse({"error": str(exc)}, status_code=409))
+        return JSONResponse({"error": str(exc)}, status_code=409)
 
     async def refused(request: Request, exc: GuideNavError) -> Response:
-        return _secured(JSONResponse({"error": str(exc)}, status_code=400))
+        return JSONResponse({"error": str(exc)}, status_code=400)
 
     routes = [
         Route("/", index),
@@ -268,25 +270,19 @@ def create_app(
         Route("/edit/rename", edit(rename), methods=["POST"]),
         Route("/edit/undo", edit(undo), methods=["POST"]),
     ]
-    middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else []
     app = Starlette(
         routes=routes,
-        middleware=middleware,
         lifespan=lifespan,
         exception_handlers={_HttpError: http_error, MapConflictError: conflict, GuideNavError: refused},
     )
-    app.state.review = state
-    return app
-
-
-def _secured(response: Response) -> Response:
-    response.headers.update(_SECURITY_HEADERS)
-    return response
+    # Outside Starlette's own error handling, so that its 500 passes the guards too.
+    guarded = BodyLimit(app, (limits or ServeLimits()).max_body_bytes)
+    return SecurityHeaders(guarded if allowed_hosts is None else HostCheck(guarded, allowed_hosts))
 
 
 def _image_response(jpeg: bytes) -> Response:
     # An index names another image after a drop, so the browser must not keep it.
-    return _secured(Response(jpeg, media_type="image/jpeg", headers={"Cache-Control": "no-store"}))
+    return Response(jpeg, media_type="image/jpeg", headers={"Cache-Control": "no-store"})
 
 
 def _thumbnail(jpeg: bytes) -> bytes:

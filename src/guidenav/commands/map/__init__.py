@@ -11,7 +11,7 @@ module: reading (``listing``: ls, info), checking (``check``: check, --repair), 
 
 from __future__ import annotations
 
-from guidenav.arguments import add_parser, number_option, settings_epilog
+from guidenav.arguments import add_parser, number_option, settings_epilog, settings_lines
 from guidenav.commands.map.check import run_check
 from guidenav.commands.map.edit import run_annotate, run_drop, run_rename, run_review
 from guidenav.commands.map.export import (
@@ -26,6 +26,7 @@ from guidenav.config import INT_LIMIT, Bounds
 from guidenav.mapping.map_schema import LANDMARKS, MAX_LANDMARK_OFFSET_M
 from guidenav.output_paths import add_force_flag
 from guidenav.review.findings import ReviewConfig
+from guidenav.review.http_guards import ServeLimits
 from guidenav.review.server import DEFAULT_HOST, DEFAULT_PORT
 
 INDEX = Bounds(ge=0, le=INT_LIMIT)  # a route's keyframes, and a keyframe's landmarks, count from 0
@@ -65,7 +66,7 @@ def register(sub) -> None:
         msub,
         "review",
         "serve a local web page to see, clean and annotate the file's routes",
-        epilog=settings_epilog(ReviewConfig),
+        epilog=settings_epilog(ReviewConfig, extra=settings_lines(ServeLimits, "server.")),
     )
     p.add_argument("file")
     p.add_argument("--route", default=None, help="route to open first (without it: the list of routes)")
@@ -74,11 +75,26 @@ def register(sub) -> None:
     p.add_argument(
         "--host",
         default=DEFAULT_HOST,
-        help="address to serve on; anything but this computer's own (127.0.0.1) is warned about",
+        help="address to serve on (0.0.0.0 or '::' for every interface); anything but this computer's own "
+        "(127.0.0.1) is warned about, and a URL is printed for each address served on",
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="another name the page may be reached by (e.g. robot.local), besides the addresses "
+        "served on; repeatable. Requests naming any other host are refused",
     )
     p.add_argument("--read-only", action="store_true", help="open the map read-only: look, edit nothing")
     p.add_argument("--no-browser", action="store_true", help="only print the page's URL")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="review setting override")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="review setting override (server.max_body_bytes: the request size limit)",
+    )
     p.set_defaults(func=run_review)
 
     p = add_parser(msub, "drop", "remove keyframes (the rest are renumbered 0..N-1)")

@@ -11,6 +11,7 @@ from guidenav.config import dataclass_from_dict, parse_overrides
 from guidenav.errors import MapFileError
 from guidenav.mapping.store import MapStore
 from guidenav.review.findings import ReviewConfig
+from guidenav.review.http_guards import ServeLimits
 from guidenav.review.server import ReviewServerConfig, serve
 
 
@@ -51,7 +52,9 @@ def run_rename(args) -> int:
 
 
 def run_review(args) -> int:
-    config = dataclass_from_dict(ReviewConfig, parse_overrides(args.set), "review")
+    overrides = parse_overrides(args.set)
+    limits = dataclass_from_dict(ServeLimits, overrides.pop("server", {}), "review server")
+    config = dataclass_from_dict(ReviewConfig, overrides, "review")
     serve(
         ReviewServerConfig(
             path=args.file,
@@ -61,6 +64,8 @@ def run_review(args) -> int:
             read_only=args.read_only,
             open_browser=not args.no_browser,
             review=config,
+            allow_hosts=tuple(args.allow_host),
+            limits=limits,
         )
     )
     return 0
