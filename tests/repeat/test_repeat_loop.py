@@ -204,6 +204,7 @@ def test_rerun_recording_is_saved_to_a_file(tmp_path):
 
 def test_rerun_logs_jpegs_and_a_keyframe_only_when_the_subgoal_changes(tmp_path):
     from guidenav.repeat.rerun_log import RerunLogger
+    from guidenav.repeat.result import TickStamp
 
     pipe, _ = make_pipeline()
     keyframes = [frame(i, 0.0).image for i in range(10)]
@@ -212,7 +213,7 @@ def test_rerun_logs_jpegs_and_a_keyframe_only_when_the_subgoal_changes(tmp_path)
     rerun._stream.log = lambda path, value: logged.append((path, type(value).__name__))
     for k in range(6):
         result = pipe.step(frame(k, 0.1 * k), 0.1 * k)
-        rerun.log(frame(k, 0.1 * k).image, result)
+        rerun.log(TickStamp(k + 1, 0.1 * k, 1.8e9 + 0.1 * k), frame(k, 0.1 * k).image, result, result.events)
     images = [kind for path, kind in logged if path.startswith("camera/")]
     assert set(images) == {"EncodedImage"}
     subgoals = [path for path, _ in logged if path == "camera/subgoal"]

@@ -9,7 +9,6 @@ domain id of its own per test, and every wait is bounded.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import os
 import subprocess
@@ -35,9 +34,8 @@ from guidenav.sources.ros2 import (  # noqa: E402
 )
 from guidenav.transport import msgs  # noqa: E402
 from guidenav.transport.participant import ros2_topic_name, wait_until  # noqa: E402
-from guidenav.traveller.announcer import TextAnnouncer  # noqa: E402
 from guidenav.traveller.commands import TravellerCommand, TravellerControl  # noqa: E402
-from guidenav.traveller.topic import DdsAnnouncer, DdsTravellerCommands, TravellerTopicConfig  # noqa: E402
+from guidenav.traveller.topic import DdsEventPublisher, DdsTravellerCommands, TravellerTopicConfig  # noqa: E402
 from guidenav.types import CameraIntrinsics, Command, LocalizerState  # noqa: E402
 
 PEER_TYPES = """
@@ -415,18 +413,18 @@ def test_ros2_source_receives_images_and_odometry_from_a_separate_publisher(dds_
 @pytest.mark.timeout(30)
 def test_traveller_commands_and_events_over_dds(dds_domain):
     config = TravellerTopicConfig(domain_id=dds_domain)
-    local = TextAnnouncer(stream=io.StringIO())
     peer = start_peer(TRAVELLER_PEER, dds_domain, 15.0)
     try:
         control = TravellerControl([DdsTravellerCommands(config)], wait_for_start=True)
-        announcer = DdsAnnouncer(config, local=local)
+        announcer = DdsEventPublisher(config)
         applied, deadline = [], time.monotonic() + 15.0
         while not control.stop_requested and time.monotonic() < deadline:
             applied += control.poll()
             time.sleep(0.01)
         assert wait_until(lambda: announcer.subscribers > 0, 10.0)
-        announcer.announce("started")
-        announcer.announce("arrived")
+        announcer.write({"tick": 1, "wall_time_s": 1.8e9, "events": "started;no_deadman"})
+        announcer.write({"tick": 2, "wall_time_s": 1.8e9 + 0.1, "events": ""})
+        announcer.write({"tick": 3, "wall_time_s": 1.8e9 + 0.2, "events": "arrived"})
         announcer.close()  # waits (bounded) for the peer to acknowledge both events
         control.close()
         received = json.loads(finish_peer(peer, 15.0))
@@ -440,9 +438,8 @@ def test_traveller_commands_and_events_over_dds(dds_domain):
         TravellerCommand.RESUME,
         TravellerCommand.STOP,
     ]  # "fly away" is dropped, not fatal
-    assert [e["event"] for e in received] == ["started", "arrived"]
-    assert received[1]["text"] == "You have arrived."
-    assert local.said == ["started", "arrived"]
+    assert [(e["tick"], e["event"]) for e in received] == [(1, "started"), (1, "no_deadman"), (3, "arrived")]
+    assert received[2]["text"] == "You have arrived." and received[2]["stamp"] == pytest.approx(1.8e9 + 0.2)
 
 
 @pytest.mark.timeout(30)

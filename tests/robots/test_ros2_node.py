@@ -24,7 +24,7 @@ from guidenav.transport.participant import Participant  # noqa: E402
 from guidenav.transport.ros2_graph import discovery_types, gid_bytes  # noqa: E402
 from guidenav.traveller.topic import (  # noqa: E402
     STATE_FIELDS,
-    DdsAnnouncer,
+    DdsEventPublisher,
     DdsStatePublisher,
     DdsTravellerCommands,
     TravellerTopicConfig,
@@ -141,7 +141,11 @@ report(int(sys.argv[2]) - 1)
 def test_the_process_is_one_ros2_node_owning_every_topic(dds_domain):
     config = TravellerTopicConfig(domain_id=dds_domain)
     robot = create_robot("ros2", {"domain_id": dds_domain, "wait_for_subscriber_s": 0.0})
-    commands, announcer, state = DdsTravellerCommands(config), DdsAnnouncer(config), DdsStatePublisher(config)
+    commands, events, state = (
+        DdsTravellerCommands(config),
+        DdsEventPublisher(config),
+        DdsStatePublisher(config),
+    )
     record = {name: None for name in STATE_FIELDS} | {"tick": 7, "wall_time_s": 1.8e9, "state": "tracking"}
     state.write(record)  # before the peer exists: the topic is latched, so the peer still gets it
     participant_gid = Participant(dds_domain).guid.bytes.hex()  # the one participant they share
@@ -165,7 +169,7 @@ def test_the_process_is_one_ros2_node_owning_every_topic(dds_domain):
         if peer.poll() is None:
             peer.kill()
         stderr = peer.communicate()[1]
-        for endpoint in (commands, announcer, state):
+        for endpoint in (commands, events, state):
             endpoint.close()
     assert first is not None and second is not None, stderr[-1500:]
     assert "error" not in first, first

@@ -116,19 +116,19 @@ def _terminate_as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _traveller_io(args) -> tuple[Announcer, list[CommandSource], RowSink | None]:
+def _traveller_io(args) -> tuple[Announcer, list[CommandSource], list[RowSink]]:
     """The announcer, the command sources (the keyboard, plus the DDS topics when asked for)
-    and the state topic's publisher (None without DDS)."""
+    and the DDS publishers of each tick's state and events (none without DDS)."""
     announcer: Announcer = create_announcer(args.announcer)
     sources: list[CommandSource] = [KeyboardCommands()]
     if not args.dds_traveller:
-        return announcer, sources, None
+        return announcer, sources, []
     try:
-        from guidenav.traveller.topic import DdsAnnouncer, DdsStatePublisher, DdsTravellerCommands
+        from guidenav.traveller.topic import DdsEventPublisher, DdsStatePublisher, DdsTravellerCommands
     except ImportError as exc:
         raise GuideNavError(f"--dds-traveller needs cyclonedds (install guidenav[ros2]): {exc}") from exc
     sources.append(DdsTravellerCommands())
-    return DdsAnnouncer(local=announcer), sources, DdsStatePublisher()
+    return announcer, sources, [DdsStatePublisher(), DdsEventPublisher()]
 
 
 def _claim_outputs(args, settings: RepeatSettings):
@@ -204,10 +204,10 @@ def run(args) -> int:
             rerun = RerunLogger(rerun_out, pipeline.keyframe_images) if rerun_out else None
             if rerun is not None:
                 stack.callback(rerun.close)
-            announcer, sources, state = _traveller_io(args)
+            announcer, sources, publishers = _traveller_io(args)
             stack.callback(announcer.close)
-            if state is not None:
-                stack.callback(state.close)
+            for publisher in publishers:
+                stack.callback(publisher.close)
             loop_config = LoopConfig(args.rate, args.max_seconds, heartbeat_s=args.heartbeat)
             traveller = TravellerControl(
                 sources,
@@ -224,7 +224,7 @@ def run(args) -> int:
                 loop_config,
                 telemetry,
                 rerun,
-                state=state,
+                sinks=publishers,
             )
             loop.run()
     finally:

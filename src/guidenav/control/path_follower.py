@@ -25,7 +25,13 @@ import numpy as np
 from guidenav.config import check_ranges, setting
 from guidenav.control.controller import ControlContext, Controller, ControllerConfig, ramp
 from guidenav.control.smoothing import limit_axis, limit_rate, scale_to_limits
-from guidenav.control.speed_profile import SpeedGovernor, SpeedLimit, SpeedProfileConfig, path_speed_caps
+from guidenav.control.speed_profile import (
+    SpeedGovernor,
+    SpeedLimit,
+    SpeedProfileConfig,
+    allowed_speed,
+    path_speed_caps,
+)
 from guidenav.geometry import relative_odometry
 from guidenav.localization.fine.taught_path import TaughtPath
 from guidenav.types import Command, Pose2D, PoseEstimate, ScaleSource
@@ -189,13 +195,25 @@ class PathFollower:
         else:
             wanted = self._pursuit(goal, 0.0)
         v_wanted = min(wanted.v, k.v_max * c.held_speed_scale) if held else wanted.v
-        v = self.governor.speed(v_wanted, self.speed_limits(along_m, stop_at_m), dt)
+        limits = self.speed_limits(along_m, stop_at_m)
+        v = self.governor.speed(v_wanted, limits, dt)
         w = wanted.w * v / wanted.v if wanted.v > 1e-6 else wanted.w
         w = max(-k.w_max, min(k.w_max, w))
         w = limit_axis(self._last.w, w, k.accel_w, k.decel_w, dt)  # the speed is smooth already
-        reason = wanted.reason + ("+stop_ahead" if stop_at_m is not None else "")
-        self._last = Command(v, w, reason)
+        self._last = Command(v, w, wanted.reason + self._slowed_for(limits, v_wanted, stop_at_m is not None))
         return self._last
+
+    def _slowed_for(self, limits: list[SpeedLimit], v_wanted: float, stop_point: bool) -> str:
+        """The tag of what the profile slows for ("" while the law's own speed holds), for the
+        telemetry's ``cmd_reason``: a turn's cap, the stop point (last of ``limits`` when there
+        is one) or the route's end."""
+        plan = (self.speed.plan_decel, self.speed.jerk)
+        if allowed_speed(limits, *plan)[0] >= v_wanted:
+            return ""
+        binding = min(limits, key=lambda limit: allowed_speed([limit], *plan)[0])
+        if binding.speed_m_s > 0.0:
+            return "+turn"
+        return "+stop_ahead" if stop_point and binding is limits[-1] else "+route_end"
 
     def _pursuit(self, goal: FollowTarget, turn_ahead: float) -> Command:
         c, k = self.config, self.limits

@@ -20,7 +20,7 @@ import math
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import IO, Protocol
 
@@ -29,7 +29,7 @@ from guidenav.control.safety import SafetyConfig, SensorChecks
 from guidenav.errors import GuideNavError
 from guidenav.repeat.pipeline import RepeatPipeline
 from guidenav.repeat.rerun_log import RerunLogger
-from guidenav.repeat.result import StepResult
+from guidenav.repeat.result import StepResult, TickStamp
 from guidenav.repeat.telemetry import StageStats, TelemetryWriter, step_record
 from guidenav.traveller.announcer import Announcer
 from guidenav.traveller.commands import TravellerCommand, TravellerControl
@@ -66,22 +66,29 @@ def deadman_trip_after_s(loop: LoopConfig, safety: SafetyConfig) -> float | None
 
 
 class ProblemAnnouncements:
-    """Says each event, but a problem (``PROBLEMS``) at most once every ``reminder_s``: a loop
-    that trips the same stop every tick must not say it every tick."""
+    """Admits each event, but a problem (``PROBLEMS``) at most once every ``reminder_s``: a loop
+    that trips the same stop every tick must not say it every tick. What it admits is the run's
+    event stream, which every sink gets alike (the telemetry, rerun, DDS, the announcer); the
+    stop itself shows on every tick it holds, in the telemetry's ``cmd_reason``."""
 
     def __init__(self, announcer: Announcer, reminder_s: float, clock: Callable[[], float]) -> None:
         self.announcer, self.reminder_s, self.clock = announcer, reminder_s, clock
         self._said_at: dict[str, float] = {}
         self.count: dict[str, int] = {}
 
-    def announce(self, event: str) -> None:
+    def admit(self, event: str) -> bool:
+        """Whether ``event`` is news now (counted when it is)."""
         if event in PROBLEMS:
             now, said = self.clock(), self._said_at.get(event)
             if said is not None and now - said < self.reminder_s:
-                return
+                return False
             self._said_at[event] = now
         self.count[event] = self.count.get(event, 0) + 1
-        self.announcer.announce(event)
+        return True
+
+    def announce(self, event: str) -> None:
+        if self.admit(event):
+            self.announcer.announce(event)
 
 
 @dataclass(frozen=True)
@@ -231,9 +238,11 @@ class LoopReport:
 
 
 class RowSink(Protocol):
-    """Takes each tick's telemetry row: the telemetry file, the ROS 2 state topic."""
+    """Takes each tick's telemetry row: the telemetry file, the ROS 2 state and event topics."""
 
     def write(self, record: dict) -> None: ...
+
+    def close(self) -> None: ...
 
 
 def _at_rest(result: StepResult) -> bool:
@@ -251,7 +260,7 @@ class RepeatLoop:
         telemetry: TelemetryWriter | None = None,
         rerun: RerunLogger | None = None,
         clock: Callable[[], float] = time.monotonic,
-        state: RowSink | None = None,
+        sinks: Sequence[RowSink] = (),
         out: IO[str] | None = None,
     ) -> None:
         self.pipeline = pipeline
@@ -260,7 +269,7 @@ class RepeatLoop:
         self.traveller = traveller
         self.telemetry = telemetry
         self.rerun = rerun
-        self.state = state
+        self.sinks = (*([telemetry] if telemetry is not None else []), *sinks)  # each tick's row
         self.clock = clock
         self.out = out
         self.slot = LatestFrameSlot()
@@ -271,12 +280,18 @@ class RepeatLoop:
         self.defective = 0  # frames that arrived damaged (undecodable, truncated)
         self.source = SourceCapabilities.of(frames)
         self.say = ProblemAnnouncements(announcer, self.config.reminder_s, time.monotonic)
+        self._pending: list[str] = []  # the loop's own events, reported with the next tick
+
+    def _event(self, event: str) -> None:
+        """An event of the loop itself (started, paused, finished, ...): it goes to every sink
+        with the next tick's number, as the pipeline's events of that tick do."""
+        self._pending.append(event)
 
     def _traveller_commands(self) -> None:
         commands = self.traveller.poll()  # first: the beats that came since the last tick count
         self.traveller.check_deadman()  # the stop it makes is the safety layer's, said as ``deadman``
         while self.traveller.notices:
-            self.say.announce(self.traveller.notices.pop(0))
+            self._event(self.traveller.notices.pop(0))
         for cmd in commands:
             if cmd == TravellerCommand.ESTOP:
                 self.pipeline.driver.estop()
@@ -285,9 +300,9 @@ class RepeatLoop:
             elif cmd == TravellerCommand.GO:
                 self.pipeline.go()
             elif cmd == TravellerCommand.START:
-                self.say.announce("started")
+                self._event("started")
             elif cmd in (TravellerCommand.PAUSE, TravellerCommand.RESUME):
-                self.say.announce("paused" if cmd == TravellerCommand.PAUSE else "resumed")
+                self._event("paused" if cmd == TravellerCommand.PAUSE else "resumed")
 
     def _sensors(self, frame: Frame | None, now: float, arrived_at: float) -> SensorChecks:
         """What the safety layer must check of this frame, from what its source declared."""
@@ -307,7 +322,11 @@ class RepeatLoop:
         )
 
     def _tick(self, hold: bool) -> StepResult:
+        """One tick, numbered once here: its row, its rerun entry, its events and its DDS
+        messages all carry this number and stamp."""
         now = self.clock()
+        self.ticks += 1
+        stamp = TickStamp(self.ticks, now, time.time())
         frame, arrived_at = self.slot.take_with_arrival()
         if frame is not None and frame.defect:
             # A damaged image is no image: the tick goes on without a fresh frame, and a run of
@@ -315,19 +334,19 @@ class RepeatLoop:
             self.defective += 1
             frame = None
         result = self.pipeline.step(frame, now, paused=hold, sensors=self._sensors(frame, now, arrived_at))
-        self.ticks += 1
         if result.fresh:
             self.processed += 1
             self.stats.add(result.timings_ms)
-        if self.telemetry is not None or self.state is not None:
-            record = step_record(self.ticks, now, result, frame, paused=hold)
-            for sink in (self.telemetry, self.state):
-                if sink is not None:
-                    sink.write(record)
+        events = tuple(e for e in (*self._pending, *result.events) if self.say.admit(e))
+        self._pending.clear()
+        if self.sinks:
+            record = step_record(stamp, result, frame, paused=hold, events=events)
+            for sink in self.sinks:
+                sink.write(record)
         if self.rerun is not None:
-            self.rerun.log(frame.image if frame is not None else None, result)
-        for event in result.events:
-            self.say.announce(event)
+            self.rerun.log(stamp, frame.image if frame is not None else None, result, events)
+        for event in events:
+            self.announcer.announce(event)
         return result
 
     def _sleep_until(self, deadline: float) -> float:
@@ -351,22 +370,25 @@ class RepeatLoop:
             return "time limit"
         return None
 
-    def _wind_down(self, deadline_tick: float) -> None:
-        """Keep ticking, holding, until the command is zero (bounded by ``wind_down_s``)."""
+    def _wind_down(self, deadline_tick: float) -> float:
+        """Keep ticking, holding, until the command is zero (bounded by ``wind_down_s``); the
+        next tick's deadline."""
         until = self.clock() + self.config.wind_down_s
         while self.clock() < until:
-            if _at_rest(self._tick(hold=True)):
-                return
+            at_rest = _at_rest(self._tick(hold=True))
             deadline_tick = self._sleep_until(deadline_tick)
+            if at_rest:
+                break
+        return deadline_tick
 
     def run(self) -> LoopReport:
         check_start(self.config, self.pipeline, self.source)
         driver = self.pipeline.driver
         started_at = self.clock()
         self.exit_reason = "interrupted"
-        self.say.announce("started" if self.traveller.started else "waiting_for_start")
+        self._event("started" if self.traveller.started else "waiting_for_start")
         if not self.traveller.deadman_active:
-            self.say.announce("no_deadman")
+            self._event("no_deadman")
         driver.safety.expect_ticks(1.0 / self.config.rate_hz)
         self.capture.start()
         driver.start_watchdog(self.clock, estop_requested=self.traveller.estop_requested)
@@ -381,7 +403,8 @@ class RepeatLoop:
                     break
                 deadline = self._sleep_until(deadline)
             self._wind_down(deadline)
-            self.say.announce("finished")
+            self._event("finished")
+            self._tick(hold=True)  # the last tick (at its time): it carries "finished" to every sink
         except KeyboardInterrupt:
             raise
         except BaseException:

@@ -135,7 +135,7 @@ class RepeatPipeline:
         timings["control"] += (t_end - t_safety) * 1e3  # controller + safety + send
         timings["total"] = (t_end - t_start) * 1e3
         if latest is None or steered is None:
-            return StepResult(driven.command, None, None, timings, driven.events, fresh)
+            return StepResult(driven.command, None, None, timings, driven.events, fresh, cause=driven.cause)
         said = ()
         if fresh:
             heard = AnnounceInput(
@@ -154,6 +154,7 @@ class RepeatPipeline:
             steered.target,
             latest.route,
             latest.measurement if fresh else None,
+            driven.cause,
         )
 
     def _perceive_localize_steer(

@@ -1,11 +1,13 @@
 """Optional rerun recording of a repeat run (``--rerun out.rrd``), saved to a file, never a viewer.
 
-Logged per tick on the ``tick`` timeline: the current image, the subgoal keyframe, the
-belief over nodes (bar chart), the relative pose (an arrow in the robot's ground plane and
-scalars) and the command (v, w scalars). The current image is logged as a JPEG
-(``rr.EncodedImage``), only on ticks with a fresh frame, and the subgoal keyframe only when the
-subgoal changes: raw images, and the keyframe again on every frame, made 6.1 MB of 21 frames
-(about 10 GB an hour at 10 Hz). Needs rerun-sdk 0.23 or later (``set_time``, ``rr.Scalars``).
+Logged per tick on the ``tick`` timeline (the loop's tick number, as in the telemetry) and the
+``wall_time`` one (the tick's stamp): the current image, the subgoal keyframe, the belief over
+nodes (bar chart), the relative pose (an arrow in the robot's ground plane and scalars), the
+command (v, w scalars) and the tick's events (``events``, joined by ";" as in the telemetry).
+The current image is logged as a JPEG (``rr.EncodedImage``), only on ticks with a fresh
+frame, and the subgoal keyframe only when the subgoal changes: raw images, and the keyframe
+again on every frame, made 6.1 MB of 21 frames (about 10 GB an hour at 10 Hz). Needs
+rerun-sdk 0.23 or later (``set_time``, ``rr.Scalars``).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 
 from guidenav.errors import GuideNavError
 from guidenav.output_paths import OutputFile, RunFiles
-from guidenav.repeat.result import StepResult
+from guidenav.repeat.result import StepResult, TickStamp
 
 JPEG_QUALITY = 85  # of the logged images: a tenth of the raw bytes, and the viewer decodes it
 
@@ -40,13 +42,16 @@ class RerunLogger:
             self._stream.save(str(self.path))
         except Exception as exc:  # rerun raises its own error types for unwritable paths
             raise GuideNavError(f"cannot write the rerun recording {self.path}: {exc}") from exc
-        self._tick = 0
         self._shown_subgoal: int | None = None
 
-    def log(self, image: np.ndarray | None, result: StepResult) -> None:
+    def log(
+        self, stamp: TickStamp, image: np.ndarray | None, result: StepResult, events: tuple[str, ...]
+    ) -> None:
+        """One tick, on the ``tick`` timeline at the loop's own number (the telemetry's ``tick``)
+        and on ``wall_time`` at its stamp; ``events``: the tick's, as every sink gets them."""
         rr, rec = self._rr, self._stream
-        rec.set_time("tick", sequence=self._tick)
-        self._tick += 1
+        rec.set_time("tick", sequence=stamp.tick)
+        rec.set_time("wall_time", timestamp=stamp.wall_time_s)
         belief, pose, cmd = result.belief, result.pose, result.command
         if image is not None:
             rec.log("camera/current", self._jpeg(image))
@@ -68,8 +73,8 @@ class RerunLogger:
             rec.log("pose/yaw", rr.Scalars(p.yaw))
         rec.log("command/v", rr.Scalars(cmd.v))
         rec.log("command/w", rr.Scalars(cmd.w))
-        if result.events:
-            rec.log("events", rr.TextLog(", ".join(result.events)))
+        if events:
+            rec.log("events", rr.TextLog(";".join(events)))  # joined as in the telemetry
 
     def _jpeg(self, image: np.ndarray):
         bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image

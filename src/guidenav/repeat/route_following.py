@@ -57,8 +57,11 @@ class RouteFollowing:
             assert steered is not None  # command() just set it
             target = follower.path.nearest_keyframe(steered.along_m)
             seen = relative_odometry(route.pose, follower.path.pose(target))
-            what = "start creep" if creep else route.measurement
-            pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, reason=f"route frame, {what}")
+            # valid, so no reason (the fix is the telemetry's route_fix); the inliers are those of
+            # the measurement that corrected the route frame on this frame, 0 where none did
+            measured = fix.measurement
+            inliers = measured.inliers if measured is not None and measured.accepted else 0
+            pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, inliers=inliers)
             combined = dataclasses.replace(combined, subgoal=target)
         return Steered(combined, pose, proposal, fix.estimated, target, self._yaw_ahead(fix, combined))
 

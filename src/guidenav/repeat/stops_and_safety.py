@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from guidenav.control.path_blocked import PathCheck
 from guidenav.control.safe_driver import SafeDriver
 from guidenav.control.safety import SafetyInputs, SensorChecks
+from guidenav.repeat.command_cause import CommandCause
 from guidenav.traveller.stops import LandmarkStops
 from guidenav.types import Belief, Command, PoseEstimate
 
@@ -35,6 +36,7 @@ class Driven:
     command: Command  # what was sent
     events: tuple[str, ...]  # the safety layer's
     stop_events: tuple[str, ...]  # the stop points' on this tick (what the robot stops for), not said yet
+    cause: str  # what limited the command (``repeat.command_cause``): telemetry's cmd_reason
 
 
 class StopsAndSafety:
@@ -45,6 +47,7 @@ class StopsAndSafety:
         self.stops = stops  # curb / crossing (and on-command turn) stops that wait for "go"
         self.path_check = path_check
         self.sent = Command.stop("start")
+        self.cause = CommandCause()
         self._stop_events: tuple[str, ...] = ()
         self._blocked_at_m: float | None = None  # the stop short of an obstacle, while the block holds
 
@@ -80,10 +83,12 @@ class StopsAndSafety:
             obstacle_m=step.obstacle_m,
             sensors=step.sensors,
         )
+        before = self.driver.safety.last_command  # the watchdog's, where it braked since the last tick
         decision = self.driver.drive(step.proposal, inputs, step.now)
+        cause = self.cause.name(step.proposal, before, self.sent, decision.command, decision.stopping)
         self.sent = decision.command
         said, self._stop_events = self._stop_events, ()
-        return Driven(decision.command, decision.events, said)
+        return Driven(decision.command, decision.events, said, cause)
 
     def go(self) -> bool:
         """The traveller's "go": the robot waiting at a curb or before a turn moves on, and a robot
@@ -102,4 +107,5 @@ class StopsAndSafety:
         if self.stops is not None:
             self.stops.reset()
         self.sent = Command.stop("start")
+        self.cause.reset()
         self._stop_events, self._blocked_at_m = (), None

@@ -2,8 +2,9 @@
 
 One flat JSON object per control tick (``TelemetryRow``, documented field by field in
 ``docs/TELEMETRY.md``), so that ``pandas.read_json(path, lines=True)`` gives typed columns and a
-run can be joined with its bag and rerun recording: every row has the tick index, the wall-clock
-time, the loop's monotonic clock and the source's stamp of the frame it used. Units are in the
+run can be joined with its bag, its rerun recording and its DDS state and events: every row has
+the tick's number and stamps (``TickStamp``, the same in every record of the tick) and the
+source's stamp of the frame it used. Units are in the
 names (``_m``, ``_rad``, ``_mps``, ``_radps``, ``_s``, ``_ms``). A number that is not finite is
 written as null (JSON has no NaN). Lines are flushed in batches; ``close`` flushes the rest.
 """
@@ -13,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +22,7 @@ from typing import IO
 import numpy as np
 
 from guidenav.output_paths import OutputFile, RunFiles
-from guidenav.repeat.result import STAGES, StepResult
+from guidenav.repeat.result import STAGES, StepResult, TickStamp
 from guidenav.types import Frame
 
 
@@ -83,15 +83,22 @@ def pandas_dtypes() -> dict[str, str]:
 
 
 def step_record(
-    tick: int, now: float, result: StepResult, frame: Frame | None = None, paused: bool = False
+    stamp: TickStamp,
+    result: StepResult,
+    frame: Frame | None = None,
+    paused: bool = False,
+    events: tuple[str, ...] | None = None,
 ) -> dict:
-    """The telemetry row of one tick, as the dict that is written (``TelemetryRow``'s fields)."""
+    """The telemetry row of one tick, as the dict that is written (``TelemetryRow``'s fields).
+
+    ``events``: the tick's events as the loop reports them to every sink (its own, such as
+    ``started``, and the pipeline's); None: the pipeline's alone."""
     belief, pose, cmd, route = result.belief, result.pose, result.command, result.route
     estimate = pose.pose if pose is not None else None
     row = TelemetryRow(
-        tick=tick,
-        wall_time_s=round(time.time(), 6),
-        monotonic_s=_num(now),
+        tick=stamp.tick,
+        wall_time_s=round(stamp.wall_time_s, 6),
+        monotonic_s=_num(stamp.monotonic_s),
         frame_index=result.frame_index if result.fresh else None,
         frame_stamp_s=_num(frame.timestamp) if frame is not None else None,
         fresh=result.fresh,
@@ -114,9 +121,9 @@ def step_record(
         pose_reason=pose.reason if pose is not None else None,
         cmd_v_mps=_num(cmd.v),
         cmd_w_radps=_num(cmd.w),
-        cmd_reason=cmd.reason,
+        cmd_reason=result.cause or cmd.reason,
         yaw_ahead_rad=_num(result.yaw_ahead_rad),
-        events=";".join(result.events),
+        events=";".join(result.events if events is None else events),
         **{f"ms_{stage}": _num(result.timings_ms.get(stage)) for stage in STAGES},
     )
     return dataclasses.asdict(row)

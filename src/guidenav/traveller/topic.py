@@ -8,11 +8,12 @@ through the same non-blocking ``poll()`` as the keyboard, which the safety watch
 polls too, so an e-stop here never waits for the main loop. Text that is not a command is logged and
 dropped: a remote typo must not end a route halfway across a street.
 
-``DdsAnnouncer`` publishes each event on ``/guidenav/events`` as a JSON ``std_msgs/String``
-(``{"event": "lost", "text": "I am lost. Stopping.", "stamp": 1718000000.1}``), so a speech or
-haptic node elsewhere can voice it, and passes it on to a local announcer (text, speech).
-Both use rmw's default QoS (reliable, volatile, keep-last 10), so a command is not lost to a
-dropped packet and matches ``ros2 topic pub``/``echo`` defaults.
+``DdsEventPublisher`` publishes each event of a tick's row on ``/guidenav/events`` as a JSON
+``std_msgs/String`` (``{"tick": 12, "stamp": 1718000000.1, "event": "lost", "text": "I am lost.
+Stopping."}``: the tick and stamp are the telemetry's ``tick`` and ``wall_time_s``), so a speech
+or haptic node elsewhere can voice it; the repeat loop hands the same events to the local
+announcer (text, speech). Both use rmw's default QoS (reliable, volatile, keep-last 10), so a
+command is not lost to a dropped packet and matches ``ros2 topic pub``/``echo`` defaults.
 
 ``DdsTrainerMarks`` is the trainer's side during teach: a landmark's name (``curb``,
 ``crossing``, ``door``, ``destination``, ``turn``) on ``/guidenav/trainer_command`` marks it
@@ -28,7 +29,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
@@ -37,7 +37,7 @@ from guidenav.errors import GuideNavError
 from guidenav.mapping.map_schema import LANDMARKS
 from guidenav.transport.msgs import String
 from guidenav.transport.participant import Participant, default_qos, latched_qos
-from guidenav.traveller.announcer import Announcer, message_for
+from guidenav.traveller.announcer import message_for
 from guidenav.traveller.commands import TravellerCommand, parse_command
 
 log = logging.getLogger(__name__)
@@ -103,12 +103,17 @@ class DdsTrainerMarks(_WordsOnTopic[str]):
         super().__init__(config, config.trainer_topic, parse_landmark)
 
 
-class DdsAnnouncer:
-    """An ``Announcer`` that publishes every event on ``event_topic``, then tells ``local`` too."""
+def event_message(tick: int, stamp: float, event: str) -> String:
+    """One event as it goes on ``event_topic``."""
+    payload = {"tick": tick, "stamp": stamp, "event": event, "text": message_for(event)}
+    return String(json.dumps(payload))
 
-    def __init__(self, config: TravellerTopicConfig | None = None, local: Announcer | None = None) -> None:
+
+class DdsEventPublisher:
+    """A ``RowSink`` (``repeat.loop``): publishes each event of a tick's row on ``event_topic``."""
+
+    def __init__(self, config: TravellerTopicConfig | None = None) -> None:
         self.config = config or TravellerTopicConfig()
-        self.local = local
         self._participant: Participant | None = Participant(self.config.domain_id)
         self._publication = self._participant.publication(self.config.event_topic, String, default_qos())
 
@@ -117,15 +122,15 @@ class DdsAnnouncer:
         """How many remote readers currently receive the events."""
         return self._publication.subscribers if self._participant is not None else 0
 
-    def announce(self, event: str) -> None:
-        if self.local is not None:
-            self.local.announce(event)
-        if self._participant is not None:
-            payload = {"event": event, "text": message_for(event), "stamp": time.time()}
-            self._publication.write(String(json.dumps(payload)))
+    def write(self, record: dict) -> None:
+        """``record``: one telemetry row (``step_record``); its ``events`` joined by ";"."""
+        if self._participant is None:
+            return
+        for event in filter(None, record["events"].split(";")):
+            self._publication.write(event_message(record["tick"], record["wall_time_s"], event))
 
     def close(self) -> None:
-        """Give subscribers a moment to acknowledge the last event ("arrived", "stopped"), then leave."""
+        """Give subscribers a moment to acknowledge the last event ("finished"), then leave."""
         if self._participant is None:
             return
         if self._publication.subscribers:
@@ -133,13 +138,12 @@ class DdsAnnouncer:
         self._publication.close()
         self._publication = None
         self._participant = None
-        if self.local is not None:
-            self.local.close()
 
 
 # The telemetry columns (docs/TELEMETRY.md) that a listener of the state topic needs.
 STATE_FIELDS = (
     "tick",
+    "monotonic_s",
     "state",
     "node",
     "confidence",
@@ -149,6 +153,7 @@ STATE_FIELDS = (
     "route_lateral_m",
     "cmd_v_mps",
     "cmd_w_radps",
+    "cmd_reason",
 )
 
 
