@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         "--keep",
         default=None,
         metavar="DIR",
-        help="keep the run's telemetry and rerun file in DIR (a new folder)",
+        help="keep the telemetry and rerun file in DIR (new)",
     )
     add_force_flag(parser)
     args = parser.parse_args(argv)
