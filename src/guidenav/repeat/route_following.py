@@ -16,6 +16,8 @@ from guidenav.repeat.start_creep import StartCreep
 from guidenav.repeat.steer import Steered, SteerInput, no_pose, turn_ahead_by_keyframes
 from guidenav.types import Belief, Command, LocalizerState, PoseEstimate, ScaleSource
 
+POSITION_FIXES = ("pnp", "two_view")  # the route frame's measurements that have inliers
+
 
 class RouteFollowing:
     def __init__(self, follower: PathFollower, route: RouteContext, config: PipelineConfig) -> None:
@@ -58,9 +60,10 @@ class RouteFollowing:
             target = follower.path.nearest_keyframe(steered.along_m)
             seen = relative_odometry(route.pose, follower.path.pose(target))
             # valid, so no reason (the fix is the telemetry's route_fix); the inliers are those of
-            # the measurement that corrected the route frame on this frame, 0 where none did
+            # the position fix that corrected the route frame on this frame, 0 where none did
             measured = fix.measurement
-            inliers = measured.inliers if measured is not None and measured.accepted else 0
+            fixed = measured is not None and route.measurement in POSITION_FIXES
+            inliers = measured.inliers if measured is not None and fixed else 0
             pose = PoseEstimate(True, seen, ScaleSource.ODOMETRY, inliers=inliers)
             combined = dataclasses.replace(combined, subgoal=target)
         return Steered(combined, pose, proposal, fix.estimated, target, self._yaw_ahead(fix, combined))
