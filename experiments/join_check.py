@@ -3,14 +3,14 @@
 Runs ``guidenav repeat ... --robot ros2 --dds-traveller --telemetry T --rerun R`` over loopback
 DDS while a reader of its own (its own copies of the ROS 2 types, as a foreign node has) takes
 ``/guidenav/state``, ``/guidenav/events``, ``/rosout`` and ``/cmd_vel`` (its subscription is the
-base the ros2 robot waits for), then joins the four records by tick:
+base the ros2 robot waits for), then joins the records by tick:
 
 - rows: every telemetry row's tick has one rerun entry (``/command/v``, ``/command/w`` on the
   ``tick`` timeline, its ``wall_time`` stamp) and one DDS state sample (same stamp, command and
   ``cmd_reason``), and neither has a tick the telemetry lacks;
 - events: each tick's events are the same in the telemetry's ``events`` column, rerun's
-  ``/events``, the DDS event messages (by their ``tick``) and, in order, the speech log (the text
-  announcer's lines on the repeat's stderr).
+  ``/events``, the DDS event messages and the node's ``/rosout`` lines (by their ``tick``) and, in
+  order, the speech log (the text announcer's lines on the repeat's stderr).
 
     python experiments/join_check.py --map demo_out/routes.gnav --route demo \\
         --source bag:demo_out/demo_teach#/camera/image_raw --odom-topic /odom --seconds 30 --json OUT
@@ -42,6 +42,7 @@ LOOPBACK_URI = (
     "</General></Domain></CycloneDDS>"
 )
 SPOKEN = re.compile(r"^guidenav: \[([^\]]+)\] ", re.M)  # the text announcer's line
+LOGGED = re.compile(r"^tick (\d+): \[([^\]]+)\] ")  # an event's line on /rosout
 SAME_NUMBER = 1e-6  # the telemetry rounds its numbers to 6 decimals
 SAME_STAMP_S = 1e-5  # rerun keeps a timestamp in nanoseconds
 MISMATCHES_SHOWN = 20
@@ -213,6 +214,11 @@ def join(rows: list[dict], rerun: dict, heard: DdsHeard, spoken: list[str]) -> d
     if extra:
         problems.append(f"dds events at ticks the telemetry lacks: {extra[:10]}")
     rerun_events = {tick: _split(text) for tick, text in rerun["/events"].items()}
+    rosout_events: dict[int, list[str]] = {}
+    for line in heard.rosout:
+        logged = LOGGED.match(line["msg"])
+        if logged:
+            rosout_events.setdefault(int(logged.group(1)), []).append(logged.group(2))
     for row in rows:
         tick, state = row["tick"], states.get(row["tick"])
         if tick not in rerun["/command/v"]:
@@ -234,7 +240,11 @@ def join(rows: list[dict], rerun: dict, heard: DdsHeard, spoken: list[str]) -> d
             if state.get("stamp") != row["wall_time_s"]:
                 problems.append(f"tick {tick}: wall_time_s {row['wall_time_s']} but DDS {state.get('stamp')}")
         events = _split(row["events"])
-        for source, found in (("rerun /events", rerun_events), ("DDS events", dds_events)):
+        for source, found in (
+            ("rerun /events", rerun_events),
+            ("DDS events", dds_events),
+            ("/rosout", rosout_events),
+        ):
             if found.get(tick, []) != events:
                 problems.append(f"tick {tick}: events {events} but {source} {found.get(tick, [])}")
     every_event = [e for row in rows for e in _split(row["events"])]
@@ -247,6 +257,7 @@ def join(rows: list[dict], rerun: dict, heard: DdsHeard, spoken: list[str]) -> d
             "rerun": sum(len(v) for v in rerun_events.values()),
             "dds": len(heard.events),
             "speech_log": len(spoken),
+            "rosout": sum(len(v) for v in rosout_events.values()),
         },
         "rosout_messages": len(heard.rosout),
         "rosout_first": heard.rosout[:5],
@@ -304,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"events: telemetry {len(events['telemetry'])}, rerun {events['rerun']}, DDS {events['dds']}, "
-        f"speech log {events['speech_log']}: {events['telemetry']}"
+        f"/rosout {events['rosout']}, speech log {events['speech_log']}: {events['telemetry']}"
     )
     print(f"/rosout: {summary['rosout_messages']} messages; /cmd_vel: {summary['cmd_vel_messages']} twists")
     print(f"mismatches: {summary['mismatches']}")

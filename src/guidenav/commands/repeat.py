@@ -116,19 +116,28 @@ def _terminate_as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _traveller_io(args) -> tuple[Announcer, list[CommandSource], list[RowSink]]:
+def _traveller_io(args, stack: ExitStack) -> tuple[Announcer, list[CommandSource], list[RowSink]]:
     """The announcer, the command sources (the keyboard, plus the DDS topics when asked for)
-    and the DDS publishers of each tick's state and events (none without DDS)."""
+    and the DDS publishers of each tick's state and events (none without DDS), each closed by
+    ``stack``."""
     announcer: Announcer = create_announcer(args.announcer)
+    stack.callback(announcer.close)
     sources: list[CommandSource] = [KeyboardCommands()]
     if not args.dds_traveller:
         return announcer, sources, []
     try:
+        from guidenav.transport.rosout import RosoutPublisher
         from guidenav.traveller.topic import DdsEventPublisher, DdsStatePublisher, DdsTravellerCommands
     except ImportError as exc:
         raise GuideNavError(f"--dds-traveller needs cyclonedds (install guidenav[ros2]): {exc}") from exc
     sources.append(DdsTravellerCommands())
-    return announcer, sources, [DdsStatePublisher(), DdsEventPublisher()]
+    rosout = RosoutPublisher()  # the node's log: every event, and the warnings of guidenav's loggers
+    stack.callback(rosout.close)  # after the event publisher's (callbacks run in reverse)
+    rosout.capture()
+    publishers: list[RowSink] = [DdsStatePublisher(), DdsEventPublisher(rosout=rosout)]
+    for publisher in publishers:
+        stack.callback(publisher.close)
+    return announcer, sources, publishers
 
 
 def _claim_outputs(args, settings: RepeatSettings):
@@ -204,10 +213,7 @@ def run(args) -> int:
             rerun = RerunLogger(rerun_out, pipeline.keyframe_images) if rerun_out else None
             if rerun is not None:
                 stack.callback(rerun.close)
-            announcer, sources, publishers = _traveller_io(args)
-            stack.callback(announcer.close)
-            for publisher in publishers:
-                stack.callback(publisher.close)
+            announcer, sources, publishers = _traveller_io(args, stack)
             loop_config = LoopConfig(args.rate, args.max_seconds, heartbeat_s=args.heartbeat)
             traveller = TravellerControl(
                 sources,

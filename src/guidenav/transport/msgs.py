@@ -170,6 +170,20 @@ class CameraInfo(IdlStruct, typename=ros2_type_name("sensor_msgs", "CameraInfo")
     roi: RegionOfInterest = field(default_factory=RegionOfInterest)
 
 
+@dataclass
+@annotate.final
+class Log(IdlStruct, typename=ros2_type_name("rcl_interfaces", "Log")):
+    """A node's log line on ``/rosout``; ``level`` is rcl's (10 debug ... 50 fatal, Python's too)."""
+
+    stamp: Time = field(default_factory=Time)
+    level: types.uint8 = 20
+    name: str = ""
+    msg: str = ""
+    file: str = ""
+    function: str = ""
+    line: types.uint32 = 0
+
+
 def _decode_octets_as_bytes(message_type: type[IdlStruct], member: str) -> None:
     """Serialise and decode ``message_type.member`` (a ``sequence<uint8>``) as ``bytes``.
 

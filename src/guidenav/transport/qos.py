@@ -2,8 +2,8 @@
 
 Endpoints only match when their QoS is compatible: the *default* profile (reliable, volatile,
 keep-last 10) for commands and events, the *sensor data* profile (best effort, volatile,
-keep-last 5) for camera streams, and a latched one (transient local, keep-last 1) for state and
-for the node entry on ``ros_discovery_info``.
+keep-last 5) for camera streams, a latched one (transient local, keep-last 1) for state and
+for the node entry on ``ros_discovery_info``, and rcl's own for ``/rosout``.
 """
 
 from __future__ import annotations
@@ -43,5 +43,17 @@ def sensor_data_qos(depth: int = 5) -> Qos:
         Policy.Reliability.BestEffort,
         Policy.Durability.Volatile,
         Policy.History.KeepLast(depth),
+        _NO_AUTODISPOSE,
+    )
+
+
+def rosout_qos() -> Qos:
+    """rcl's ``/rosout`` profile (Humble on): reliable, transient local, keep-last 1000, each line
+    kept for late readers 10 s (``rcl_qos_profile_rosout_default``)."""
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100)),
+        Policy.Durability.TransientLocal,
+        Policy.History.KeepLast(1000),
+        Policy.Lifespan(duration(seconds=10)),
         _NO_AUTODISPOSE,
     )

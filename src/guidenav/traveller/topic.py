@@ -37,6 +37,7 @@ from guidenav.errors import GuideNavError
 from guidenav.mapping.map_schema import LANDMARKS
 from guidenav.transport.msgs import String
 from guidenav.transport.participant import Participant, default_qos, latched_qos
+from guidenav.transport.rosout import INFO, RosoutPublisher
 from guidenav.traveller.announcer import message_for
 from guidenav.traveller.commands import TravellerCommand, parse_command
 
@@ -110,10 +111,14 @@ def event_message(tick: int, stamp: float, event: str) -> String:
 
 
 class DdsEventPublisher:
-    """A ``RowSink`` (``repeat.loop``): publishes each event of a tick's row on ``event_topic``."""
+    """A ``RowSink`` (``repeat.loop``): publishes each event of a tick's row on ``event_topic``,
+    and, given ``rosout``, logs it there too at INFO (``tick 12: [lost] I am lost. Stopping.``)."""
 
-    def __init__(self, config: TravellerTopicConfig | None = None) -> None:
+    def __init__(
+        self, config: TravellerTopicConfig | None = None, rosout: RosoutPublisher | None = None
+    ) -> None:
         self.config = config or TravellerTopicConfig()
+        self.rosout = rosout
         self._participant: Participant | None = Participant(self.config.domain_id)
         self._publication = self._participant.publication(self.config.event_topic, String, default_qos())
 
@@ -126,8 +131,11 @@ class DdsEventPublisher:
         """``record``: one telemetry row (``step_record``); its ``events`` joined by ";"."""
         if self._participant is None:
             return
+        tick, stamp = record["tick"], record["wall_time_s"]
         for event in filter(None, record["events"].split(";")):
-            self._publication.write(event_message(record["tick"], record["wall_time_s"], event))
+            self._publication.write(event_message(tick, stamp, event))
+            if self.rosout is not None:
+                self.rosout.log(INFO, f"tick {tick}: [{event}] {message_for(event)}", stamp)
 
     def close(self) -> None:
         """Give subscribers a moment to acknowledge the last event ("finished"), then leave."""
