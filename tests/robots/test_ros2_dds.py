@@ -514,7 +514,9 @@ def test_ros2_message_layout_matches_the_ros2_definitions():
 
 ROS2_SAMPLES = {
     "std_msgs/msg/String": msgs.String("start"),
-    "rcl_interfaces/msg/Log": msgs.Log(msgs.Time(11, 12), 30, "guidenav.robots.ros2", "no subscriber", "ros2.py", "f", 7),
+    "rcl_interfaces/msg/Log": msgs.Log(
+        msgs.Time(11, 12), 30, "guidenav.robots.ros2", "no subscriber", "ros2.py", "send", 7
+    ),
     "geometry_msgs/msg/Twist": msgs.Twist(msgs.Vector3(1.0, 2.0, 3.0), msgs.Vector3(4.0, 5.0, 6.0)),
     "geometry_msgs/msg/TwistStamped": msgs.TwistStamped(
         msgs.Header(msgs.Time(5, 6), "base_link"), msgs.Twist(msgs.Vector3(0.5), msgs.Vector3(z=-0.25))

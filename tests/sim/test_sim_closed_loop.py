@@ -76,7 +76,7 @@ def _bag_reads_as_a_recording(mcap: Path) -> None:
     assert min(stamps) > 1_577_836_800  # after 2020-01-01: the wall clock, not 1970
     assert max(speeds) > 0.5
     assert along_var[-1] > along_var[len(along_var) // 2] > 0  # grows as it drives
-    assert frames == {("base_link", "camera"), ("odom", "base_link")}
+    assert frames == {("base_link", "camera"), ("camera", "camera_optical"), ("odom", "base_link")}
 
 
 @pytest.mark.slow

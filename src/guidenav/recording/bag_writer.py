@@ -6,8 +6,11 @@ evaluation, by the simulator to record its teach runs, and by tests. A bag is a 
 ``ros2 bag play`` and ``bag:`` read, and what Foxglove plots: odometry carries its twist
 (differentiated from the previous pose on its topic, in the child frame) and dead reckoning's
 covariance (``odometry_noise``: the writer's error model, propagated), every odometry message
-is also an ``odom -> base_link`` transform on ``/tf``, and ``write_static_transform`` puts the
-camera's mount on ``/tf_static``.
+is also an ``odom -> base_link`` transform on ``/tf``, and ``write_camera_mount`` puts the
+camera's mount on ``/tf_static`` as REP-103 and REP-105 name it: ``base_link -> camera`` (the
+camera's body frame: x forward, z up) and ``camera -> camera_optical`` (x right, y down, z along
+the view), the frame of the images and camera info. Every topic records the QoS a ROS 2
+publisher of it offers (``OFFERED_QOS``), which ``ros2 bag play`` offers again.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_typestore
 
 from guidenav.errors import SourceError
-from guidenav.geometry import quaternion_xyzw, relative_odometry
+from guidenav.geometry import CAM_TO_ROBOT, quaternion_xyzw, relative_odometry
 from guidenav.recording.odometry_noise import DeadReckoningCovariance, DeadReckoningNoise
 from guidenav.recording.topics import (  # noqa: F401  (re-exported: the simulator records with them)
     RECORD_IMAGE_TOPIC,
@@ -42,10 +45,24 @@ IMAGE, COMPRESSED, ODOMETRY, CAMERA_INFO, TF = (
 )
 TF_TOPIC, TF_STATIC_TOPIC = "/tf", "/tf_static"
 _FOREVER = QosTime(sec=0, nsec=0)
-LATCHED = Qos(
-    QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
-    _FOREVER, _FOREVER, QosLiveliness.AUTOMATIC, _FOREVER, False,
-)
+
+
+def _qos(depth: int, durability: QosDurability) -> Qos:
+    """A reliable keep-last profile, as rmw's default and tf2's are (no deadline, no lifespan)."""
+    return Qos(
+        QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, durability,
+        _FOREVER, _FOREVER, QosLiveliness.AUTOMATIC, _FOREVER, False,
+    )  # fmt: skip
+
+
+LATCHED = _qos(1, QosDurability.TRANSIENT_LOCAL)  # tf2's static broadcaster
+DEFAULT_QOS = _qos(10, QosDurability.VOLATILE)  # rmw's default: odometry, images, camera info
+# /tf_static is latched, as tf2 publishes it: `ros2 bag play` then offers it to a listener that
+# starts after the first instant, as RViz does; /tf as tf2's broadcaster offers it (keep-last 100)
+OFFERED_QOS = {"/tf_static": LATCHED, "/tf": _qos(100, QosDurability.VOLATILE)}
+# the camera's body frame and its optical frame (REP-103), the frame of images and camera info
+BASE_FRAME, CAMERA_FRAME, CAMERA_OPTICAL_FRAME = "base_link", "camera", "camera_optical"
+
 _STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
 
@@ -59,6 +76,19 @@ def _header(stamp_s: float, frame_id: str):
     return t["std_msgs/msg/Header"](
         stamp=t["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
         frame_id=frame_id,
+    )
+
+
+def _transform(stamp_s: float, parent: str, child: str, translation, rotation):
+    """One ``geometry_msgs/TransformStamped`` (``rotation``: a Quaternion message)."""
+    t = TYPESTORE.types
+    return t["geometry_msgs/msg/TransformStamped"](
+        header=_header(stamp_s, parent),
+        child_frame_id=child,
+        transform=t["geometry_msgs/msg/Transform"](
+            translation=t["geometry_msgs/msg/Vector3"](x=translation[0], y=translation[1], z=translation[2]),
+            rotation=rotation,
+        ),
     )
 
 
@@ -90,9 +120,7 @@ class BagWriter:
     def _connection(self, topic: str, msgtype: str):
         conn = self._connections.get(topic)
         if conn is None:
-            # /tf_static is latched (transient local), as tf2 publishes it: `ros2 bag play` then
-            # offers it to a listener that starts after the first instant, as RViz does.
-            qos = (LATCHED,) if topic == TF_STATIC_TOPIC else ()
+            qos = (OFFERED_QOS.get(topic, DEFAULT_QOS),)
             conn = self._writer.add_connection(topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=qos)
             self._connections[topic] = conn
         elif conn.msgtype != msgtype:
@@ -110,7 +138,7 @@ class BagWriter:
         compressed: bool = False,
         encoding: str = "rgb8",
         image_format: str = "jpeg",
-        frame_id: str = "camera",
+        frame_id: str = CAMERA_OPTICAL_FRAME,
         jpeg_quality: int = 95,
     ) -> None:
         """Write ``frame.image`` (RGB) as Image (``encoding`` rgb8/bgr8/mono8) or CompressedImage
@@ -197,28 +225,44 @@ class BagWriter:
     def write_static_transform(
         self, timestamp: float, parent: str, child: str, translation: tuple[float, float, float], rotation
     ) -> None:
-        """A fixed transform on ``/tf_static`` (e.g. base_link -> camera from the mount); ``rotation``
-        is the 3x3 matrix taking child-frame vectors to the parent frame."""
-        x, y, z, w = quaternion_xyzw(rotation)
-        quaternion = TYPESTORE.types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
-        self._write_transform(TF_STATIC_TOPIC, timestamp, parent, child, translation, quaternion)
+        """A fixed transform on ``/tf_static``; ``rotation`` is the 3x3 matrix taking child-frame
+        vectors to the parent frame."""
+        self.write_static_transforms(timestamp, [(parent, child, translation, rotation)])
+
+    def write_static_transforms(
+        self, timestamp: float, transforms: list[tuple[str, str, tuple[float, float, float], np.ndarray]]
+    ) -> None:
+        """Fixed transforms ``(parent, child, translation, rotation)`` in one ``/tf_static``
+        message: the topic keeps one message for late listeners, so a mount is one message."""
+        t = TYPESTORE.types
+        stamped = []
+        for parent, child, translation, rotation in transforms:
+            x, y, z, w = quaternion_xyzw(rotation)
+            quaternion = t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
+            stamped.append(_transform(timestamp, parent, child, translation, quaternion))
+        self._write(TF_STATIC_TOPIC, TF, timestamp, t[TF](transforms=stamped))
+
+    def write_camera_mount(
+        self, timestamp: float, translation: tuple[float, float, float], optical_to_base: np.ndarray
+    ) -> None:
+        """The camera's mount on ``base_link``: ``base_link -> camera`` (its body frame, at the
+        mount, tilted as the camera is) and ``camera -> camera_optical``; ``optical_to_base`` takes
+        optical-frame vectors to ``base_link``."""
+        body_to_base = np.asarray(optical_to_base, np.float64) @ CAM_TO_ROBOT.T
+        self.write_static_transforms(
+            timestamp,
+            [
+                (BASE_FRAME, CAMERA_FRAME, translation, body_to_base),
+                (CAMERA_FRAME, CAMERA_OPTICAL_FRAME, (0.0, 0.0, 0.0), CAM_TO_ROBOT),
+            ],
+        )
 
     def _write_transform(self, topic: str, timestamp: float, parent: str, child: str, translation, rotation):
-        t = TYPESTORE.types
-        transform = t["geometry_msgs/msg/TransformStamped"](
-            header=_header(timestamp, parent),
-            child_frame_id=child,
-            transform=t["geometry_msgs/msg/Transform"](
-                translation=t["geometry_msgs/msg/Vector3"](
-                    x=translation[0], y=translation[1], z=translation[2]
-                ),
-                rotation=rotation,
-            ),
-        )
-        self._write(topic, TF, timestamp, t[TF](transforms=[transform]))
+        transform = _transform(timestamp, parent, child, translation, rotation)
+        self._write(topic, TF, timestamp, TYPESTORE.types[TF](transforms=[transform]))
 
     def write_camera_info(
-        self, topic: str, timestamp: float, intrinsics: CameraIntrinsics, frame_id: str = "camera"
+        self, topic: str, timestamp: float, intrinsics: CameraIntrinsics, frame_id: str = CAMERA_OPTICAL_FRAME
     ) -> None:
         k = intrinsics
         msg = TYPESTORE.types[CAMERA_INFO](

@@ -182,8 +182,8 @@ def record_teach(
                 time_s=t,
             )
             frame = Frame(image, stamp, k, robot.odometry(), intr)
-            if k == 0:  # the mount: base_link -> the camera's optical frame
-                bag.write_static_transform(stamp, "base_link", "camera", mount_xyz, camera_to_base)
+            if k == 0:  # the mount: base_link -> camera (its body frame) -> camera_optical
+                bag.write_camera_mount(stamp, mount_xyz, camera_to_base)
             bag.write_camera_info(RECORD_INFO_TOPIC, stamp, intr)  # with every image, as drivers publish it
             bag.write_image(RECORD_IMAGE_TOPIC, frame, compressed=cfg.compressed)
             if frame.odometry is not None:
