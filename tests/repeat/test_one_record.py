@@ -7,13 +7,13 @@ import json
 import re
 
 import pytest
+from test_repeat_loop import Script, camera
 
 from guidenav.repeat.loop import LoopConfig, RepeatLoop
 from guidenav.repeat.telemetry import TelemetryWriter
 from guidenav.traveller.announcer import TextAnnouncer
 from guidenav.traveller.commands import TravellerCommand, TravellerControl
 from repeat_fakes import frame, make_pipeline
-from test_repeat_loop import Script, camera
 
 
 class Rows:
