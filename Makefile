@@ -39,7 +39,7 @@ demo: install
 # cause, since removed: match-count Listeners whose ctypes callbacks the GC freed while their C
 # entities lived on (transport/participant.py says how). Their DDS threads keep a process of
 # their own all the same, so a crash in native code cannot take the rest of the suite with it.
-DDS_TESTS = tests/robots/test_ros2_dds.py tests/robots/test_ros2_node.py tests/robots/test_go2_sport.py tests/robots/test_go2_state_gate.py tests/sources/test_go2_camera_source.py
+DDS_TESTS = tests/robots/test_ros2_dds.py tests/robots/test_ros2_node.py tests/robots/test_ros2_repeat_records.py tests/robots/test_go2_sport.py tests/robots/test_go2_state_gate.py tests/sources/test_go2_camera_source.py
 
 test: install
 	$(PY) -m pytest -q --ignore=tests/sim $(addprefix --ignore=,$(DDS_TESTS))

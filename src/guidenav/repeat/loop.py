@@ -27,6 +27,7 @@ from typing import IO, Protocol
 from guidenav.config import check_ranges, setting
 from guidenav.control.safety import SafetyConfig, SensorChecks
 from guidenav.errors import GuideNavError
+from guidenav.repeat.event_stream import PROBLEMS, ProblemAnnouncements
 from guidenav.repeat.pipeline import RepeatPipeline
 from guidenav.repeat.rerun_log import RerunLogger
 from guidenav.repeat.result import StepResult, TickStamp
@@ -34,9 +35,6 @@ from guidenav.repeat.telemetry import StageStats, TelemetryWriter, step_record
 from guidenav.traveller.announcer import Announcer
 from guidenav.traveller.commands import TravellerCommand, TravellerControl
 from guidenav.types import Frame
-
-# Events that are problems: said once, and while they keep coming back at most every reminder_s.
-PROBLEMS = ("stale", "stale_odometry", "no_depth", "lost", "invalid_pose", "slow_loop", "no_heartbeat")
 
 
 @dataclass(frozen=True)
@@ -63,32 +61,6 @@ def deadman_trip_after_s(loop: LoopConfig, safety: SafetyConfig) -> float | None
         return None
     stop_s = max(safety.v_max / safety.stop_decel_v, safety.w_max / safety.stop_decel_w)
     return loop.heartbeat_s - stop_s - 2.0 / loop.rate_hz
-
-
-class ProblemAnnouncements:
-    """Admits each event, but a problem (``PROBLEMS``) at most once every ``reminder_s``: a loop
-    that trips the same stop every tick must not say it every tick. What it admits is the run's
-    event stream, which every sink gets alike (the telemetry, rerun, DDS, the announcer); the
-    stop itself shows on every tick it holds, in the telemetry's ``cmd_reason``."""
-
-    def __init__(self, announcer: Announcer, reminder_s: float, clock: Callable[[], float]) -> None:
-        self.announcer, self.reminder_s, self.clock = announcer, reminder_s, clock
-        self._said_at: dict[str, float] = {}
-        self.count: dict[str, int] = {}
-
-    def admit(self, event: str) -> bool:
-        """Whether ``event`` is news now (counted when it is)."""
-        if event in PROBLEMS:
-            now, said = self.clock(), self._said_at.get(event)
-            if said is not None and now - said < self.reminder_s:
-                return False
-            self._said_at[event] = now
-        self.count[event] = self.count.get(event, 0) + 1
-        return True
-
-    def announce(self, event: str) -> None:
-        if self.admit(event):
-            self.announcer.announce(event)
 
 
 @dataclass(frozen=True)
