@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     except GuideNavError as exc:
         print(f"join_check: error: {exc}", file=sys.stderr)
         return 2
-    summary = {"repeat_stderr_tail": repeat.stderr[-400:], **summary}
+    summary = {"command": " ".join(repeat.args), "repeat_stderr_tail": repeat.stderr[-400:], **summary}
     rows_seen, events = summary["rows"], summary["events"]
     print(
         f"rows: telemetry {rows_seen['telemetry']}, rerun {rows_seen['rerun']}, "
