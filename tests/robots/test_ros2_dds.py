@@ -553,7 +553,8 @@ ROS2_SAMPLES = {
 
 
 def _field_names(value) -> list[str]:
-    return [f.name for f in dataclasses.fields(value) if not f.name.startswith("__")]
+    """The message's fields: not its constants (``Log.DEBUG``), which rosbags keeps as fields."""
+    return [f.name for f in dataclasses.fields(value) if not f.name.startswith("__") and not f.name.isupper()]
 
 
 def _assert_same(ours, theirs) -> None:
