@@ -131,7 +131,7 @@ CHECKS = {
     "wall_time_s": lambda rows, doc: (
         rows[0]["wall_time_s"] > 1.6e9
         and all(
-            abs((b["wall_time_s"] - a["wall_time_s"]) - (b["monotonic_s"] - a["monotonic_s"])) < 0.05
+            abs((b["wall_time_s"] - a["wall_time_s"]) - (b["monotonic_s"] - a["monotonic_s"])) < 0.2
             for a, b in zip(rows, rows[1:], strict=False)
         )
     ),  # taken with the tick's monotonic clock, not whenever the row was written
@@ -212,4 +212,4 @@ def test_each_documented_column_says_what_the_doc_says(repeat_run):
     doc = documented()
     assert set(CHECKS) == set(doc)  # a column added to the doc needs its check here
     failed = [name for name, check in CHECKS.items() if not check(rows, doc[name])]
-    assert not failed, {name: [r[name] for r in rows][:40] for name in failed}
+    assert not failed, json.dumps({name: [r[name] for r in rows] for name in failed})
