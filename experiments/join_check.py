@@ -41,7 +41,9 @@ LOOPBACK_URI = (
     '<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface name="lo"/></Interfaces>'
     "</General></Domain></CycloneDDS>"
 )
-SPOKEN = re.compile(r"^guidenav: \[([^\]]+)\] ", re.M)  # the text announcer's line
+# the text announcer's line; not anchored at a line's start: output of the DDS library's own
+# (C) threads on the same stream can land mid-line
+SPOKEN = re.compile(r"guidenav: \[([^\]]+)\] ")
 LOGGED = re.compile(r"^tick (\d+): \[([^\]]+)\] ")  # an event's line on /rosout
 SAME_NUMBER = 1e-6  # the telemetry rounds its numbers to 6 decimals
 SAME_STAMP_S = 1e-5  # rerun keeps a timestamp in nanoseconds

@@ -84,7 +84,9 @@ class TextAnnouncer:
     def announce(self, event: str) -> None:
         text = message_for(event)
         self.said.append(event)
-        print(f"{self.config.prefix} [{event}] {text}", file=self._stream or sys.stderr, flush=True)
+        stream = self._stream or sys.stderr
+        stream.write(f"{self.config.prefix} [{event}] {text}\n")  # one write: no other output inside a line
+        stream.flush()
 
     def close(self) -> None:
         """Nothing to release."""
