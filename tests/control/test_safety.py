@@ -11,11 +11,13 @@ from hypothesis import strategies as st
 
 from guidenav.control.safe_driver import SafeDriver
 from guidenav.control.safety import SafetyConfig, SafetyInputs, SafetyLayer
+from guidenav.control.speed_profile import SpeedProfileConfig, profiled_stop_s
 from guidenav.errors import GuideNavError
 from guidenav.robots.null import NullRobot
 from guidenav.types import Command, LocalizerState
 
 CFG = SafetyConfig()
+PROFILE = SpeedProfileConfig()
 EPS = 1e-9
 any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
 states = st.sampled_from([None, *LocalizerState])
@@ -76,13 +78,18 @@ def test_stale_frames_stop_within_half_a_second_of_the_last_frame():
     assert math.isclose(layer.last_command.v, CFG.v_max)
     t, events = last_frame, []
     speeds = {}
-    while t < last_frame + 1.0:
+    while True:
         t += 0.1
         decision = layer.apply(Command(10.0, 0.0, "go"), SafetyInputs(fresh_frame=False), t)
         events += decision.events
         speeds[round(t - last_frame, 1)] = decision.command.v
+        if t > last_frame + 4.0:
+            break
     assert speeds[0.2] == CFG.v_max  # still fresh enough
-    assert speeds[0.5] == 0.0 and all(v == 0.0 for k, v in speeds.items() if k >= 0.5)
+    assert speeds[0.4] < CFG.v_max  # stale: slowing, by the speed profile
+    # at rest within the profile's stop from top speed (and a tick) after it was noticed
+    at_rest = CFG.stale_after_s + profiled_stop_s(CFG.v_max, PROFILE.decel_max, PROFILE.jerk) + 0.2
+    assert all(v == 0.0 for k, v in speeds.items() if k >= at_rest)
     assert events == ["stale"]
 
 
@@ -90,7 +97,7 @@ def test_lost_stops_and_reports_once():
     layer = SafetyLayer(CFG)
     t = cruising(layer)
     events = []
-    for i in range(1, 6):
+    for i in range(1, 31):
         decision = layer.apply(Command(0.8, 0.0), SafetyInputs(True, LocalizerState.LOST), t + 0.1 * i)
         events += decision.events
     assert decision.command.v == 0.0 and decision.stopping and events == ["lost"]
@@ -100,7 +107,7 @@ def test_goal_reached_stops_and_stays_stopped():
     layer = SafetyLayer(CFG)
     t = cruising(layer)
     layer.apply(Command(0.8, 0.0), SafetyInputs(True, LocalizerState.TRACKING, goal_reached=True), t + 0.1)
-    for i in range(2, 20):
+    for i in range(2, 40):
         decision = layer.apply(Command(0.8, 0.0), SafetyInputs(True, LocalizerState.TRACKING), t + 0.1 * i)
     assert decision.command.v == 0.0 and decision.command.reason == "arrived"
 
@@ -109,7 +116,7 @@ def test_invalid_poses_slow_down_then_stop():
     layer = SafetyLayer(CFG)
     t = cruising(layer)
     speeds = []
-    for i in range(1, CFG.invalid_poses_to_stop + 10):
+    for i in range(1, CFG.invalid_poses_to_stop + 30):
         d = layer.apply(
             Command(0.8, 0.0), SafetyInputs(True, LocalizerState.TRACKING, pose_valid=False), t + 0.1 * i
         )
@@ -118,7 +125,7 @@ def test_invalid_poses_slow_down_then_stop():
     assert 0.0 < speeds[0] < CFG.v_max and speeds[-1] == 0.0
     # one valid estimate clears the run and the robot accelerates again, gently
     d = layer.apply(Command(0.8, 0.0), SafetyInputs(True, LocalizerState.TRACKING, pose_valid=True), t + 10.0)
-    assert 0.0 < d.command.v <= CFG.accel_v * CFG.max_dt_s + EPS
+    assert 0.0 < d.command.v <= PROFILE.jerk * CFG.max_dt_s**2 + EPS  # the acceleration builds up
 
 
 def test_estop_is_latched_until_reset():
@@ -139,16 +146,18 @@ def test_estop_is_latched_until_reset():
 def test_nonfinite_proposal_is_a_stop_and_never_passed_on():
     layer = SafetyLayer(CFG)
     t = cruising(layer)
-    for i in range(1, 4):
+    for i in range(1, 31):
         d = layer.apply(Command(math.nan, math.inf), SafetyInputs(True, LocalizerState.TRACKING), t + 0.1 * i)
         assert math.isfinite(d.command.v) and math.isfinite(d.command.w)
     assert d.command.v == 0.0 and d.command.reason == "nonfinite"
 
 
 def test_clipping_keeps_the_arc():
-    # the steepest ramps allowed, over one long first tick: the limits are reached at once
-    layer = SafetyLayer(SafetyConfig(accel_v=3.0, accel_w=4.0, nominal_dt_s=0.3))
-    d = layer.apply(Command(1.6, 0.4), SafetyInputs(True, LocalizerState.TRACKING), 0.0)
+    # the steepest ramps allowed: the speed limit is reached, on the proposal's arc all the way
+    layer = SafetyLayer(SafetyConfig(accel_v=3.0, accel_w=4.0), SpeedProfileConfig(jerk=10.0))
+    for i in range(20):
+        d = layer.apply(Command(1.6, 0.4), SafetyInputs(True, LocalizerState.TRACKING), 0.1 * i)
+        assert d.command.v > 0 and math.isclose(d.command.w / d.command.v, 0.25)
     assert math.isclose(d.command.v, 0.8) and math.isclose(d.command.w, 0.2)
 
 
@@ -162,8 +171,7 @@ def test_driver_is_the_only_sender_and_stops_on_close():
     assert kinds[0] == "send" and kinds[-1] == "stop" and len(kinds) > 2  # a ramp, then the final stop
     assert robot.recent[0][1].v <= CFG.accel_v * CFG.nominal_dt_s + EPS
     ramp = [cmd.v for _, cmd in list(robot.recent)[1:-1]]
-    pairs = zip([robot.recent[0][1].v, *ramp], ramp, strict=False)
-    assert ramp[-1] == 0.0 and all(a > b for a, b in pairs)
+    assert ramp[-1] == 0.0 and max(ramp) <= 0.5
 
 
 def test_driver_estop_stops_at_once():
@@ -183,7 +191,7 @@ def test_watchdog_stops_the_robot_when_drive_is_no_longer_called():
         driver.drive(Command(0.8, 0.0), SafetyInputs(True, LocalizerState.TRACKING), time.monotonic())
         time.sleep(0.02)
     moving = robot.recent[-1][1].v
-    time.sleep(1.0)  # ... then hangs inside one frame: nobody calls drive
+    time.sleep(2.0)  # ... then hangs inside one frame: nobody calls drive
     sent_while_hung = [cmd for kind, cmd in list(robot.recent) if cmd.reason == "stale"]
     assert moving > 0.0 and sent_while_hung and sent_while_hung[-1].v == 0.0
     decision = driver.drive(None, SafetyInputs(False), time.monotonic())

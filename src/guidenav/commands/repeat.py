@@ -213,7 +213,7 @@ def run(args) -> int:
                 sources,
                 wait_for_start=not args.autostart,
                 heartbeat_s=args.heartbeat,
-                trip_after_s=deadman_trip_after_s(loop_config, settings.safety),
+                trip_after_s=deadman_trip_after_s(loop_config, settings.safety, settings.speed),
             )
             stack.callback(traveller.close)
             loop = RepeatLoop(

@@ -2,8 +2,8 @@
 
 ``SafeDriver`` puts ``SafetyLayer`` (``control.safety``) and the robot's own state
 (``control.robot_gate``) in front of a robot. Its watchdog thread keeps the robot safe when the
-loop stalls, hears the e-stop on its own, and it and ``close`` bring the robot to rest by a
-ramp over the real elapsed time, never by a step; the e-stop alone is instant.
+loop stalls, hears the e-stop on its own, and it and ``close`` bring the robot to rest by the
+speed profile over the real elapsed time, never by a step; the e-stop alone is instant.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from guidenav.control.robot_gate import RobotGate
 from guidenav.control.safety import SafetyDecision, SafetyInputs, SafetyLayer
-from guidenav.control.smoothing import limit_rate
+from guidenav.control.speed_profile import profiled_stop_s
 from guidenav.types import Command
 
 if TYPE_CHECKING:
@@ -47,13 +47,14 @@ class SafeDriver:
     traveller's e-stop itself, and survives a robot that raises (logged; it keeps watching).
 
     Every stop but the e-stop is a ramp: the watchdog and ``close`` send a command every
-    ``ramp_period_s``, each the emergency deceleration over the real time since the previous
-    command (at most ``RAMP_STEP_PERIODS`` periods of it, so a stall never turns into one step).
+    ``ramp_period_s``, each a step of the speed profile's stop over the real time since the
+    previous command (at most ``RAMP_STEP_PERIODS`` periods of it, so a stall never turns into
+    one step).
 
     Each ``drive`` first asks ``gate`` (``control.robot_gate``) about the robot's own state: a
-    robot that may not move (fallen, on its remote, unsubscribed, silent) is braked to zero at
-    the emergency deceleration and held there, and when it may move again the ramp starts from
-    its measured velocity. ``recover`` passes the traveller's "go" to a robot held that way.
+    robot that may not move (fallen, on its remote, unsubscribed, silent) is braked to zero by
+    the speed profile and held there, and when it may move again the ramp starts from its
+    measured velocity. ``recover`` passes the traveller's "go" to a robot held that way.
     """
 
     def __init__(self, robot: Robot, safety: SafetyLayer | None = None) -> None:
@@ -79,27 +80,27 @@ class SafeDriver:
         """The safety layer's decision, held at zero while the robot's state forbids motion.
 
         The layer still runs (its clocks, counters and events stay current). A held tick brakes
-        from the previous command to zero at the emergency deceleration, as a stale camera does
-        (a robot that still follows commands, on a low battery or an error code, must not jolt
-        the harness), and that becomes the layer's last command; the first tick the robot may
+        from the previous command to zero by the speed profile, as a stale camera does (a robot
+        that still follows commands, on a low battery or an error code, must not jolt the
+        harness), and that becomes the layer's last command; the first tick the robot may
         move again starts the ramp from the robot's measured velocity (``control.robot_gate``).
         Call with the lock held.
         """
         verdict = self.gate.check(self._robot.state())
         if verdict.resume_from is not None:
             self.safety.seed_last_command(verdict.resume_from)
-        previous, dt = self.safety.last_command, self.safety._dt(now)  # before apply moves them on
-        decision = self.safety.apply(proposal, inputs, now)
+        safety = self.safety
+        previous, accel, dt = safety.last_command, safety.last_acceleration, safety._dt(now)  # before apply
+        decision = safety.apply(proposal, inputs, now)
         if verdict.ready:
             if not verdict.events:
                 return decision
             return SafetyDecision(decision.command, decision.events + verdict.events, decision.stopping)
-        if self.safety.estopped:
+        if safety.estopped:
             held = decision.command  # zero at once, as the e-stop always is
         else:
-            stop = Command.stop(f"robot: {verdict.reason}")
-            held = limit_rate(previous, stop, dt, self.safety.config.emergency_limits())
-        self.safety.seed_last_command(held)
+            safety.seed_last_command(previous, accel)
+            held = safety.ramp_down(dt, f"robot: {verdict.reason}")
         return SafetyDecision(held, decision.events + verdict.events, True)
 
     def recover(self) -> bool:
@@ -198,8 +199,8 @@ class SafeDriver:
                 self._robot.stop()
 
     def close(self) -> None:
-        """Ramp the robot to rest at the emergency deceleration, send the final stop, then
-        release it. Safe to call more than once."""
+        """Ramp the robot to rest by the speed profile, send the final stop, then release it.
+        Safe to call more than once."""
         self._halt.set()
         with self._lock:
             if self._closed:
@@ -220,10 +221,11 @@ class SafeDriver:
             self._robot.close()
 
     def _ramp_to_rest(self) -> None:
-        """Commands every ``ramp_period_s`` down to zero at the emergency deceleration, bounded
-        by the time that takes from the top speed (plus a margin for a late thread)."""
-        cfg = self.safety.config
-        bound = max(cfg.v_max / cfg.stop_decel_v, cfg.w_max / cfg.stop_decel_w) + RAMP_MARGIN_S
+        """Commands every ``ramp_period_s`` down to zero by the speed profile, bounded by the time
+        that takes from the top speed (plus a margin for a late thread)."""
+        cfg, profile = self.safety.config, self.safety.profile
+        stop_s = profiled_stop_s(cfg.v_max, min(profile.decel_max, cfg.decel_v), profile.jerk)
+        bound = max(stop_s, cfg.w_max / cfg.decel_w) + RAMP_MARGIN_S
         deadline = time.monotonic() + bound
         while True:
             last = self.safety.last_command

@@ -7,23 +7,27 @@ The layer enforces, in this order of precedence:
 - e-stop: latched until ``reset_estop()``; the output is zero at once (stopping now is the
   point, the robot's own deceleration does the rest);
 - non-finite input anywhere (command, clock): treated as a stop, never passed on;
+- path blocked close (``control.path_blocked``: an obstacle in the walking corridor nearer than
+  an emergency stop needs) -> the emergency deceleration, the one stop besides the e-stop that
+  may brake harder than the speed profile;
 - stale frames: no fresh frame for ``stale_after_s`` (judged by the capture stamp where the
-  source has a trustworthy one, ``SensorChecks.captured_at``) -> emergency deceleration to zero;
+  source has a trustworthy one, ``SensorChecks.captured_at``) -> stop;
 - the source's own sensors failing (``SensorChecks``): stale odometry from a source that supplies
   odometry, a frame without depth where ``safety.path.mode=depth`` needs it (fail closed: no
-  obstacle check is no go), the traveller's heartbeat gone -> emergency deceleration to zero;
-- LOST localizer -> emergency deceleration to zero, reported once per episode;
-- goal reached -> comfortable stop, latched (the route is done);
-- path blocked (``control.path_blocked``: something in the walking corridor within the stop
-  distance) -> never faster, braked onto it by the follower, and an emergency stop where it is
-  close; held until the corridor has been clear for a while;
-- paused by the traveller -> comfortable stop;
+  obstacle check is no go), the traveller's heartbeat gone -> stop;
+- LOST localizer -> stop, reported once per episode;
+- goal reached -> stop, latched (the route is done);
+- path blocked further off -> never faster, braked onto it by the follower; held until the
+  corridor has been clear for a while;
+- paused by the traveller -> stop;
 - N invalid pose estimates in a row -> speed scaled down linearly, zero at N;
 - velocity clamp (one factor for v and w, so the arc is kept), scaled down smoothly when the
-  live loop's ticks run long (``expect_ticks``: slower, never sawing), and acceleration limits.
+  live loop's ticks run long (``expect_ticks``: slower, never sawing).
 
-Apart from the e-stop no output changes faster than the acceleration limits allow, whatever
-the input; the property tests in tests/control check exactly that.
+Every "stop" above, and every command but the e-stop's and the close obstacle's, goes through
+the one speed profile (``speed_profile.profiled_step``): within the deceleration ``decel_max``
+and the ``jerk`` of ``SpeedProfileConfig``, so a stop is felt through the harness as a guide
+dog's slowing, whatever its cause. A command that is smooth already passes unchanged.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from guidenav.config import check_ranges, setting
 from guidenav.control.path_blocked import PathBlockedConfig, PathMonitor
 from guidenav.control.robot_gate import RobotGateConfig
 from guidenav.control.smoothing import RateLimits, limit_rate, scale_to_limits
+from guidenav.control.speed_profile import SpeedProfileConfig, profiled_command
 from guidenav.errors import GuideNavError
 from guidenav.types import Command, LocalizerState
 
@@ -43,10 +48,10 @@ from guidenav.types import Command, LocalizerState
 class SafetyConfig:
     """Hard limits. They bound the controller's output whatever the controller is told.
 
-    ``stop_decel_*`` is the emergency deceleration (stale camera, LOST, non-finite input): it
-    brings 0.8 m/s to zero in 0.2 s, so that from the last frame the robot is commanded to
-    stand still within 0.5 s (0.3 s to notice + 0.2 s to stop). Comfortable stops (paused,
-    arrived, a run of bad poses) use ``decel_v``.
+    ``stop_decel_*`` is the emergency deceleration of the one stop that may exceed the speed
+    profile besides the e-stop: an obstacle in the corridor too close for any other (0.8 m/s to
+    zero in 0.2 s). Every other stop (stale camera, LOST, paused, arrived, ...) brakes by the
+    speed profile (``SpeedProfileConfig.decel_max`` and ``jerk``); ``decel_*`` bound the rest.
     """
 
     v_max: float = setting(0.8, gt=0, le=1.5)  # m/s; 1.5 is a brisk walk: a guide never runs
@@ -133,10 +138,14 @@ class SafetyDecision:
 # Conditions that stop the robot but are not news: the traveller paused it themselves, or the
 # camera has not delivered its first frame yet (announcing "camera stopped" at start is wrong).
 _QUIET = ("paused", "no_frame_yet")
-# Stops at the emergency deceleration, most urgent first: the robot cannot see, cannot tell where
-# it is, or cannot know its path or its traveller is safe.
-EMERGENCY_STOPS = ("nonfinite", "no_frame_yet", "stale", "stale_odometry", "no_depth", "deadman", "lost")
-COMFORTABLE_STOPS = ("arrived", "invalid_pose", "paused")  # at decel_v, first one that holds wins
+# The stops that may brake harder than the speed profile (the command reasons they send): the
+# e-stop (zero at once) and an obstacle too close for the profile (the emergency deceleration).
+EMERGENCY_STOPS = ("estop", "obstacle")
+# Stops through the speed profile, most urgent first (the first that holds names the command):
+# the robot cannot see, cannot tell where it is, cannot know its path or its traveller is safe;
+# then the route done, a run of bad poses, the traveller's pause.
+BLIND_STOPS = ("nonfinite", "no_frame_yet", "stale", "stale_odometry", "no_depth", "deadman", "lost")
+PROFILED_STOPS = BLIND_STOPS + ("arrived", "invalid_pose", "paused")
 # The long-tick slowdown: the smoothed tick interval follows each new one by this share, so one
 # slow tick slows the robot a little and a run of them a lot, without jumping.
 TICK_SMOOTHING = 0.3
@@ -155,9 +164,11 @@ def _finite_command(cmd: Command | None) -> bool:
 class SafetyLayer:
     """Filters proposed commands. Deterministic given (proposal, inputs, now) sequences."""
 
-    def __init__(self, config: SafetyConfig | None = None) -> None:
+    def __init__(self, config: SafetyConfig | None = None, profile: SpeedProfileConfig | None = None) -> None:
         self.config = config or SafetyConfig()
+        self.profile = profile or SpeedProfileConfig()  # the limits every stop but two keeps
         self._last = Command.stop("start")
+        self._last_a = 0.0  # the acceleration of the last command (m/s^2), which the jerk limit needs
         self._last_now: float | None = None
         self._last_frame_at: float | None = None
         self._invalid_run = 0
@@ -184,11 +195,17 @@ class SafetyLayer:
     def estopped(self) -> bool:
         return self._estop
 
-    def seed_last_command(self, cmd: Command) -> None:
-        """Make ``cmd`` the command the next ramp starts from: zero while the robot is held by its
-        own state, its measured velocity when it may move again (``control.robot_gate``). A
-        non-finite ``cmd`` seeds zero."""
-        self._last = cmd if _finite_command(cmd) else Command.stop(cmd.reason)
+    @property
+    def last_acceleration(self) -> float:
+        return self._last_a
+
+    def seed_last_command(self, cmd: Command, accel: float = 0.0) -> None:
+        """Make ``cmd`` (at ``accel``) the command the next ramp starts from: zero while the robot
+        is held by its own state, its measured velocity when it may move again
+        (``control.robot_gate``). A non-finite ``cmd`` seeds zero."""
+        finite = _finite_command(cmd) and math.isfinite(accel)
+        self._last = cmd if finite else Command.stop(cmd.reason)
+        self._last_a = accel if finite else 0.0
 
     def estop(self) -> None:
         self._estop = True
@@ -332,8 +349,21 @@ class SafetyLayer:
         return self._decide(None, SafetyInputs(fresh_frame=False), now, max_dt)
 
     def ramp_down(self, dt: float, reason: str) -> Command:
-        """One step of the emergency deceleration towards zero over ``dt`` (``SafeDriver.close``)."""
-        self._last = limit_rate(self._last, Command.stop(reason), dt, self.config.emergency_limits())
+        """One step of the speed profile's stop over ``dt`` (``SafeDriver.close``, the robot gate)."""
+        return self._profiled(Command.stop(reason), dt)
+
+    def _profiled(self, target: Command, dt: float) -> Command:
+        """The next command towards ``target`` by the speed profile; it becomes the last command."""
+        cfg, p = self.config, self.profile
+        limits = RateLimits(cfg.accel_v, min(p.decel_max, cfg.decel_v), cfg.accel_w, cfg.decel_w)
+        self._last, self._last_a = profiled_command(self._last, self._last_a, target, dt, limits, p.jerk)
+        return self._last
+
+    def _emergency(self, reason: str, dt: float) -> Command:
+        """The emergency deceleration to zero: the close obstacle's alone (``EMERGENCY_STOPS``)."""
+        last = self._last
+        self._last = limit_rate(last, Command.stop(reason), dt, self.config.emergency_limits())
+        self._last_a = (self._last.v - last.v) / dt if dt > 0 else 0.0
         return self._last
 
     def _decide(
@@ -364,27 +394,22 @@ class SafetyLayer:
                 events += ("stale",)
 
         if "estop" in held:
-            self._last = Command.stop("estop")
+            self.seed_last_command(Command.stop("estop"))
             return SafetyDecision(self._last, events, True)
-        emergency = next((k for k in EMERGENCY_STOPS if k in held), None)
-        if emergency is not None:
-            self._last = limit_rate(self._last, Command.stop(emergency), dt, cfg.emergency_limits())
-            return SafetyDecision(self._last, events, True)
-        if "path_blocked" in held and self._close_obstacle():  # before the gentle stops: none masks it
-            self._last = limit_rate(self._last, Command.stop("obstacle"), dt, cfg.emergency_limits())
-            return SafetyDecision(self._last, events, True)
-        gentle = next((k for k in COMFORTABLE_STOPS if k in held), None)
-        if gentle is None and "path_blocked" in held:
-            self._last = self._blocked(proposal, dt)
-            return SafetyDecision(self._last, events, True)
-        if gentle is not None:
-            self._last = limit_rate(self._last, Command.stop(gentle), dt, cfg.comfort_limits())
-            return SafetyDecision(self._last, events, True)
+        if "path_blocked" in held and self._close_obstacle():  # before the other stops: none masks it
+            return SafetyDecision(self._emergency("obstacle", dt), events, True)
+        stop = next((k for k in PROFILED_STOPS if k in held), None)
+        if stop is None and "path_blocked" in held:
+            return SafetyDecision(self._profiled(self._blocked(proposal), dt), events, True)
+        if stop is not None:
+            return SafetyDecision(self._profiled(Command.stop(stop), dt), events, True)
         if proposal is None:  # no new frame this tick: keep going until the watchdog says otherwise
-            if scale < 1.0 and abs(self._last.v) > cfg.v_max * scale:  # but slower where ticks run long
-                last = self._last
-                slower = Command(last.v * scale, last.w * scale, f"{last.reason}; slow loop")
-                self._last = limit_rate(self._last, slower, dt, cfg.comfort_limits())
+            last = self._last
+            if scale < 1.0 and abs(last.v) > cfg.v_max * scale:  # but slower where ticks run long
+                self._profiled(Command(last.v * scale, last.w * scale, f"{last.reason}; slow loop"), dt)
+            elif self._last_a != 0.0:  # braking: on along the profile; speeding up: eased off
+                on = max(0.0, last.v + min(self._last_a, 0.0) * dt)
+                self._profiled(Command(on, last.w, last.reason), dt)
             return SafetyDecision(self._last, events, False)
 
         v_max = cfg.v_max * scale
@@ -398,27 +423,26 @@ class SafetyLayer:
             scale = 1.0 - self._invalid_run / cfg.invalid_poses_to_stop
             v, w = v * scale, w * scale
             reason = f"{reason}; slowing: {self._invalid_run} invalid poses"
-        self._last = limit_rate(self._last, Command(v, w, reason), dt, cfg.comfort_limits())
-        return SafetyDecision(self._last, events, False)
-
+        return SafetyDecision(self._profiled(Command(v, w, reason), dt), events, False)
 
     def _close_obstacle(self) -> bool:
         """Something in the corridor closer than an emergency stop from this speed needs."""
         cfg = self.config
         return self._obstacle_m <= cfg.path.hard_stop_distance(self._last.v, cfg.stop_decel_v)
 
-    def _blocked(self, proposal: Command | None, dt: float) -> Command:
+    def _blocked(self, proposal: Command | None) -> Command:
         """The path is blocked: never faster than now, nor than the braking curve onto the
         obstacle's standoff allows, so the robot slows even where no follower brakes for it (the
         paper's subgoal steering, the start creep); the follower's own braking is followed where
-        it comes sooner. A tick without a new proposal holds the speed as it stands."""
+        it comes sooner. A tick without a new proposal holds the speed as it stands. The speed
+        wanted, which the speed profile then brakes to."""
         cfg = self.config
         if proposal is None:
             return self._last
         if not _finite_command(proposal):
-            return limit_rate(self._last, Command.stop("path_blocked"), dt, cfg.comfort_limits())
+            return Command.stop("path_blocked")
         room = self._obstacle_m - cfg.path.standoff_m
         cap = math.sqrt(2.0 * cfg.path.decel * max(0.0, room)) if math.isfinite(room) else math.inf
         v = max(0.0, min(proposal.v, self._last.v, cap))
         w = proposal.w * v / proposal.v if proposal.v > 1e-6 else 0.0
-        return limit_rate(self._last, Command(v, w, "path_blocked"), dt, cfg.comfort_limits())
+        return Command(v, w, "path_blocked")

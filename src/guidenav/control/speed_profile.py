@@ -28,7 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidenav.config import check_ranges, setting
+from guidenav.control.smoothing import RateLimits, limit_axis
 from guidenav.errors import GuideNavError
+from guidenav.types import Command
 
 STOPPED_M_S = 0.02  # below this a command towards a stop is zero: no endless creeping towards it
 SETTLED_M_S = 0.01  # this close to the speed wanted, the speed is the speed wanted
@@ -110,6 +112,76 @@ def path_speed_caps(
     return v_max * (1.0 - (1.0 - min_scale) * scale)
 
 
+def profiled_step(
+    v: float, a: float, target: float, dt: float, decel: float, accel: float, jerk: float
+) -> tuple[float, float]:
+    """(speed, acceleration) after ``dt`` on the way from (``v``, ``a``) to ``target``: the one
+    speed profile that every stop and every command outside the e-stop and the emergency
+    obstacle stop passes (``control.safety``).
+
+    A target that can be met within the limits (deceleration ``decel``, acceleration ``accel``,
+    ``jerk`` on the change of acceleration) is met at once: a command that is already smooth (the
+    path follower's, braking onto a curb on its own curve) passes unchanged. Any other target (a
+    stop, a speed that stepped down) is approached at the limits, the acceleration built up and
+    faded out at ``jerk``, never more of it than the gap left can still be eased off from, so
+    the robot lands on the target, and on standing still, without a jolt. The speed never
+    crosses zero in one step (forward and reverse are separate motions), and a zero target is met
+    only from an acceleration that one step of jerk takes away."""
+    if not (math.isfinite(dt) and dt > 0):
+        return v, a
+    if v == 0.0 and target == 0.0:
+        return 0.0, 0.0
+    step = jerk * dt
+    landing = (target - v) / dt
+    slack = 1e-9
+    # standing still is for good: a stop is landed on only from an acceleration that fades at once
+    final = target == 0.0 and abs(landing) > step + slack
+    if -decel - slack <= landing <= accel + slack and abs(landing - a) <= step + slack and not final:
+        return target, landing
+    gap = target - v
+    # the largest acceleration towards the target that can still fade to zero at the jerk limit
+    # before the gap is closed: n steps of ``step`` down to the last, ``step`` itself, shed
+    # n (n + 1) / 2 step dt of speed, so the speed lands on the target with one step of jerk left
+    ease = 0.5 * jerk * (math.sqrt(dt * dt + 8.0 * abs(gap) / jerk) - dt)
+    shrinking = abs(target) < abs(v) and target * v >= 0.0
+    wanted = math.copysign(min(ease, decel if shrinking else accel), gap)
+    new_a = min(max(wanted, a - step), a + step)
+    new_v = v + new_a * dt
+    if (new_v - target) * gap > 0.0 or new_v * v < 0.0:
+        new_v = target if (new_v - target) * gap > 0.0 else 0.0  # past it: on it (or at rest)
+        new_a = (new_v - v) / dt
+    return new_v, new_a
+
+
+def profiled_command(
+    last: Command, last_a: float, target: Command, dt: float, limits: RateLimits, jerk: float
+) -> tuple[Command, float]:
+    """(command, its acceleration) after ``dt`` from ``last`` (at ``last_a``) towards ``target``:
+    the speed by ``profiled_step`` (``limits.decel_v`` and ``accel_v``), the yaw rate on the
+    target's arc at that speed (while stopping: on the arc the robot is on), within the yaw
+    limits. The reason is the target's."""
+    v, a = profiled_step(last.v, last_a, target.v, dt, limits.decel_v, limits.accel_v, jerk)
+    if abs(target.v) > 1e-6:
+        w = target.w * v / target.v
+    elif target.w == 0.0 and abs(last.v) > 1e-6:
+        w = last.w * v / last.v
+    else:
+        w = target.w
+    return Command(v, limit_axis(last.w, w, limits.accel_w, limits.decel_w, dt), target.reason), a
+
+
+def profiled_stop_s(v: float, decel: float, jerk: float) -> float:
+    """How long ``profiled_step`` takes from ``v`` (at no acceleration) to standing still: the
+    deceleration built up and faded out at ``jerk``, held at ``decel`` between where the speed
+    asks for it."""
+    v = abs(v)
+    if v <= 0.0:
+        return 0.0
+    if v <= decel * decel / jerk:  # never reaches ``decel``: up and down at the jerk limit
+        return 2.0 * math.sqrt(v / jerk)
+    return v / decel + decel / jerk
+
+
 class SpeedGovernor:
     """Speed commands that meet the limits ahead within the deceleration and jerk limits.
 
@@ -165,5 +237,8 @@ __all__ = [
     "SpeedProfileConfig",
     "allowed_speed",
     "path_speed_caps",
+    "profiled_command",
+    "profiled_step",
+    "profiled_stop_s",
     "stop_curve",
 ]

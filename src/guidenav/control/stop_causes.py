@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from guidenav.control.safety import COMFORTABLE_STOPS, EMERGENCY_STOPS, SafetyConfig
+from guidenav.control.safety import PROFILED_STOPS, SafetyConfig
+from guidenav.control.speed_profile import SpeedProfileConfig
 
 
 @dataclass(frozen=True)
@@ -25,13 +26,14 @@ class StopCause:
     resumes: str
 
 
-def _deceleration(kind: str, c: SafetyConfig) -> str:
+def _deceleration(kind: str, c: SafetyConfig, profile: SpeedProfileConfig) -> str:
     if kind == "instant":
         return "none: zero at once"
     if kind == "emergency":
         return f"emergency ({c.stop_decel_v:g} m/s², {c.stop_decel_w:g} rad/s²)"
-    if kind == "comfortable":
-        return f"comfortable ({c.decel_v:g} m/s², {c.decel_w:g} rad/s²)"
+    if kind == "profiled":
+        decel = min(profile.decel_max, c.decel_v)
+        return f"the speed profile ({decel:g} m/s², {profile.jerk:g} m/s³)"
     return kind
 
 
@@ -39,21 +41,21 @@ def _kind(event: str) -> str:
     """The deceleration the safety layer applies to ``event`` (``SafetyLayer._decide``)."""
     if event == "estop":
         return "instant"
-    if event in EMERGENCY_STOPS:
-        return "emergency"
-    if event in COMFORTABLE_STOPS:
-        return "comfortable"
+    if event in PROFILED_STOPS:
+        return "profiled"
     raise ValueError(f"{event} is no stop of the safety layer")
 
 
-def stop_causes(config: SafetyConfig | None = None) -> tuple[StopCause, ...]:
-    c = config or SafetyConfig()
+def stop_causes(
+    config: SafetyConfig | None = None, profile: SpeedProfileConfig | None = None
+) -> tuple[StopCause, ...]:
+    c, speed = config or SafetyConfig(), profile or SpeedProfileConfig()
     p = c.path
 
     def row(event: str, trigger: str, latched: str, resumes: str) -> StopCause:
-        return StopCause(f"`{event}`", trigger, _deceleration(_kind(event), c), latched, resumes)
+        return StopCause(f"`{event}`", trigger, _deceleration(_kind(event), c, speed), latched, resumes)
 
-    emergency, comfortable = _deceleration("emergency", c), _deceleration("comfortable", c)
+    emergency, comfortable = _deceleration("emergency", c, speed), _deceleration("profiled", c, speed)
     return (
         row("estop", "`x` key, `estop` on the topic; the watchdog thread polls it too, so it never waits "
             "for a tick", "yes, until `reset` (`c`)", "`reset`, then `resume`"),
@@ -83,12 +85,12 @@ def stop_causes(config: SafetyConfig | None = None) -> tuple[StopCause, ...]:
                   f"none: the speed cap scales with period / tick, to 0 at {c.stale_after_s:g} s, within "
                   f"{comfortable}", "no", "ticks back to their period"),
         StopCause("watchdog", f"`drive` not called for {c.stale_after_s:g} s (a stalled tick)",
-                  f"{emergency}, a command every {c.ramp_period_s:g} s from the watchdog thread, each over "
+                  f"{comfortable}, a command every {c.ramp_period_s:g} s from the watchdog thread, each over "
                   "the real time since the last", "no", "the loop's next tick"),
         StopCause("normal end", "arrived, end of source, `--max-seconds`, `stop`",
                   f"the loop's own ticks, holding: {comfortable}; then `close()`", "—", "—"),
         StopCause("Ctrl-C, SIGTERM, SIGHUP, an exception", "the loop's `finally`",
-                  f"`close()`: {emergency}, a command every {c.ramp_period_s:g} s over the real time, "
+                  f"`close()`: {comfortable}, a command every {c.ramp_period_s:g} s over the real time, "
                   "bounded, then the final stop", "—", "—"),
         StopCause(
             "SIGKILL, power loss", "—", "nothing can be sent: the robot's own command timeout", "—", "—"
@@ -96,9 +98,9 @@ def stop_causes(config: SafetyConfig | None = None) -> tuple[StopCause, ...]:
     )
 
 
-def markdown_table(config: SafetyConfig | None = None) -> str:
+def markdown_table(config: SafetyConfig | None = None, profile: SpeedProfileConfig | None = None) -> str:
     lines = ["| cause | trigger | deceleration | latched? | what resumes |", "|---|---|---|---|---|"]
-    for r in stop_causes(config):
+    for r in stop_causes(config, profile):
         lines.append(f"| {r.cause} | {r.trigger} | {r.deceleration} | {r.latched} | {r.resumes} |")
     return "\n".join(lines)
 

@@ -118,7 +118,7 @@ def build_pipeline(
         for index in warming:
             estimator.cache.get(index)
     robot = robot if robot is not None else ROBOTS.build(settings.robot)
-    driver = SafeDriver(robot, SafetyLayer(settings.safety))
+    driver = SafeDriver(robot, SafetyLayer(settings.safety, settings.speed))
     context = RouteContext(topo.distances_m, topo.turn_angles_rad(), (width, height), topo.complete)
     navigation = _route_navigation(topo, settings, estimator, intrinsics)
     cues = stops = None

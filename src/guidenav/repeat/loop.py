@@ -26,6 +26,7 @@ from typing import IO, Protocol
 
 from guidenav.config import check_ranges, setting
 from guidenav.control.safety import SafetyConfig, SensorChecks
+from guidenav.control.speed_profile import SpeedProfileConfig, profiled_stop_s
 from guidenav.errors import GuideNavError
 from guidenav.repeat.pipeline import RepeatPipeline
 from guidenav.repeat.rerun_log import RerunLogger
@@ -55,13 +56,17 @@ class LoopConfig:
         check_ranges(self, "loop")
 
 
-def deadman_trip_after_s(loop: LoopConfig, safety: SafetyConfig) -> float | None:
+def deadman_trip_after_s(
+    loop: LoopConfig, safety: SafetyConfig, profile: SpeedProfileConfig | None = None
+) -> float | None:
     """How long after the last heartbeat the deadman trips (None: no heartbeat): early enough
-    that the emergency stop from top speed, noticed up to two ticks late, ends within
-    ``heartbeat_s``."""
+    that the speed profile's stop from top speed (``profile``), noticed up to two ticks late,
+    ends within ``heartbeat_s``."""
     if loop.heartbeat_s is None:
         return None
-    stop_s = max(safety.v_max / safety.stop_decel_v, safety.w_max / safety.stop_decel_w)
+    profile = profile or SpeedProfileConfig()
+    decel = min(profile.decel_max, safety.decel_v)
+    stop_s = max(profiled_stop_s(safety.v_max, decel, profile.jerk), safety.w_max / safety.decel_w)
     return loop.heartbeat_s - stop_s - 2.0 / loop.rate_hz
 
 
@@ -147,7 +152,7 @@ def check_start(cfg: LoopConfig, pipeline: RepeatPipeline, source: SourceCapabil
         )
     check = pipeline.path_check
     require_depth(check.config.mode if check is not None else "off", source.provides_depth)
-    trip = deadman_trip_after_s(cfg, driver.safety.config)
+    trip = deadman_trip_after_s(cfg, driver.safety.config, driver.safety.profile)
     if cfg.heartbeat_s is not None and trip is not None and trip <= 0:
         raise GuideNavError(
             f"--heartbeat {cfg.heartbeat_s:g} s is too short: the stop from top speed, noticed up to "
