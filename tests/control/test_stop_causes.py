@@ -34,7 +34,7 @@ def test_each_stop_of_the_safety_layer_has_its_row_with_its_deceleration(event):
 
 def test_only_the_estop_and_the_close_obstacle_brake_harder_than_the_profile():
     rows = {r.cause: r.deceleration for r in stop_causes()}
-    hard = {cause for cause, decel in rows.items() if not decel.startswith(("the speed profile", "the braking"))}
+    hard = {cause for cause, decel in rows.items() if "the speed profile" not in decel}
     assert hard == {"`estop`", "`path_blocked`, close", "SIGKILL, power loss"}
 
 

@@ -38,6 +38,7 @@ REST_M_S = 0.005  # a stop's last speed: from here the robot stands
 # A stop's last deceleration fades out at this share of the jerk limit: at 5 Hz the fade then
 # spans several ticks, and the tracker has room to follow it.
 PLAN_JERK_SHARE = 0.5
+FADE_PLAN_SHARE = 0.8  # ``profiled_step`` plans its fade at this share of the jerk limit
 
 
 @dataclass(frozen=True)
@@ -139,18 +140,37 @@ def profiled_step(
     if -decel - slack <= landing <= accel + slack and abs(landing - a) <= step + slack and not final:
         return target, landing
     gap = target - v
-    # the largest acceleration towards the target that can still fade to zero at the jerk limit
-    # before the gap is closed: n steps of ``step`` down to the last, ``step`` itself, shed
-    # n (n + 1) / 2 step dt of speed, so the speed lands on the target with one step of jerk left
-    ease = 0.5 * jerk * (math.sqrt(dt * dt + 8.0 * abs(gap) / jerk) - dt)
+    # planned a little inside the jerk limit, so that ticks of uneven length still land on it
+    ease = _fade_from(abs(gap) / dt, FADE_PLAN_SHARE * step)
     shrinking = abs(target) < abs(v) and target * v >= 0.0
     wanted = math.copysign(min(ease, decel if shrinking else accel), gap)
     new_a = min(max(wanted, a - step), a + step)
     new_v = v + new_a * dt
-    if (new_v - target) * gap > 0.0 or new_v * v < 0.0:
-        new_v = target if (new_v - target) * gap > 0.0 else 0.0  # past it: on it (or at rest)
-        new_a = (new_v - v) / dt
+    if abs(new_v - target) < 1e-12:
+        new_v = target
+    past_zero = (new_v < 0.0 <= min(v, target)) or (new_v > 0.0 >= max(v, target))
+    if past_zero:  # never through standing still
+        return 0.0, -v / dt
+    if (new_v - target) * gap > 0.0 and abs(landing - a) <= step + slack:
+        return target, landing  # past it, and it can be landed on within the jerk limit
     return new_v, new_a
+
+
+def _fade_from(share: float, step: float) -> float:
+    """The largest acceleration ``a`` that fades to zero in steps of ``step`` while the speed
+    changes by ``share`` ticks' worth of it: ``a``, ``a - step``, ... down to the last ``a - m
+    step`` in [0, step) sum to ``share``, so the speed lands on the target just as the
+    acceleration is one step of jerk from zero (``(m + 1) a - step m (m + 1) / 2 = share``)."""
+    m = max(0, int(0.5 * (math.sqrt(1.0 + 8.0 * share / step) - 1.0)))
+    for _ in range(4):  # the estimate of m is off by at most one either way
+        a = (share + step * m * (m + 1) / 2.0) / (m + 1)
+        if a < m * step and m > 0:
+            m -= 1
+        elif a >= (m + 1) * step:
+            m += 1
+        else:
+            return a
+    return a
 
 
 def profiled_command(
