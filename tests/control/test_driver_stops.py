@@ -1,7 +1,7 @@
 """The stop path that does not depend on the main loop, and the sensor checks that fail closed.
 
 The watchdog survives a robot that raises and polls the e-stop itself; it and ``close()`` ramp
-at the emergency deceleration over the real time between commands, never in one step; stale
+by the speed profile over the real time between commands, never in one step; stale
 odometry, a missing depth frame and a lost heartbeat stop the robot; long ticks slow it smoothly.
 """
 
@@ -12,11 +12,14 @@ import time
 
 from guidenav.control.safe_driver import RAMP_STEP_PERIODS, SafeDriver
 from guidenav.control.safety import SafetyConfig, SafetyInputs, SafetyLayer, SensorChecks
+from guidenav.control.speed_profile import SpeedProfileConfig
 from guidenav.eval.exit_runs import RecordingRobot, pair_steps
 from guidenav.types import Command, LocalizerState
 
 CFG = SafetyConfig()
 FAST = SafetyConfig(accel_v=3.0)  # at top speed in a fraction of a second of real time
+FAST_PROFILE = SpeedProfileConfig(jerk=10.0)  # ... the start, that is: stops keep 0.5 m/s^2
+PROFILE = SpeedProfileConfig()
 EPS = 1e-9
 GO = Command(10.0, 0.0, "go")
 
@@ -26,10 +29,10 @@ def tracking(**sensors) -> SafetyInputs:
 
 
 def fast_driver(robot: RecordingRobot) -> SafeDriver:
-    return SafeDriver(robot, SafetyLayer(FAST))
+    return SafeDriver(robot, SafetyLayer(FAST, FAST_PROFILE))
 
 
-def at_speed(driver: SafeDriver, seconds: float = 0.5) -> None:
+def at_speed(driver: SafeDriver, seconds: float = 1.0) -> None:
     """Drive with fresh frames on the real clock until the robot is at top speed."""
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -38,7 +41,7 @@ def at_speed(driver: SafeDriver, seconds: float = 0.5) -> None:
     assert driver.safety.last_command.v == FAST.v_max
 
 
-def test_close_ramps_at_the_emergency_deceleration_then_sends_the_final_stop():
+def test_close_ramps_by_the_speed_profile_then_sends_the_final_stop():
     robot = RecordingRobot()
     driver = fast_driver(robot)
     at_speed(driver)
@@ -47,7 +50,7 @@ def test_close_ramps_at_the_emergency_deceleration_then_sends_the_final_stop():
     ramp = robot.sent[before - 1 :]
     assert ramp[-1].kind == "stop" and ramp[-2].v == 0.0 and len(ramp) > 4  # a ramp, never one step
     assert pair_steps(robot.sent, FAST) == []
-    cap = CFG.stop_decel_v * RAMP_STEP_PERIODS * CFG.ramp_period_s
+    cap = PROFILE.decel_max * RAMP_STEP_PERIODS * CFG.ramp_period_s
     assert all(a.v - b.v <= cap + EPS for a, b in zip(ramp, ramp[1:], strict=False))
 
 
@@ -57,11 +60,11 @@ def test_the_first_watchdog_command_after_a_stall_is_no_step():
     driver.start_watchdog(time.monotonic)
     at_speed(driver)
     before = len(robot.sent)
-    time.sleep(0.8)  # the loop hangs: nobody calls drive
+    time.sleep(2.6)  # the loop hangs: nobody calls drive
     stalled = robot.sent[before - 1 :]
     assert stalled[-1].v == 0.0 and stalled[1].reason == "stale"
     # the robot still runs the last command when the watchdog steps in: it ramps from there
-    cap = CFG.stop_decel_v * RAMP_STEP_PERIODS * CFG.ramp_period_s
+    cap = PROFILE.decel_max * RAMP_STEP_PERIODS * CFG.ramp_period_s
     assert stalled[0].v - stalled[1].v <= cap + EPS and len(stalled) > 4
     assert pair_steps(robot.sent, FAST) == []
     driver.close()
@@ -88,7 +91,7 @@ def test_the_watchdog_survives_a_robot_that_raises():
     driver.start_watchdog(time.monotonic)
     at_speed(driver)
     robot.failing = True
-    time.sleep(0.8)  # stalled loop, half the watchdog's commands raise
+    time.sleep(2.6)  # stalled loop, half the watchdog's commands raise
     assert driver._watchdog is not None and driver._watchdog.is_alive()
     assert robot.sent[-1].v == 0.0 and robot.sent[-1].reason == "stale"
     driver.close()
@@ -115,9 +118,9 @@ def test_the_watchdog_polls_the_estop_while_the_loop_is_stuck():
 def test_a_frame_judged_by_its_capture_stamp():
     by_capture, by_arrival = SafetyLayer(CFG), SafetyLayer(CFG)
     events = []
-    for i in range(40):
+    for i in range(70):
         now = 0.1 * i
-        late = now - 0.5 if i >= 20 else None  # from 2 s on, each frame arrives 0.5 s after capture
+        late = now - 0.5 if i >= 40 else None  # from 4 s on, each frame arrives 0.5 s after capture
         events += by_capture.apply(GO, tracking(captured_at=late), now).events
         by_arrival.apply(GO, tracking(), now)
     assert events == ["stale"] and by_capture.last_command.v == 0.0  # as stale as no frame at all
@@ -132,13 +135,13 @@ def test_stale_odometry_stops_like_a_stale_frame():
         layer.apply(GO, tracking(odometry_fresh=True), t)
     moving = layer.last_command.v
     events, speeds = [], []
-    for i in range(1, 10):
+    for i in range(1, 35):
         d = layer.apply(GO, tracking(odometry_fresh=False), t + 0.1 * i)
         events += d.events
         speeds.append(d.command.v)
     assert moving > 0.5 and events == ["stale_odometry"] and speeds[-1] == 0.0
     assert speeds[1] == moving  # held until the odometry is stale_after_s old, as a frame is
-    back = [layer.apply(GO, tracking(odometry_fresh=True), t + 1.0 + 0.1 * i).command.v for i in range(5)]
+    back = [layer.apply(GO, tracking(odometry_fresh=True), t + 3.5 + 0.1 * i).command.v for i in range(5)]
     assert back[-1] > 0.0  # fresh odometry again: it goes on, ramping from zero
 
 
@@ -148,10 +151,10 @@ def test_a_frame_without_the_depth_it_needs_stops_the_robot():
         layer.apply(GO, tracking(depth_present=True), 0.1 * i)
     d = layer.apply(GO, tracking(depth_present=False), 3.0)
     assert d.events == ("no_depth",) and d.stopping
-    speeds = [layer.apply(GO, tracking(depth_present=False), 3.0 + 0.1 * i).command.v for i in range(1, 5)]
+    speeds = [layer.apply(GO, tracking(depth_present=False), 3.0 + 0.1 * i).command.v for i in range(1, 30)]
     assert speeds[-1] == 0.0
     steps = zip([d.command.v, *speeds], speeds, strict=False)
-    assert all(a - b <= CFG.stop_decel_v * 0.1 + EPS for a, b in steps)
+    assert all(a - b <= PROFILE.decel_max * 0.1 + EPS for a, b in steps)
 
 
 def test_long_ticks_slow_the_robot_smoothly_and_are_said_once():

@@ -151,8 +151,11 @@ def profiled_step(
     past_zero = (new_v < 0.0 <= min(v, target)) or (new_v > 0.0 >= max(v, target))
     if past_zero:  # never through standing still
         return 0.0, -v / dt
-    if (new_v - target) * gap > 0.0 and abs(landing - a) <= step + slack:
-        return target, landing  # past it, and it can be landed on within the jerk limit
+    # past it: on it where the jerk limit allows, and always when faster than it (the target is
+    # also a speed limit: a robot speeding up never overshoots it; one braking may go slower)
+    faster = abs(new_v) > abs(target) and abs(new_v) > abs(v)
+    if faster or ((new_v - target) * gap > 0.0 and abs(landing - a) <= step + slack):
+        return target, landing
     return new_v, new_a
 
 
@@ -161,6 +164,8 @@ def _fade_from(share: float, step: float) -> float:
     changes by ``share`` ticks' worth of it: ``a``, ``a - step``, ... down to the last ``a - m
     step`` in [0, step) sum to ``share``, so the speed lands on the target just as the
     acceleration is one step of jerk from zero (``(m + 1) a - step m (m + 1) / 2 = share``)."""
+    if not math.isfinite(share / step) or share / step > 1e12:  # a tick of no length: no limit from it
+        return math.inf
     m = max(0, int(0.5 * (math.sqrt(1.0 + 8.0 * share / step) - 1.0)))
     for _ in range(4):  # the estimate of m is off by at most one either way
         a = (share + step * m * (m + 1) / 2.0) / (m + 1)

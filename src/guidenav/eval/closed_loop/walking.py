@@ -9,22 +9,24 @@
   past (a reset after an intervention) is neither.
 - **Smoothness** (``smoothness``): peak deceleration and jerk of the commanded speed, from one
   control tick to the next. Over every tick, and over the ticks outside e-stops and emergency
-  stops (an intervention's e-stop and placement, a stop because the robot does not know where
-  it is, a stale camera, a person stepping in at arm's length): those stops are meant to be abrupt.
+  stops (an intervention's e-stop and placement, a person stepping in at arm's length): those
+  stops are meant to be abrupt; every other stop keeps the speed profile's limits.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from guidenav.control.safety import EMERGENCY_STOPS
 from guidenav.eval.closed_loop.loop import RepeatLog
 from guidenav.traveller.cues import parse_cue
 
 RESET_JUMP_M = 0.5  # a position step longer than this in one tick is a reset, not driving
 EDGE_PASSED_M = 0.3  # the front this far past an edge is in the street (a stop error beyond the target)
 NEAR_CURB_M = 3.0  # a stop or a go this close before an edge is for that edge
-# command reasons of stops meant to be abrupt (the safety layer's and the pipeline's own)
-EMERGENCY_REASONS = ("estop", "lost", "localizing", "stale", "nonfinite", "no_frame_yet", "obstacle")
+# command reasons of stops meant to be abrupt: the e-stop and an obstacle at arm's length (every
+# other stop goes through the speed profile, control.safety)
+EMERGENCY_REASONS = EMERGENCY_STOPS
 AFTER_INTERVENTION_S = 1.5  # the e-stop, the placement and the restart after an intervention
 
 
