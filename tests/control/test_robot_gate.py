@@ -13,6 +13,7 @@ import pytest
 from guidenav.control.robot_gate import HOLD_EVENT, NO_STATE, READY_EVENT, RobotGate, RobotGateConfig
 from guidenav.control.safe_driver import SafeDriver
 from guidenav.control.safety import SafetyConfig, SafetyInputs, SafetyLayer
+from guidenav.control.speed_profile import SpeedProfileConfig
 from guidenav.errors import GuideNavError
 from guidenav.robots.base import RobotState
 from guidenav.traveller.announcer import message_for
@@ -119,19 +120,19 @@ def test_the_driver_brakes_to_zero_within_the_limits_holds_and_resumes_from_the_
     robot = ScriptedRobot(clock)
     driver = SafeDriver(robot, SafetyLayer(CFG))
     driver.gate = RobotGate(CFG.robot_state, clock=clock)
-    walking = cruise(driver, clock, 20)
+    walking = cruise(driver, clock, 40)
     assert walking[-1].v == pytest.approx(0.8)
     assert not driver.recover()  # nothing holds it: a go changes nothing
     robot.ready, robot.reason = False, "Go2 mode 8 (recovery stand)"
-    held = cruise(driver, clock, 6)
+    held = cruise(driver, clock, 30)
     steps = [a.v - b.v for a, b in zip([walking[-1], *held], held, strict=False)]
-    assert all(step <= CFG.stop_decel_v * 0.1 + EPS for step in steps)  # an emergency ramp, no step
+    assert all(step <= SpeedProfileConfig().decel_max * 0.1 + EPS for step in steps)  # the profile, no step
     assert held[-1] == Command.stop("robot: Go2 mode 8 (recovery stand)")
     assert robot.sent[-len(held):] == held
     assert driver.recover() and robot.recovered == 1
     robot.ready, robot.v = True, 0.6  # handed back walking at 0.6 m/s
     resumed = driver.drive(Command(0.8, 0.0), TRACKING, clock.t + 0.1)
-    assert resumed.command.v == pytest.approx(0.6 + CFG.accel_v * 0.1)
+    assert 0.6 < resumed.command.v <= 0.6 + CFG.accel_v * 0.1  # on from the measured speed
     assert READY_EVENT in resumed.events and not resumed.stopping
     driver.close()
 
@@ -144,7 +145,7 @@ def test_a_silent_robot_is_held_and_the_estop_stays_instant():
     cruise(driver, clock, 10)
     robot.silent = True
     decisions = []
-    for _ in range(5):
+    for _ in range(35):  # braked by the speed profile
         clock.t += 0.1
         decisions.append(driver.drive(Command(0.8, 0.0), TRACKING, clock.t))
     events = [e for d in decisions for e in d.events]

@@ -153,8 +153,8 @@ def profiled_step(
         return 0.0, -v / dt
     # past it: on it where the jerk limit allows, and always when faster than it (the target is
     # also a speed limit: a robot speeding up never overshoots it; one braking may go slower)
-    faster = abs(new_v) > abs(target) and abs(new_v) > abs(v)
-    if faster or ((new_v - target) * gap > 0.0 and abs(landing - a) <= step + slack):
+    over = abs(new_v) > abs(target) >= abs(v)  # past a speed it speeds up to (or holds)
+    if over or ((new_v - target) * gap > 0.0 and abs(landing - a) <= step + slack):
         return target, landing
     return new_v, new_a
 
