@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 import time
 
-from guidenav.control.safe_driver import RAMP_STEP_PERIODS, SafeDriver
+from guidenav.control.safe_driver import SafeDriver
 from guidenav.control.safety import SafetyConfig, SafetyInputs, SafetyLayer, SensorChecks
 from guidenav.control.speed_profile import SpeedProfileConfig
 from guidenav.eval.exit_runs import RecordingRobot, pair_steps
@@ -50,7 +50,7 @@ def test_close_ramps_by_the_speed_profile_then_sends_the_final_stop():
     ramp = robot.sent[before - 1 :]
     assert ramp[-1].kind == "stop" and ramp[-2].v == 0.0 and len(ramp) > 4  # a ramp, never one step
     assert pair_steps(robot.sent, FAST) == []
-    cap = PROFILE.decel_max * RAMP_STEP_PERIODS * CFG.ramp_period_s
+    cap = PROFILE.decel_max * CFG.max_dt_s
     assert all(a.v - b.v <= cap + EPS for a, b in zip(ramp, ramp[1:], strict=False))
 
 
@@ -64,7 +64,7 @@ def test_the_first_watchdog_command_after_a_stall_is_no_step():
     stalled = robot.sent[before - 1 :]
     assert stalled[-1].v == 0.0 and stalled[1].reason == "stale"
     # the robot still runs the last command when the watchdog steps in: it ramps from there
-    cap = PROFILE.decel_max * RAMP_STEP_PERIODS * CFG.ramp_period_s
+    cap = PROFILE.decel_max * CFG.max_dt_s
     assert stalled[0].v - stalled[1].v <= cap + EPS and len(stalled) > 4
     assert pair_steps(robot.sent, FAST) == []
     driver.close()

@@ -15,6 +15,7 @@ from guidenav.control.path_blocked import PathBlockedConfig, PathCheck
 from guidenav.errors import GuideNavError
 from guidenav.eval.exit_runs import (
     CAUSES,
+    PROFILE,
     SAFETY,
     CountingAnnouncer,
     RecordingRobot,
@@ -54,7 +55,9 @@ def test_long_ticks_slow_the_robot_without_sawing_and_are_said_once(tick_s):
     assert problems == ["slow_loop"] and run.saw_teeth == 0
     assert max(run.speed_trace_mps) > 0.7  # at speed before the load
     if tick_s >= SAFETY.stale_after_s:
-        assert run.speed_at_end_mps == 0.0  # as slow as the watchdog's limit: it stands
+        # as slow as the watchdog's limit: braking by the speed profile over the commands it gets
+        slow = run.speed_trace_mps[-10:]
+        assert run.speed_at_end_mps < 0.2 and all(b <= a for a, b in zip(slow, slow[1:], strict=False))
     else:
         assert 0.1 < run.speed_at_end_mps < 0.6  # slower in proportion, still going
 
@@ -78,18 +81,18 @@ class Beats:
 
 def test_a_lost_heartbeat_stops_the_robot_within_the_set_time_within_the_ramp_limits():
     robot = RecordingRobot()
-    config = LoopConfig(rate_hz=50.0, max_seconds=2.0, heartbeat_s=0.6)
-    beats = Beats(time.monotonic() + 1.0)
+    # the speed profile's stop from 0.8 m/s takes about 1.7 s: the heartbeat must allow for it
+    config = LoopConfig(rate_hz=50.0, max_seconds=4.5, heartbeat_s=2.2)
+    beats = Beats(time.monotonic() + 1.5)
     said = CountingAnnouncer()
-    traveller = TravellerControl(
-        [beats], wait_for_start=False, heartbeat_s=0.6, trip_after_s=deadman_trip_after_s(config, SAFETY)
-    )
-    camera = FrameListSource([Frame(np.full((24, 32, 3), 9, np.uint8), 0.0, i) for i in range(100)])
+    trip_after_s = deadman_trip_after_s(config, SAFETY, PROFILE)
+    traveller = TravellerControl([beats], wait_for_start=False, heartbeat_s=2.2, trip_after_s=trip_after_s)
+    camera = FrameListSource([Frame(np.full((24, 32, 3), 9, np.uint8), 0.0, i) for i in range(250)])
     RepeatLoop(null_pipeline(robot), _paced(camera), said, traveller, config, out=io.StringIO()).run()
     moving = [s for s in robot.sent if s.t <= beats.last_beat]
     stopped = next(s for s in robot.sent if s.t > beats.last_beat and s.v == 0.0)
     assert max(s.v for s in moving) > 0.7
-    assert stopped.t - beats.last_beat <= 0.6
+    assert stopped.t - beats.last_beat <= 2.2
     assert pair_steps(robot.sent) == [] and said.said.count("deadman") == 1
     assert all(s.v == 0.0 for s in robot.sent if s.t >= stopped.t)  # paused until resumed
     assert "no_deadman" not in said.said
@@ -215,14 +218,12 @@ def test_the_watchdog_thread_hears_the_estop_while_the_loop_is_stuck():
 
     pipe.pose_estimator.estimate = stuck
     press = Press()
-    frames = _paced([Frame(np.full((24, 32, 3), 9, np.uint8), 0.0, i) for i in range(200)])
+    frames = _paced([Frame(np.full((24, 32, 3), 9, np.uint8), 0.0, i) for i in range(250)])
     traveller = TravellerControl([press], wait_for_start=False)
     RepeatLoop(pipe, frames, CountingAnnouncer(), traveller, LoopConfig(50.0, 2.6), out=io.StringIO()).run()
     assert press.heard_on == "guidenav-safety-watchdog"
     stop = next(s for s in robot.sent if s.kind == "stop")
     assert press.at <= stop.t < back["at"]  # sent while the main thread was still stuck
-
-
 
 
 def test_the_watchdogs_poll_keeps_the_other_commands_for_the_loop():

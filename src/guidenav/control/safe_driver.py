@@ -26,9 +26,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-# A ramp step (watchdog, close) is worth the real time since the previous command, but at most this
-# many ramp periods: after a stall the robot still runs the last command, so the ramp starts there.
-RAMP_STEP_PERIODS = 3
+# A ramp step (watchdog, close) is worth the real time since the previous command, at most the
+# safety layer's ``max_dt_s``: the speed profile's step over it (at most decel_max * max_dt_s,
+# 0.15 m/s) is what the robot would have felt had the loop not stalled, so a stall neither
+# turns into a step nor leaves the robot braking slower than the profile in real time.
 RAMP_MARGIN_S = 0.3  # close()'s ramp may take this much longer than the deceleration needs
 
 
@@ -48,8 +49,7 @@ class SafeDriver:
 
     Every stop but the e-stop is a ramp: the watchdog and ``close`` send a command every
     ``ramp_period_s``, each a step of the speed profile's stop over the real time since the
-    previous command (at most ``RAMP_STEP_PERIODS`` periods of it, so a stall never turns into
-    one step).
+    previous command (at most ``safety.max_dt_s`` of it).
 
     Each ``drive`` first asks ``gate`` (``control.robot_gate``) about the robot's own state: a
     robot that may not move (fallen, on its remote, unsubscribed, silent) is braked to zero by
@@ -159,10 +159,10 @@ class SafeDriver:
         self._watchdog.start()
 
     def _step_dt(self, now_mono: float, period_s: float) -> float:
-        """The real time since the last command sent, at most ``RAMP_STEP_PERIODS`` periods."""
+        """The real time since the last command sent, at most ``safety.max_dt_s``."""
         sent = [t for t in (self._last_drive_at, self._last_sent_at) if t is not None]
         elapsed = now_mono - max(sent) if sent else period_s
-        return min(max(elapsed, 0.0), RAMP_STEP_PERIODS * period_s)
+        return min(max(elapsed, 0.0), self.safety.config.max_dt_s)
 
     def _watch(
         self, clock: Callable[[], float], period_s: float, estop_requested: Callable[[], bool] | None

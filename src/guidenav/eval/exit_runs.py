@@ -5,9 +5,9 @@ thread, ``SafeDriver.close``) on null perception (every frame looks like the rou
 the robot drives at speed) and a robot that records each command with the monotonic time it
 was sent. Once at speed, the run ends or stops one way (``CAUSES``). For each: the last command,
 the deceleration profile (the peak deceleration between consecutive commands over the real
-time between them) and the pairs that stepped: changed faster than the emergency deceleration
-(or the acceleration limit, speeding up) allows over that time, plus ``SEND_JITTER_S`` of
-scheduling jitter. Only the e-stop may step.
+time between them) and the pairs that stepped: changed faster than the speed profile's
+deceleration (or the acceleration limit, speeding up) allows over that time, plus
+``SEND_JITTER_S`` of scheduling jitter. Only the e-stop may step.
 
 ``run_slow_ticks`` is the same harness under load: from some tick on, every tick takes longer
 (the pose stage sleeps), optionally with a busy process on every core besides; it records the
@@ -34,6 +34,7 @@ import numpy as np
 from guidenav.control.controller import Controller, ControllerConfig
 from guidenav.control.safe_driver import SafeDriver
 from guidenav.control.safety import SafetyConfig, SafetyLayer
+from guidenav.control.speed_profile import SpeedProfileConfig
 from guidenav.repeat.loop import LoopConfig, RepeatLoop
 from guidenav.repeat.parts import RouteContext
 from guidenav.repeat.pipeline import RepeatPipeline
@@ -42,7 +43,7 @@ from guidenav.traveller.commands import TravellerCommand, TravellerControl
 from guidenav.types import Belief, Command, Frame, LocalizerState, Pose2D, PoseEstimate, ScaleSource
 
 RATE_HZ = 50.0  # the loop's rate in these runs: fast enough for many commands per stop
-AT_SPEED_TICK = 40  # the tick at which each run's cause strikes (the robot is at its top speed)
+AT_SPEED_TICK = 60  # the tick at which each run's cause strikes (the robot is at its top speed)
 AFTER_TICKS = 40  # how long a run goes on after a cause that does not end it, before "stop"
 # scheduling slack between a thread's clock reading and its send: twice Python's thread switch
 # interval (5 ms), the longest the other thread may run in between
@@ -51,6 +52,8 @@ STALL_S = 1.0  # the watchdog stall: one frame stuck this long in the pose stage
 # quick acceleration (within the settings' range) so that each run is at top speed in a fraction of a second
 SAFETY = SafetyConfig(accel_v=3.0)
 CONTROLLER = ControllerConfig(accel_v=3.0)
+# ... and a quick start (the speed profile's jerk at its top); every stop keeps its 0.5 m/s^2
+PROFILE = SpeedProfileConfig(jerk=10.0)
 CAUSES = (
     "normal end",
     "Ctrl-C",
@@ -165,8 +168,9 @@ class _Script:
     """Traveller commands by the loop's tick (its own polls only: the watchdog's thread polls
     for the e-stop and gets nothing here); ``signal_at``: send this process SIGTERM then."""
 
-    def __init__(self, plan: dict[int, TravellerCommand], interrupt_at: int | None = None,
-                 signal_at: int | None = None) -> None:
+    def __init__(
+        self, plan: dict[int, TravellerCommand], interrupt_at: int | None = None, signal_at: int | None = None
+    ) -> None:
         self.plan, self.interrupt_at, self.signal_at = dict(plan), interrupt_at, signal_at
         self.polls = 0
 
@@ -203,9 +207,10 @@ def null_pipeline(
     pose: _Ahead | None = None,
     safety: SafetyConfig = SAFETY,
     controller: ControllerConfig = CONTROLLER,
+    profile: SpeedProfileConfig = PROFILE,
 ) -> RepeatPipeline:
     route = RouteContext(np.arange(10, dtype=float) * 1.5, None, (32, 24))
-    driver = SafeDriver(robot, SafetyLayer(safety))
+    driver = SafeDriver(robot, SafetyLayer(safety, profile))
     return RepeatPipeline(_SameView(), _Tracking(), pose or _Ahead(), Controller(controller), driver, route)
 
 
@@ -230,17 +235,26 @@ class ExitRun:
         return out
 
 
-def pair_steps(sent: list[Sent], config: SafetyConfig = SAFETY) -> list[dict]:
+def pair_steps(
+    sent: list[Sent], config: SafetyConfig = SAFETY, profile: SpeedProfileConfig = PROFILE
+) -> list[dict]:
     """Consecutive commands whose change in v exceeds what the limits allow over the real time
-    between them (slowing: the emergency deceleration; speeding up: the acceleration limit)."""
+    between them (slowing: the speed profile's deceleration; speeding up: the acceleration limit)."""
     steps = []
+    decel = min(profile.decel_max, config.decel_v)
     for a, b in zip(sent, sent[1:], strict=False):
         dt = max(0.0, b.t - a.t) + SEND_JITTER_S
         dv = abs(b.v) - abs(a.v)
-        allowed = config.accel_v * dt if dv > 0 else config.stop_decel_v * dt
-        if abs(dv) > allowed + 1e-9 or abs(b.w - a.w) > config.stop_decel_w * dt + 1e-9:
-            steps.append({"from_mps": round(a.v, 3), "to_mps": round(b.v, 3), "dt_s": round(b.t - a.t, 4),
-                          "reason": b.reason})
+        allowed = config.accel_v * dt if dv > 0 else decel * dt
+        if abs(dv) > allowed + 1e-9 or abs(b.w - a.w) > config.decel_w * dt + 1e-9:
+            steps.append(
+                {
+                    "from_mps": round(a.v, 3),
+                    "to_mps": round(b.v, 3),
+                    "dt_s": round(b.t - a.t, 4),
+                    "reason": b.reason,
+                }
+            )
     return steps
 
 
