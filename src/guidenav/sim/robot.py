@@ -2,20 +2,28 @@
 
 A controller that only ever meets a perfect integrator looks better than it is. This robot
 executes a command only after ``latency_s``, approaches it with a first-order lag, adds
-actuator noise and a slow yaw drift, and reports odometry that is wrong the way a real base's is.
+actuator noise and a yaw drift, and reports odometry that is wrong the way a real base's is.
 The true pose is what the renderer and the metrics use; the controller never sees it.
 
-Odometry errors, and why each is there:
+Odometry errors, and why each is there. Each grows with the distance driven or the angle
+turned, as a wheeled or legged base's dead reckoning does: a robot standing still gathers none.
 
 - a **scale bias** per run, drawn once per robot within ``±odom_scale_bias_max``: a legged or
   wheeled base is off by a few per cent, and differently on the teach day and the repeat day
   (gait, load, floor), so the teach odometry and the repeat odometry disagree on what a metre is;
-- **correlated noise** on the distance scale and on the yaw rate, each a first-order
-  Gauss-Markov (Ornstein-Uhlenbeck) process with time constant ``odom_noise_tau_s``: slip and
-  gyro bias wander over seconds, so over 10 m the error does not average out as white noise
-  drawn fresh every 0.1 s does (2 % white noise leaves ~0.1 % over 10 m; this leaves ~its std);
+- a **turn noise** per radian turned (``odom_turn_noise_std``: a random walk in the angle, its
+  variance proportional to the angle turned): a turn is measured a little off each time;
+- **correlated noise** on the distance scale and on the heading per metre, each a first-order
+  Gauss-Markov (Ornstein-Uhlenbeck) process with time constant ``odom_noise_tau_s``: slip wanders
+  over seconds, so over 10 m the error does not average out as white noise drawn fresh every
+  0.1 s does (2 % white noise leaves ~0.1 % over 10 m; this leaves ~its std);
 - small **white jitter** per step on top (``odom_noise_frac``, ``odom_yaw_noise_std``);
-- the **unobserved yaw drift** (``yaw_drift_rad_s``) acts on the true motion only.
+- the **unobserved yaw drift** per metre (uneven wheels or legs, a camber), drawn once per robot
+  within ``±yaw_drift_rad_per_m_max``, acts on the true motion only.
+
+``trainer.odometry_noise`` hands the same model to the bag writer, whose covariance
+(``recording.odometry_noise``) propagates it; ``tests/recording/test_odometry_noise.py`` checks
+the two against each other.
 
 Every robot draws its errors from its own ``seed``. The teach run (``record_teach``: route seed
 + 1) and the closed-loop repeat (``run_closed_loop``: route seed + 11) use different seeds, so
@@ -44,11 +52,14 @@ class RobotConfig:
     latency_s: float = 0.1  # command -> motors
     v_noise_frac: float = 0.05  # actuator noise, std as a fraction of |v|
     w_noise_std: float = 0.02  # rad/s
-    yaw_drift_rad_s: float = 0.01  # constant bias on the executed yaw rate (uneven wheels, terrain)
+    # per-run heading drift of the true motion, rad per metre driven, uniform in +-this (uneven
+    # wheels or legs; an uncalibrated wheeled base turns a few tenths of a degree per metre)
+    yaw_drift_rad_per_m_max: float = 0.004
     footprint_radius_m: float = 0.3
     odom_scale_bias_max: float = 0.03  # per-run distance scale bias, uniform in +-this
+    odom_turn_noise_std: float = 0.02  # heading error per sqrt(radian turned): ~3 degrees per full turn
     odom_scale_noise_std: float = 0.01  # correlated distance scale error, stationary std (fraction)
-    odom_yaw_rate_noise_std: float = 0.005  # correlated yaw-rate error, stationary std (rad/s)
+    odom_yaw_noise_per_m_std: float = 0.002  # correlated heading error, rad per metre, stationary std
     odom_noise_tau_s: float = 15.0  # time constant of both correlated errors
     odom_noise_frac: float = 0.02  # white distance jitter, std as a fraction of each step
     odom_yaw_noise_std: float = 0.005  # white yaw jitter, rad per metre of each step
@@ -91,7 +102,9 @@ class SimRobot:
         self._odom_rng = odom_rng
         self.odom_scale_bias = float(odom_rng.uniform(-1.0, 1.0)) * config.odom_scale_bias_max
         self._scale_err = GaussMarkov(config.odom_scale_noise_std, config.odom_noise_tau_s, odom_rng)
-        self._yaw_rate_err = GaussMarkov(config.odom_yaw_rate_noise_std, config.odom_noise_tau_s, odom_rng)
+        self._yaw_err = GaussMarkov(config.odom_yaw_noise_per_m_std, config.odom_noise_tau_s, odom_rng)
+        per_run = np.random.default_rng([seed, 2])  # the per-run drift: a stream of its own
+        self.yaw_drift_rad_per_m = float(per_run.uniform(-1.0, 1.0)) * config.yaw_drift_rad_per_m_max
         self.state = RobotState(x, y, yaw)
         self._odom = Pose2D(0.0, 0.0, 0.0)
         self._pending: deque[tuple[float, Command]] = deque()
@@ -118,7 +131,7 @@ class SimRobot:
         w_target = self._active.w + cfg.w_noise_std * self.rng.standard_normal()
         s.v += (v_target - s.v) * (1.0 - math.exp(-dt / cfg.tau_v_s))
         s.w += (w_target - s.w) * (1.0 - math.exp(-dt / cfg.tau_w_s))
-        w_true = s.w + cfg.yaw_drift_rad_s
+        w_true = s.w + self.yaw_drift_rad_per_m * abs(s.v)
         mid = s.yaw + 0.5 * w_true * dt
         dx, dy = s.v * dt * math.cos(mid), s.v * dt * math.sin(mid)
         s.x += dx
@@ -128,16 +141,14 @@ class SimRobot:
         self._time += dt
 
     def _integrate_odometry(self, ds: float, dyaw: float, dt: float) -> None:
-        """Wheel/leg odometry of the commanded-axis motion: scale bias, correlated and white errors;
-        the drift bias of the true motion is not seen."""
+        """Wheel/leg odometry of the commanded-axis motion: scale biases, correlated and white
+        errors, each per metre driven or per radian turned; the drift of the true motion is not seen."""
         cfg, rng = self.config, self._odom_rng
         scale = 1.0 + self.odom_scale_bias + self._scale_err.step(dt)
         ds_meas = ds * (scale + cfg.odom_noise_frac * rng.standard_normal())
-        dyaw_meas = (
-            dyaw
-            + self._yaw_rate_err.step(dt) * dt
-            + cfg.odom_yaw_noise_std * abs(ds) * rng.standard_normal()
-        )
+        heading_per_m = self._yaw_err.step(dt) + cfg.odom_yaw_noise_std * rng.standard_normal()
+        turn_error = cfg.odom_turn_noise_std * math.sqrt(abs(dyaw)) * rng.standard_normal()
+        dyaw_meas = dyaw + turn_error + heading_per_m * abs(ds)
         o = self._odom
         mid = o.yaw + 0.5 * dyaw_meas
         self._odom = Pose2D(

@@ -107,13 +107,14 @@ class _Weave:
 
 def odometry_noise(config: RobotConfig) -> DeadReckoningNoise:
     """The simulated odometry's own error model, for the covariance its bag messages carry: the
-    per-run scale bias is uniform (its std is the bound over sqrt 3), and the odometry does not
-    see the executed yaw drift, which is therefore its yaw-rate bias."""
+    per-run biases are uniform (each std is its bound over sqrt 3), and the odometry does not see
+    the true motion's heading drift per metre, which is therefore one of its heading biases."""
     return DeadReckoningNoise(
         scale_bias_std=config.odom_scale_bias_max / math.sqrt(3.0),
         scale_drift_std=config.odom_scale_noise_std,
-        yaw_rate_bias_std_radps=config.yaw_drift_rad_s,
-        yaw_rate_drift_std_radps=config.odom_yaw_rate_noise_std,
+        turn_std_per_sqrt_rad=config.odom_turn_noise_std,
+        yaw_bias_std_rad_per_m=config.yaw_drift_rad_per_m_max / math.sqrt(3.0),
+        yaw_drift_std_rad_per_m=config.odom_yaw_noise_per_m_std,
         drift_tau_s=config.odom_noise_tau_s,
         step_scale_std=config.odom_noise_frac,
         yaw_step_std_rad_per_m=config.odom_yaw_noise_std,
