@@ -29,25 +29,28 @@ def test_lost_stops_the_robot_and_emits_an_event():
     for i in range(20):
         pipe.step(frame(i, 0.1 * i), 0.1 * i)
     events = []
-    for i in range(20, 30):
+    for i in range(20, 50):  # braked by the speed profile
         result = pipe.step(frame(i, 0.1 * i), 0.1 * i)
         events += result.events
     assert events == ["lost"] and result.command.v == 0.0 and robot.recent[-1][1].v == 0.0
     assert len(pipe.pose_estimator.calls) == 20  # no pose is estimated against a node we are lost at
 
 
-def test_frames_stop_arriving_speed_reaches_zero_within_half_a_second():
+def test_frames_stop_arriving_the_robot_stands_within_the_profiles_stop():
     pipe, robot = make_pipeline()
     for i in range(30):
         pipe.step(frame(i, 0.1 * i), 0.1 * i)
     last = 2.9
     assert robot.recent[-1][1].v > 0.5
     speeds = {}
-    for k in range(1, 11):
+    for k in range(1, 41):
         result = pipe.step(None, last + 0.1 * k)
         speeds[k] = result.command.v
-    assert speeds[5] == 0.0 and all(speeds[k] == 0.0 for k in range(5, 11))
-    assert speeds[1] > 0.5  # one missing frame does not brake
+    # stale after 0.3 s, then the speed profile's stop from walking pace (about 2.2 s)
+    assert all(speeds[k] == 0.0 for k in range(27, 41))
+    assert speeds[1] > 0.5 and all(
+        b <= a for a, b in zip(list(speeds.values()), list(speeds.values())[1:], strict=False)
+    )
 
 
 def test_localizing_waits_standing():
@@ -63,7 +66,7 @@ def test_invalid_poses_slow_then_stop():
     pipe, _ = make_pipeline(estimates=[AHEAD] * 30 + [bad])
     for i in range(30):
         cruising = pipe.step(frame(i, 0.1 * i), 0.1 * i).command.v
-    speeds = [pipe.step(frame(i, 0.1 * i), 0.1 * i).command.v for i in range(30, 40)]
+    speeds = [pipe.step(frame(i, 0.1 * i), 0.1 * i).command.v for i in range(30, 60)]
     assert speeds[0] < cruising and speeds[-1] == 0.0
 
 
@@ -72,7 +75,7 @@ def test_goal_reached_stops():
     walking = [dataclasses.replace(TRACKING, node=k // 2, subgoal=min(k // 2 + 2, 9)) for k in range(18)]
     pipe, _ = make_pipeline(beliefs=walking + [arrived])  # the route walked from its start
     events = []
-    for i in range(40):
+    for i in range(60):
         result = pipe.step(frame(i, 0.1 * i), 0.1 * i)
         events += result.events
     assert "arrived" in events and result.command.v == 0.0

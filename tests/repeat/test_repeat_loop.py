@@ -78,15 +78,15 @@ def test_a_camera_faster_than_the_loop_drops_frames_instead_of_queueing():
 
 def test_pause_resume_and_stop_from_a_command_source(tmp_path):
     telemetry = TelemetryWriter(tmp_path / "t.jsonl")
-    plan = {30: TravellerCommand.PAUSE, 60: TravellerCommand.RESUME, 90: TravellerCommand.STOP}
+    plan = {80: TravellerCommand.PAUSE, 200: TravellerCommand.RESUME, 230: TravellerCommand.STOP}
     report, robot, said = run_loop(camera(10_000, fps=60.0), plan, telemetry=telemetry)
     telemetry.close()
     records = [json.loads(line) for line in (tmp_path / "t.jsonl").read_text().splitlines()]
     assert report.exit_reason == "stopped by the traveller"
     assert said.said[:4] == ["started", "no_deadman", "paused", "resumed"] and said.said[-1] == "finished"
     speeds = [r["cmd_v_mps"] for r in records]
-    assert max(speeds[:29]) > 0.2  # moving before the pause
-    assert speeds[58] < max(speeds[:29])  # slowed during the pause
+    assert max(speeds[:79]) > 0.2  # moving before the pause (the start is jerk-limited)
+    assert speeds[198] < max(speeds[:79])  # slowed during the pause
     assert speeds[-1] == 0.0 and robot.recent[-1][0] == "stop"
     wanted = {"node", "confidence", "state", "pose_x_m", "cmd_v_mps", "ms_total"}
     assert all(set(r) >= wanted for r in records)
@@ -227,7 +227,7 @@ def test_a_frame_stuck_in_the_pose_stage_does_not_keep_the_robot_moving():
     def stuck_once(image, index, scale_hint_m=None):
         calls["n"] += 1
         if calls["n"] == 60:
-            time.sleep(1.5)  # a perception hiccup far longer than the watchdog allows
+            time.sleep(3.0)  # a hiccup longer than the watchdog allows and than the profile's stop
         return original(image, index, scale_hint_m)
 
     pipe.pose_estimator.estimate = stuck_once

@@ -31,6 +31,7 @@ from guidenav.control.safety import (  # noqa: E402
     SafetyInputs,
     SafetyLayer,
 )
+from guidenav.control.speed_profile import SpeedProfileConfig  # noqa: E402
 from guidenav.robots import create_robot  # noqa: E402
 from guidenav.types import Command, LocalizerState  # noqa: E402
 
@@ -200,8 +201,8 @@ def held(decision: SafetyDecision) -> bool:
 
 
 def walk_then_hold(driver: SafeDriver, fake: FakeGo2, fault: dict, reason: str) -> list:
-    """Walk up to 0.3 m/s, then ``fault``: the command ramps down to zero at no more than the
-    emergency deceleration, ``reason`` is said once, and zero holds."""
+    """Walk up to 0.3 m/s, then ``fault``: the command ramps down to zero by the speed profile
+    (no faster than its deceleration), ``reason`` is said once, and zero holds."""
     walking = drive(driver, lambda d: d.command.v >= 0.3)
     assert walking[-1][1].command.v >= 0.3 and not any(held(d) for _, d in walking)
     fake.set(**fault)
@@ -209,7 +210,7 @@ def walk_then_hold(driver: SafeDriver, fake: FakeGo2, fault: dict, reason: str) 
     holding = drive(driver, lambda d: False, timeout_s=0.4)
     ticks = walking + braking + holding
     for (t0, before), (t1, after) in zip(ticks, ticks[1:], strict=False):
-        assert before.command.v - after.command.v <= LIMITS.stop_decel_v * (t1 - t0) + EPS
+        assert before.command.v - after.command.v <= SpeedProfileConfig().decel_max * (t1 - t0) + EPS
     assert all(d.command.v == 0.0 and d.command.w == 0.0 and d.stopping for _, d in holding)
     said = [e for _, d in braking + holding for e in d.events if e.startswith(HOLD_EVENT)]
     assert len(said) == 1 and reason in said[0], said
@@ -223,7 +224,8 @@ def resume(driver: SafeDriver, measured: float, before: list) -> list:
     (t_held, last_held), (t_ready, ready) = (before + ticks)[-2:]
     assert held(last_held) and not held(ready) and READY_EVENT in ready.events
     step = LIMITS.accel_v * min(t_ready - t_held, LIMITS.max_dt_s)
-    assert ready.command.v == pytest.approx(min(CRUISE.v, measured + step), abs=1e-6)
+    # on from the measured speed, the acceleration building up by the speed profile's jerk
+    assert measured < ready.command.v <= min(CRUISE.v, measured + step) + 1e-6
     return ticks
 
 
@@ -301,4 +303,4 @@ def test_the_link_vanishing_holds_and_its_return_ramps_from_the_measured_speed(f
     assert held(back[0][1]) and not held(back[-1][1])
     (t_held, _), (t_ready, ready) = back[-2], back[-1]
     step = LIMITS.accel_v * min(t_ready - t_held, LIMITS.max_dt_s)
-    assert ready.command.v == pytest.approx(0.3 + step, abs=1e-6) and READY_EVENT in ready.events
+    assert 0.3 < ready.command.v <= 0.3 + step + 1e-6 and READY_EVENT in ready.events  # on from 0.3

@@ -25,6 +25,7 @@ pytest.importorskip("cyclonedds")
 from guidenav.control.robot_gate import HOLD_EVENT, READY_EVENT  # noqa: E402
 from guidenav.control.safe_driver import SafeDriver
 from guidenav.control.safety import SafetyConfig, SafetyInputs, SafetyLayer  # noqa: E402
+from guidenav.control.speed_profile import SpeedProfileConfig  # noqa: E402
 from guidenav.errors import GuideNavError, SourceError  # noqa: E402
 from guidenav.robots import create_robot  # noqa: E402
 from guidenav.sources import open_source  # noqa: E402
@@ -613,7 +614,8 @@ def assert_ramps_from(ticks: list, measured: float) -> None:
     (t_held, last_held), (t_ready, ready) = ticks[-2:]
     assert held(last_held) and not held(ready) and READY_EVENT in ready.events
     step = LIMITS.accel_v * min(t_ready - t_held, LIMITS.max_dt_s)
-    assert ready.command.v == pytest.approx(measured + step, abs=1e-9)
+    # on from the measured speed, the acceleration building up by the speed profile's jerk
+    assert measured < ready.command.v <= measured + step + 1e-9
 
 
 @pytest.mark.timeout(60)
@@ -660,7 +662,7 @@ def test_ros2_robot_moves_only_with_a_subscriber_and_fresh_odometry(dds_domain):
         ticks += drive_until(driver, lambda d: held(d) and d.command.v == 0.0)
         ticks += drive_until(driver, lambda d: False, timeout_s=0.3)
         for (t0, before), (t1, after) in zip(ticks, ticks[1:], strict=False):
-            assert before.command.v - after.command.v <= LIMITS.stop_decel_v * (t1 - t0) + 1e-9
+            assert before.command.v - after.command.v <= SpeedProfileConfig().decel_max * (t1 - t0) + 1e-9
         assert any(f"{HOLD_EVENT}:odometry stale" in d.events for _, d in ticks)
         order(set={"odom": True, "speed": 0.35})
         back = drive_until(driver, lambda d: not held(d))
