@@ -11,13 +11,15 @@ bag writer's covariance along one of them, and plots the predicted sigma of x, y
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from guidenav.eval.odometry_spread import RECORD_DT_S, Spread, odometry_spread
+from guidenav.output_paths import OutputFile, add_force_flag, claim_for_script
+from guidenav.provenance import write_json
 
 EVERY_S = 1.0  # the JSON keeps one sample a second
 
@@ -30,19 +32,17 @@ def position(values: np.ndarray) -> np.ndarray:
 def ratios(spread: Spread, after_s: float = 30.0) -> dict[str, list[float]]:
     """(lowest, highest) predicted over empirical, per axis, from ``after_s`` on."""
     keep = spread.t_s >= after_s
-    out = {}
+    predicted, empirical = spread.predicted_std[keep], spread.empirical_rms[keep]
     columns = {
-        "x": spread.predicted_std[:, 0] / spread.empirical_rms[:, 0],
-        "y": spread.predicted_std[:, 1] / spread.empirical_rms[:, 1],
-        "position": position(spread.predicted_std) / position(spread.empirical_rms),
-        "yaw": spread.predicted_std[:, 2] / spread.empirical_rms[:, 2],
+        "x": predicted[:, 0] / empirical[:, 0],
+        "y": predicted[:, 1] / empirical[:, 1],
+        "position": position(predicted) / position(empirical),
+        "yaw": predicted[:, 2] / empirical[:, 2],
     }
-    for name, r in columns.items():
-        out[name] = [round(float(r[keep].min()), 3), round(float(r[keep].max()), 3)]
-    return out
+    return {name: [round(float(r.min()), 3), round(float(r.max()), 3)] for name, r in columns.items()}
 
 
-def plot(spread: Spread, png: Path) -> None:
+def plot(spread: Spread, png: OutputFile | None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -68,9 +68,11 @@ def plot(spread: Spread, png: Path) -> None:
         f"({spread.travelled_m[-1]:.0f} m, curves, turns and stops)"
     )
     fig.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
+    if png is not None:
+        png.write_bytes(buffer.getvalue())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,9 +83,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=360.0, help="length of the drive")
     parser.add_argument("--png", default="docs/img/odometry_covariance.png", help="the plot")
     parser.add_argument("--json", default="/tmp/wt35b/out/odometry_covariance.json", help="the data")
+    add_force_flag(parser)
     args = parser.parse_args(argv)
+    png = claim_for_script(parser.prog, args.png, "--png", force=args.force)
+    out = claim_for_script(parser.prog, args.json, "--json", force=args.force)
     spread = odometry_spread(args.seconds, args.runs)
-    plot(spread, Path(args.png))
+    plot(spread, png)
     step = max(1, round(EVERY_S / RECORD_DT_S))
     pick = slice(step - 1, None, step)
     payload = {
@@ -101,9 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             k: np.round(spread.empirical_rms[pick, i], 4).tolist() for i, k in enumerate(("x", "y", "yaw"))
         },
     }
-    out = Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
+    write_json(out, payload)
     print(json.dumps(payload["ratio_predicted_over_empirical_after_30_s"]))
     predicted, empirical = position(spread.predicted_std)[-1], position(spread.empirical_rms)[-1]
     print(

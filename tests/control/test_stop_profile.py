@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from guidenav.control.speed_profile import SpeedProfileConfig, profiled_step
-from guidenav.eval.stop_runs import CAUSES, EMERGENCY_CAUSES, run_stop
+from guidenav.eval.stop_runs import CAUSES, EMERGENCY_CAUSES, peaks_by_reason, reason_family, run_stop
 
 DECEL_LIMIT, JERK_LIMIT = 0.5, 1.0  # m/s^2, m/s^3: what the README promises the traveller
 PROFILE = SpeedProfileConfig()
@@ -45,3 +45,15 @@ def test_a_profiled_stop_lands_on_standing_still_within_the_jerk_limit(dt, v0):
     jerk = np.diff(accel) / np.diff(times)[1:]
     assert v == 0.0 and min(speeds) == 0.0
     assert -accel.min() <= PROFILE.decel_max + 1e-9 and np.abs(jerk).max() <= JERK_LIMIT
+
+
+def test_peaks_are_split_by_the_reason_of_each_command():
+    t = np.arange(6) * 0.1
+    v = np.array([0.8, 0.8, 0.75, 0.7, 0.3, 0.3])
+    peaks = peaks_by_reason(
+        t, v, ["pursuit", "pursuit", "paused", "paused", "obstacle", "pursuit+stop_ahead"]
+    )
+    assert peaks["paused"]["peak_decel_mps2"] == pytest.approx(0.5)
+    assert peaks["paused"]["peak_jerk_mps3"] == pytest.approx(5.0)  # from 0 to -0.5 m/s^2 in one tick
+    assert peaks["obstacle"]["peak_decel_mps2"] == pytest.approx(4.0)
+    assert peaks["pursuit"]["ticks"] == 2 and reason_family("pursuit+stop_ahead; slow loop") == "pursuit"

@@ -9,9 +9,9 @@ import pytest
 from guidenav.sim.robot import RobotConfig, SimRobot
 from guidenav.types import Command
 
-EXACT = RobotConfig(v_noise_frac=0.0, w_noise_std=0.0, yaw_drift_rad_s=0.0, odom_noise_frac=0.0,
+EXACT = RobotConfig(v_noise_frac=0.0, w_noise_std=0.0, yaw_drift_rad_per_m_max=0.0, odom_noise_frac=0.0,
                     odom_yaw_noise_std=0.0, odom_scale_bias_max=0.0, odom_scale_noise_std=0.0,
-                    odom_yaw_rate_noise_std=0.0)
+                    odom_yaw_noise_per_m_std=0.0, odom_turn_noise_std=0.0)
 
 
 def drive(robot: SimRobot, cmd: Command, seconds: float, dt: float = 0.05) -> None:
@@ -46,9 +46,11 @@ def test_turning_on_the_spot_and_yaw_drift():
     drive(robot, Command(0.0, 0.5), 4.0)
     assert robot.state.yaw == pytest.approx(4.0 * 0.5 - 0.5 * 0.15 - 0.5 * 0.1, abs=0.1)
     assert math.hypot(robot.state.x, robot.state.y) < 1e-9
-    drifting = SimRobot(RobotConfig(**{**EXACT.__dict__, "yaw_drift_rad_s": 0.02}), 0.0, 0.0, 0.0)
+    drifting = SimRobot(RobotConfig(**{**EXACT.__dict__, "yaw_drift_rad_per_m_max": 0.02}), 0.0, 0.0, 0.0)
     drive(drifting, Command(0.0, 0.0), 10.0)
-    assert drifting.state.yaw == pytest.approx(0.2, abs=1e-6)
+    assert drifting.state.yaw == 0.0  # a robot standing still does not turn
+    drive(drifting, Command(1.0, 0.0), 10.0)
+    assert abs(drifting.state.yaw) > 0.0 and abs(drifting.state.yaw) <= 0.02 * 10.0 + 1e-6  # per metre
     assert drifting.odometry().yaw == pytest.approx(0.0)  # wheel odometry does not see the drift
 
 
@@ -58,7 +60,7 @@ def test_odometry_is_exact_without_noise_and_drifts_with_it():
     odom = exact.odometry()
     travelled = math.hypot(exact.state.x - 5.0, exact.state.y - 5.0)
     assert math.hypot(odom.x, odom.y) == pytest.approx(travelled, rel=1e-3)
-    noisy = SimRobot(RobotConfig(odom_noise_frac=0.05, yaw_drift_rad_s=0.0), 0.0, 0.0, 0.0, seed=3)
+    noisy = SimRobot(RobotConfig(odom_noise_frac=0.05, yaw_drift_rad_per_m_max=0.0), 0.0, 0.0, 0.0, seed=3)
     drive(noisy, Command(0.8, 0.0), 10.0)
     o = noisy.odometry()
     assert math.hypot(o.x - noisy.state.x, o.y - noisy.state.y) > 1e-3
@@ -113,7 +115,7 @@ def _errors_over_10_m(config: RobotConfig, seeds: range) -> tuple[np.ndarray, np
 def test_correlated_odometry_noise_does_not_average_out_over_10_m():
     seeds = range(40)
     white = dataclasses.replace(EXACT, odom_noise_frac=0.02, odom_yaw_noise_std=0.005)
-    correlated = dataclasses.replace(EXACT, odom_scale_noise_std=0.02, odom_yaw_rate_noise_std=0.005)
+    correlated = dataclasses.replace(EXACT, odom_scale_noise_std=0.02, odom_yaw_noise_per_m_std=0.005)
     w_scale, w_heading = _errors_over_10_m(white, seeds)
     c_scale, c_heading = _errors_over_10_m(correlated, seeds)
     rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
@@ -121,7 +123,7 @@ def test_correlated_odometry_noise_does_not_average_out_over_10_m():
     assert rms(c_scale) > 0.012  # correlated: most of its 2 % std is still there
     assert rms(c_scale) > 5 * rms(w_scale)
     assert rms(c_heading) > 5 * rms(w_heading)
-    assert rms(c_heading) > 0.025  # ~0.005 rad/s held for 10 s
+    assert rms(c_heading) > 0.025  # ~0.005 rad/m held for 10 m
 
 
 def test_correlated_odometry_noise_decorrelates_over_its_time_constant():

@@ -179,4 +179,36 @@ def _summary(cause: str, sent: list[tuple[float, float, str]], start: int, struc
     )
 
 
-__all__ = ["CAUSES", "EMERGENCY_CAUSES", "RATE_HZ", "StopRun", "peaks", "run_stop"]
+def reason_family(reason: str) -> str:
+    """A command reason's cause: its first part (``pursuit+stop_ahead`` -> ``pursuit``)."""
+    return reason.split(";")[0].split("+")[0].split(":")[0].strip() or "none"
+
+
+def peaks_by_reason(t: np.ndarray, v: np.ndarray, reasons: list[str]) -> dict[str, dict[str, float]]:
+    """Peak deceleration and |jerk| of the commanded speed per command reason: each tick's
+    acceleration (from the tick before) and jerk count for the reason of the command sent then."""
+    dt = np.diff(t)
+    accel = np.diff(v) / np.where(dt > 1e-6, dt, np.inf)
+    jerk = np.diff(accel) / np.where(dt[1:] > 1e-6, dt[1:], np.inf)
+    out: dict[str, dict[str, float]] = {}
+    for k in range(1, len(t)):
+        row = out.setdefault(
+            reason_family(reasons[k]), {"peak_decel_mps2": 0.0, "peak_jerk_mps3": 0.0, "ticks": 0}
+        )
+        row["ticks"] += 1
+        row["peak_decel_mps2"] = round(max(row["peak_decel_mps2"], -float(accel[k - 1])), 3)
+        if k >= 2:
+            row["peak_jerk_mps3"] = round(max(row["peak_jerk_mps3"], abs(float(jerk[k - 2]))), 3)
+    return out
+
+
+__all__ = [
+    "CAUSES",
+    "EMERGENCY_CAUSES",
+    "RATE_HZ",
+    "StopRun",
+    "peaks",
+    "peaks_by_reason",
+    "reason_family",
+    "run_stop",
+]
