@@ -152,11 +152,14 @@ def test_exiting_without_close_still_sends_a_stop(tmp_path):
     subprocess.run([sys.executable, "-c", script], check=True, timeout=60)
     commands = _lines(log)
     kinds = [c["kind"] for c in commands]
-    # the five commands, the atexit hook's ramp to rest (emergency deceleration), the final stop
+    # the five commands, the atexit hook's ramp to rest (the speed profile), the final stop
     assert kinds[:5] == ["send"] * 5 and kinds[-1] == "stop" and commands[4]["v"] > 0
     ramp = [c["v"] for c in commands[5:-1]]
-    pairs = zip([commands[4]["v"], *ramp], ramp, strict=False)
-    assert len(ramp) >= 2 and ramp[-1] == 0.0 and all(a > b for a, b in pairs)
+    assert len(ramp) >= 2 and ramp[-1] == 0.0
+    # it was speeding up: the acceleration fades at the jerk limit first, then the speed falls to zero
+    peak = ramp.index(max(ramp))
+    assert all(a > b for a, b in zip(ramp[peak:], ramp[peak + 1 :], strict=False))
+    assert max(ramp) < commands[4]["v"] + 0.2
 
 
 def test_a_killed_process_sends_nothing_more(tmp_path):

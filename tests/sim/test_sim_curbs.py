@@ -67,10 +67,10 @@ def test_a_curb_the_observer_carried_the_robot_past_is_not_entered():
 def test_peaks_of_the_commanded_speed_leave_out_emergency_stops_and_interventions():
     v = np.array([0.8] * 10 + [0.7, 0.6, 0.5] + [0.5] * 10 + [0.0] + [0.0] * 10)
     log = _log(np.linspace(0.0, 10.0, len(v)), v, [""] * len(v), gos=[])
-    log.ticks["reason"][23] = "obstacle"  # an emergency stop (the only other is the e-stop)
+    log.ticks["reason"][23] = "estop"  # an emergency stop (the only other: an obstacle at arm's length)
     peaks = smoothness(log)
     assert peaks["peak_decel"] == pytest.approx(0.5)  # 0.1 m/s per 0.2 s tick
     assert peaks["peak_jerk"] == pytest.approx(2.5)  # from 0 to -0.5 m/s^2 in one tick
-    assert peaks["peak_decel_all"] == pytest.approx(2.5)  # the obstacle's: 0.5 m/s in one tick
+    assert peaks["peak_decel_all"] == pytest.approx(2.5)  # the e-stop's: 0.5 m/s in one tick
     log.interventions = [Intervention(10 * 0.2, 3.0, "xte", 0.0, 0.0)]
     assert smoothness(log)["peak_decel"] == 0.0  # the only slowing was the intervention's
