@@ -87,9 +87,6 @@ class SafetyConfig:
                 "it must be 0 unless safety.allow_reverse=true"
             )
 
-    def comfort_limits(self) -> RateLimits:
-        return RateLimits(self.accel_v, self.decel_v, self.accel_w, self.decel_w)
-
     def emergency_limits(self) -> RateLimits:
         return RateLimits(self.accel_v, self.stop_decel_v, self.accel_w, self.stop_decel_w)
 

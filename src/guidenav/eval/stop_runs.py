@@ -87,11 +87,17 @@ class StopRun:
     emergency: bool  # allowed to exceed the speed profile
 
 
-def peaks(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
-    """(peak deceleration, peak |jerk|) of the speeds ``v`` sent at times ``t``."""
+def peaks(t: np.ndarray, v: np.ndarray, rate_hz: float = RATE_HZ) -> tuple[float, float]:
+    """(peak deceleration, peak |jerk|) of the speeds ``v`` sent at times ``t``, at the controller
+    rate: a stream sent faster (``close``'s 50 Hz on the real clock, whose thread-switch jitter
+    of a millisecond or two alone makes metres per second cubed of a second difference) is read
+    at ``rate_hz``, the speed between two commands interpolated."""
     dt = np.diff(t)
     keep = dt > 1e-6
     t, v = np.concatenate([t[:1], t[1:][keep]]), np.concatenate([v[:1], v[1:][keep]])
+    if len(t) > 1 and np.median(np.diff(t)) < 0.5 / rate_hz:
+        grid = np.arange(t[0], t[-1] + 0.5 / rate_hz, 1.0 / rate_hz)
+        t, v = grid, np.interp(grid, t, v)
     if len(t) < 3:
         return 0.0, 0.0
     dt = np.diff(t)
