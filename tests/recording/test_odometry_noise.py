@@ -138,7 +138,7 @@ def test_the_simulators_odometry_spread_over_six_minutes_is_what_the_bag_says():
     drive of ``eval.odometry_spread`` (experiments/covariance_plot.py runs 200 of them at 10 Hz;
     within 15 % there). Here 20 runs recorded at 5 Hz (quick): their RMS is itself uncertain by
     about 1 / sqrt(2 * 20) = 16 %, so the tolerance is 50 %; the old time-driven model's 1.8 rad of
-    yaw was 3.8 times the spread."""
+    yaw (capped) was 3.4 times the spread."""
     spread = odometry_spread(seconds=360.0, runs=20, dt_s=0.2, substeps=1)
     for t in (60.0, 180.0, 360.0):
         k = int(np.searchsorted(spread.t_s, t - 1e-6))
