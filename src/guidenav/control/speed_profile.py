@@ -28,7 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidenav.config import check_ranges, setting
+from guidenav.control.smoothing import RateLimits, limit_axis
 from guidenav.errors import GuideNavError
+from guidenav.types import Command
 
 STOPPED_M_S = 0.02  # below this a command towards a stop is zero: no endless creeping towards it
 SETTLED_M_S = 0.01  # this close to the speed wanted, the speed is the speed wanted
@@ -36,6 +38,7 @@ REST_M_S = 0.005  # a stop's last speed: from here the robot stands
 # A stop's last deceleration fades out at this share of the jerk limit: at 5 Hz the fade then
 # spans several ticks, and the tracker has room to follow it.
 PLAN_JERK_SHARE = 0.5
+FADE_PLAN_SHARE = 0.8  # ``profiled_step`` plans its fade at this share of the jerk limit
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,100 @@ def path_speed_caps(
     return v_max * (1.0 - (1.0 - min_scale) * scale)
 
 
+def profiled_step(
+    v: float, a: float, target: float, dt: float, decel: float, accel: float, jerk: float
+) -> tuple[float, float]:
+    """(speed, acceleration) after ``dt`` on the way from (``v``, ``a``) to ``target``: the one
+    speed profile that every stop and every command outside the e-stop and the emergency
+    obstacle stop passes (``control.safety``).
+
+    A target that can be met within the limits (deceleration ``decel``, acceleration ``accel``,
+    ``jerk`` on the change of acceleration) is met at once: a command that is already smooth (the
+    path follower's, braking onto a curb on its own curve) passes unchanged. Any other target (a
+    stop, a speed that stepped down) is approached at the limits, the acceleration built up and
+    faded out at ``jerk``, never more of it than the gap left can still be eased off from, so
+    the robot lands on the target, and on standing still, without a jolt. The speed never
+    crosses zero in one step (forward and reverse are separate motions), and a zero target is met
+    only from an acceleration that one step of jerk takes away."""
+    if not (math.isfinite(dt) and dt > 0):
+        return v, a
+    if v == 0.0 and target == 0.0:
+        return 0.0, 0.0
+    step = jerk * dt
+    landing = (target - v) / dt
+    slack = 1e-9
+    # standing still is for good: a stop is landed on only from an acceleration that fades at once
+    final = target == 0.0 and abs(landing) > step + slack
+    if -decel - slack <= landing <= accel + slack and abs(landing - a) <= step + slack and not final:
+        return target, landing
+    gap = target - v
+    # planned a little inside the jerk limit, so that ticks of uneven length still land on it
+    ease = _fade_from(abs(gap) / dt, FADE_PLAN_SHARE * step)
+    shrinking = abs(target) < abs(v) and target * v >= 0.0
+    wanted = math.copysign(min(ease, decel if shrinking else accel), gap)
+    new_a = min(max(wanted, a - step), a + step)
+    new_v = v + new_a * dt
+    if abs(new_v - target) < 1e-12:
+        new_v = target
+    past_zero = (new_v < 0.0 <= min(v, target)) or (new_v > 0.0 >= max(v, target))
+    if past_zero:  # never through standing still
+        return 0.0, -v / dt
+    # past it: on it where the jerk limit allows, and always when faster than it (the target is
+    # also a speed limit: a robot speeding up never overshoots it; one braking may go slower)
+    over = abs(new_v) > abs(target) >= abs(v)  # past a speed it speeds up to (or holds)
+    if over or ((new_v - target) * gap > 0.0 and abs(landing - a) <= step + slack):
+        return target, landing
+    return new_v, new_a
+
+
+def _fade_from(share: float, step: float) -> float:
+    """The largest acceleration ``a`` that fades to zero in steps of ``step`` while the speed
+    changes by ``share`` ticks' worth of it: ``a``, ``a - step``, ... down to the last ``a - m
+    step`` in [0, step) sum to ``share``, so the speed lands on the target just as the
+    acceleration is one step of jerk from zero (``(m + 1) a - step m (m + 1) / 2 = share``)."""
+    if not math.isfinite(share / step) or share / step > 1e12:  # a tick of no length: no limit from it
+        return math.inf
+    m = max(0, int(0.5 * (math.sqrt(1.0 + 8.0 * share / step) - 1.0)))
+    for _ in range(4):  # the estimate of m is off by at most one either way
+        a = (share + step * m * (m + 1) / 2.0) / (m + 1)
+        if a < m * step and m > 0:
+            m -= 1
+        elif a >= (m + 1) * step:
+            m += 1
+        else:
+            return a
+    return a
+
+
+def profiled_command(
+    last: Command, last_a: float, target: Command, dt: float, limits: RateLimits, jerk: float
+) -> tuple[Command, float]:
+    """(command, its acceleration) after ``dt`` from ``last`` (at ``last_a``) towards ``target``:
+    the speed by ``profiled_step`` (``limits.decel_v`` and ``accel_v``), the yaw rate on the
+    target's arc at that speed (while stopping: on the arc the robot is on), within the yaw
+    limits. The reason is the target's."""
+    v, a = profiled_step(last.v, last_a, target.v, dt, limits.decel_v, limits.accel_v, jerk)
+    if abs(target.v) > 1e-6:
+        w = target.w * v / target.v
+    elif target.w == 0.0 and abs(last.v) > 1e-6:
+        w = last.w * v / last.v
+    else:
+        w = target.w
+    return Command(v, limit_axis(last.w, w, limits.accel_w, limits.decel_w, dt), target.reason), a
+
+
+def profiled_stop_s(v: float, decel: float, jerk: float) -> float:
+    """How long ``profiled_step`` takes from ``v`` (at no acceleration) to standing still: the
+    deceleration built up and faded out at ``jerk``, held at ``decel`` between where the speed
+    asks for it."""
+    v = abs(v)
+    if v <= 0.0:
+        return 0.0
+    if v <= decel * decel / jerk:  # never reaches ``decel``: up and down at the jerk limit
+        return 2.0 * math.sqrt(v / jerk)
+    return v / decel + decel / jerk
+
+
 class SpeedGovernor:
     """Speed commands that meet the limits ahead within the deceleration and jerk limits.
 
@@ -165,5 +262,8 @@ __all__ = [
     "SpeedProfileConfig",
     "allowed_speed",
     "path_speed_caps",
+    "profiled_command",
+    "profiled_step",
+    "profiled_stop_s",
     "stop_curve",
 ]
