@@ -332,8 +332,9 @@ RESULTS: list[Result] = [
            "corridor, objects moved and added, the trainer's marks by hand, depth), the PnP's tilt pinned "
            "level as before issue 31, at 56890a2: the table issue 31 starts from. Test run 1 of "
            "docs/TEST_SPLIT.md.",
-           f"{SIM} --split test --seed 0 --km 1.0 --conditions-set harsh --set measurement.pnp.tilt_sigma_deg=0 "
-           "--jobs 2 --json docs/results/sim_harsh_before.json --force",
+           f"{SIM} --split test --seed 0 --km 1.0 --conditions-set harsh "
+           "--set measurement.pnp.tilt_sigma_deg=0 --jobs 2 "
+           "--json docs/results/sim_harsh_before.json --force",
            "sim_harsh_before.json", render_sim),
     Result("eval_route_frame", "Route-frame localization on KITTI",
            "Even frames taught, odd frames localized: the PnP estimator against the two-view one and "
