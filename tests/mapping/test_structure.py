@@ -187,7 +187,7 @@ def _point_errors(structure, world, poses, features, visible):
         # which scene point each stored keypoint came from
         lookup = {tuple(np.round(features[k].keypoints[n], 3)): visible[k][n] for n in range(len(visible[k]))}
         ids = np.array([lookup[tuple(np.round(p, 3))] for p in pts.keypoints])
-        truth = _camera_points(world[ids], poses[k], height)
+        truth = _camera_points(world[ids], poses[k][:3], height)  # stored level
         errors.append(np.column_stack([np.linalg.norm(pts.xyz - truth, axis=1), truth[:, 2]]))
     return np.concatenate(errors)  # (N, 2): error (m), true depth (m)
 
@@ -233,37 +233,26 @@ def test_points_and_path_poses_recover_the_truth_without_the_odometry_yaw_bias(s
         assert np.all(pts.xyz[:, 2] > 0)
 
 
-def _tilted_structure(tilt_deg: np.ndarray, sigma: float, seed: int = 4):
-    """Structure of a 10-keyframe street walked with per-keyframe body tilts (pitch, roll) in
-    degrees; the stored points' errors against the truth in the frame of each keyframe's mean
-    attitude (its tilt averaged over the route, what is stored), relative to their depth."""
-    rng = np.random.default_rng(seed)
+def test_a_walking_cameras_tilt_is_solved_and_its_points_are_stored_level():
+    rng = np.random.default_rng(4)
     world = _scene(rng)
-    planar = _true_poses(n=len(tilt_deg), step=0.8)
-    poses = np.column_stack([planar, np.radians(tilt_deg)])
+    planar = _true_poses(n=10, step=0.8)
+    tilt = np.radians(rng.normal(0.0, 2.0, (len(planar), 2)))  # a trot's pitch and roll, per keyframe
+    poses = np.column_stack([planar, tilt])
     features, visible = _views(world, poses, rng)
     keyframes = _keyframes(planar, _drifting_odometry(planar))
-    structure = build_structure(
-        keyframes, K, StructureConfig(tilt_sigma_deg=sigma), extractor=_Stub(features)
-    )
-    mean = np.column_stack(
-        [planar, np.repeat(np.radians(tilt_deg).mean(axis=0, keepdims=True), len(planar), 0)]
-    )
-    error, depth = _point_errors(structure, world, mean, features, visible).T
-    return structure, np.median(error / depth), len(error)
-
-
-def test_a_walking_cameras_tilt_is_solved_and_its_points_are_stored_without_the_shake():
-    shake = np.random.default_rng(5).normal(0.0, 2.0, (10, 2))  # a trot's pitch and roll, per keyframe
-    solved, solved_error, solved_count = _tilted_structure(shake - shake.mean(axis=0), 2.0)
-    _, pinned_error, pinned_count = _tilted_structure(shake - shake.mean(axis=0), 0.0)
-    assert solved.info["tilt_deg_p95"] >= 1.0  # it found the shake, not a level camera
-    assert solved_error < 0.035 and solved_error < 0.5 * pinned_error  # pinned, the shake bends every point
-    assert solved_count > pinned_count  # and fewer pass the reprojection gates
-    # a camera mounted 3 deg lower than its setting, without shake: the offset stays in the frame
-    # the points are stored in, so a repeat with its tilt pinned still fits them
-    offset, offset_error, _ = _tilted_structure(np.tile([3.0, 0.0], (10, 1)), 2.0)
-    assert offset_error < 0.02 and offset.info["tilt_deg_p95"] < 0.5
+    results = {}
+    for sigma in (2.0, 0.0):
+        structure = build_structure(
+            keyframes, K, StructureConfig(tilt_sigma_deg=sigma), extractor=_Stub(features)
+        )
+        error, depth = _point_errors(structure, world, poses, features, visible).T
+        results[sigma] = (structure, np.median(error / depth), len(error))
+    solved, pinned = results[2.0], results[0.0]
+    assert solved[0].info["tilt_deg_p95"] >= 1.0  # it found the tilt, not a level camera
+    assert solved[1] < 0.02  # points as good as a level camera's (the test above)
+    assert solved[1] < 0.5 * pinned[1]  # pinned level, the tilt bends every point
+    assert solved[2] > pinned[2]  # and fewer pass the reprojection gates
 
 
 def test_without_odometry_the_floor_gives_the_scale(street):

@@ -28,11 +28,8 @@ better; what it cannot see is the scale. So:
    the Schur complement, Huber loss), with the same odometry priors. Here each keyframe's pose
    also takes its body's pitch and roll, under a level prior (``tilt_sigma_deg``): a walking
    robot's camera tilts by degrees with each step, and points triangulated as if it were level
-   lie off by as much. The points are then stored in the frame of the camera's local mean
-   attitude (``storage_poses``): the shake of the keyframe's own step is taken out, since
-   repeat solves the live camera's shake against that frame, and what the whole stretch shares
-   stays in (a mount pitched other than its setting, a slope, a roll the images cannot tell
-   from the stretch's), so that a repeat with its tilt pinned still fits.
+   lie off by as much. The points are then stored in the frame of a level camera at the
+   keyframe, which is the frame repeat solves the live camera's tilt against.
 5. Only well-conditioned points are kept: seen in two or more keyframes, reprojection error
    within ``max_reprojection_px`` in every view, a triangulation angle of at least
    ``min_triangulation_deg``, in front of every camera within a sane depth, depth known to
@@ -254,25 +251,13 @@ def build_structure(
     keep_obs &= valid_pt[obs_pt]
     info["points_3d"] = int(valid_pt.sum())
     information = point_information(builder.camera, poses, points, obs_cam, obs_pt, keep_obs, config)
-    stored = storage_poses(poses, distances, config.tilt_window_m)
     points_out = per_keyframe_points(
-        builder.camera,
-        poses,
-        stored,
-        points,
-        information,
-        features,
-        obs_cam,
-        obs_kp,
-        obs_pt,
-        keep_obs,
-        config,
+        builder.camera, poses, points, information, features, obs_cam, obs_kp, obs_pt, keep_obs, count, config
     )
-    tilt = poses[:, PLANAR:] - stored[:, PLANAR:]
+    tilt = poses[:, PLANAR:]
     poses = poses[:, :PLANAR]
-    if tilt.size:  # the shake taken out, and the mean attitude kept
+    if tilt.size:
         info["tilt_deg_p95"] = round(float(np.degrees(np.percentile(np.abs(tilt), 95))), 2)
-        info["mean_tilt_deg_p95"] = round(float(np.degrees(np.percentile(np.abs(stored[:, PLANAR:]), 95))), 2)
     if distances is not None:
         poses, repaired = repair_steps(poses, keyframes, config)
         info["steps_repaired"] = [int(n) for n in repaired]
@@ -288,20 +273,6 @@ def build_structure(
     timings["ba_s"] = time.perf_counter() - start - sum(timings.values())
     info["seconds"] = {k: round(v, 2) for k, v in timings.items()}
     return RouteStructure(scale_source, _as_odometry(poses), points_out, info)
-
-
-def storage_poses(poses: np.ndarray, distances: np.ndarray | None, window_m: float) -> np.ndarray:
-    """The poses whose optical frames the points are stored in: planar poses as they are; tilted
-    ones with their tilt averaged over ``window_m`` either side along the route (over 4
-    keyframes either side without distances), the camera's local mean attitude."""
-    if poses.shape[1] == PLANAR:
-        return poses
-    where = distances if distances is not None else np.arange(len(poses), dtype=np.float64)
-    reach = window_m if distances is not None else 4.0
-    near = np.abs(where[:, None] - where[None, :]) <= reach
-    out = poses.copy()
-    out[:, PLANAR:] = (near @ poses[:, PLANAR:]) / near.sum(axis=1, keepdims=True)
-    return out
 
 
 def _as_odometry(poses: np.ndarray) -> list[Pose2D | None]:

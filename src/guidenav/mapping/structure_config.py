@@ -102,10 +102,6 @@ class StructureConfig:
     # by degrees with each step: points triangulated as if level lie off by the tilt (2 deg is
     # 0.35 m at 10 m) and fail the reprojection gates. As repeat's measurement.pnp.tilt_sigma_deg
     tilt_sigma_deg: float = setting(2.0, ge=0, le=20)
-    # the points are stored in the frame of the camera's local mean attitude, the solved tilt
-    # averaged over this far either side (m; keyframes +-4 without odometry): what is taken out
-    # is the step's shake, which repeat solves again; a mount's offset or a slope stays in
-    tilt_window_m: float = setting(3.0, gt=0, le=100)
 
     def __post_init__(self) -> None:
         check_ranges(self, "structure")

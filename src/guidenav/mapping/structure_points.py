@@ -184,10 +184,10 @@ def point_information(camera, poses, points, obs_cam, obs_pt, keep_obs, config) 
 
 
 def per_keyframe_points(
-    camera, poses, stored, points, info_matrix, features, obs_cam, obs_kp, obs_pt, keep_obs, config
+    camera, poses, points, info_matrix, features, obs_cam, obs_kp, obs_pt, keep_obs, count, config
 ):
-    """Each keyframe's points in the optical frame of its pose in ``stored`` (its attitude
-    without the step's shake, ``structure.storage_poses``; the solved ``poses`` otherwise): those
+    """Each keyframe's points in its optical frame, level (a walking teach's tilt, solved in
+    ``poses``, taken out: repeat solves the live camera's tilt against a level keyframe): those
     whose depth is known well enough, best first.
 
     A point's depth uncertainty (along the keyframe's ray, from its covariance) relative to its
@@ -199,7 +199,6 @@ def per_keyframe_points(
     time with that keyframe's own descriptor and keypoint: stored once only, in the keyframe that
     knows it best, the points take fewer bytes but a live frame matched to three keyframes'
     points finds about half the PnP inliers."""
-    count = len(poses)
     out: list[KeyframePoints | None] = [None] * count
     sel = np.flatnonzero(keep_obs)
     ray = points[obs_pt[sel]] - camera.centres(poses[obs_cam[sel]])
@@ -218,8 +217,8 @@ def per_keyframe_points(
         if len(mine) == 0:
             out[k] = no_points(dim)
             continue
-        frame = np.repeat(stored[k : k + 1], len(mine), axis=0)
-        xyz = camera.to_camera(frame, points[obs_pt[mine]])
+        level = np.repeat(poses[k : k + 1, :3], len(mine), axis=0)
+        xyz = camera.to_camera(level, points[obs_pt[mine]])
         desc = f.descriptors[obs_kp[mine]].astype(np.float32)
         desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
         out[k] = KeyframePoints(xyz.astype(np.float32), f.keypoints[obs_kp[mine]].astype(np.float32), desc)
