@@ -56,7 +56,7 @@ def _open_blurred_suggestion(page) -> None:
     assert suggestion.count() == 1
     suggestion.locator("a.suggestion").click()
     page.wait_for_selector(f'#keyframe-title:has-text("Keyframe {BLURRED} ")')
-    assert "blurred" in page.locator("#flags").inner_text()
+    assert "blurred" in page.locator("#verdict").inner_text()
 
 
 def test_trainer_cleans_and_marks_a_route(tmp_path, browser_page):

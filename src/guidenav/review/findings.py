@@ -10,7 +10,7 @@ the review measures each stored image again and flags it against two references:
   the gate now refuses);
 - the route itself: sharpness well below that of the keyframe's neighbours ("blurred"), or an
   image change from the previous keyframe well below the route's typical change
-  ("near-duplicate"). Relative measures keep one default valid for a textured street and a
+  ("almost the same as the one before"). Relative measures keep one default valid for a textured street and a
   bare corridor alike, and comparing with the neighbours, not the whole route, leaves alone a
   stretch that is soft for a reason (a blank wall seen for several metres), which no trainer
   could fix by dropping keyframes. On KITTI's street excerpts and the simulator's demo route
@@ -19,8 +19,15 @@ the review measures each stored image again and flags it against two references:
   only a suggestion to look, so it leans towards catching blur (all of KITTI's blurred frames,
   98 % of the simulator's, whose flat-shaded walls keep more of their sharpness).
 
-Exposure clipping is flagged from a share of clipped pixels well under the gate's limit,
-since a frame half black or white matches poorly long before the gate refuses it.
+Exposure is judged the same two ways: a share of clipped pixels well under the gate's limit
+(a frame half black or white matches poorly long before the gate refuses it), or a mean grey
+level far from the neighbours'. A darkened frame also loses Laplacian energy (it scales with
+the square of the contrast), so a frame that is too dark or too bright is not called blurred
+as well: its softness is the exposure's, and the exposure is what the trainer should hear.
+
+The page speaks a trainer's words ("sharp / softer than its neighbours / blurred", "too dark /
+too bright", "almost the same as the one before"); the figures behind them stay in ``reasons``
+and the figures table, one click away.
 """
 
 from __future__ import annotations
@@ -33,9 +40,10 @@ import numpy as np
 
 from guidenav.config import check_ranges, setting
 from guidenav.mapping.topomap import TopoMap
-from guidenav.teach.quality import QualityConfig, assess
+from guidenav.teach.quality import FrameQuality, QualityConfig, assess
 
 _CHANGE_SIZE = (32, 24)  # the image change is measured on grey thumbnails this small
+SAME_AS_BEFORE = "almost the same as the one before"
 
 
 @dataclass(frozen=True)
@@ -43,11 +51,17 @@ class ReviewConfig:
     # sharpness below this share of the median of its neighbours' is flagged "blurred"
     # (experiments/review_flags.py measures both sides of it)
     relative_sharpness: float = setting(0.6, gt=0, lt=1)
+    # below this share (and above relative_sharpness) a keyframe is called "softer than its
+    # neighbours" on the page, without a flag: KITTI's frames keep 0.73 and more
+    softer_sharpness: float = setting(0.85, gt=0, lt=1)
+    # a mean grey level below this share of its neighbours' median is "too dark"; the same share
+    # of their headroom to white (255 - grey) is "too bright"
+    relative_exposure: float = setting(0.6, gt=0, lt=1)
     neighbours: int = setting(4, ge=1, le=100)  # keyframes on each side that the sharpness is compared with
     # an image change from the previous keyframe below this share of the route's median change
-    # is flagged "near-duplicate"
+    # is flagged "almost the same as the one before"
     relative_change: float = setting(0.15, gt=0, lt=1)
-    # share of pixels crushed to black or clipped to white that is flagged "exposure"
+    # share of pixels crushed to black or clipped to white that is flagged "too dark" or "too bright"
     clipped_fraction: float = setting(0.3, gt=0, le=1)
     quality: QualityConfig = field(default_factory=QualityConfig)  # the teach gate's settings
 
@@ -62,14 +76,22 @@ class KeyframeFindings:
     sharpness: float  # variance of the Laplacian, as the gate measures it
     neighbour_sharpness: float  # the median of the neighbours' (nan for a route of one keyframe)
     mean_intensity: float
+    neighbour_intensity: float  # the median of the neighbours' mean grey level (nan when alone)
     clipped_fraction: float
     change: float  # mean absolute grey change from the previous keyframe (nan for the first)
-    flags: tuple[str, ...]  # "blurred", "near-duplicate", "exposure", "gate: <reason>"
+    change_ratio: float  # change / the route's median change (nan for the first)
+    flags: tuple[str, ...]  # FLAGS' words, and "gate: <reason>"
     reasons: tuple[str, ...]  # one sentence per flag, with its figures
+    words: tuple[str, ...]  # how the keyframe looks, in a trainer's words (flagged or not)
 
     @property
     def flagged(self) -> bool:
         return bool(self.flags)
+
+    @property
+    def sharpness_ratio(self) -> float:
+        """Sharpness as a share of the neighbours' median (nan for a route of one keyframe)."""
+        return self.sharpness / self.neighbour_sharpness if self.neighbour_sharpness > 0 else math.nan
 
 
 @dataclass(frozen=True)
@@ -100,6 +122,21 @@ def neighbour_medians(values: list[float], span: int) -> list[float]:
     return [float(np.median(side)) for side in sides]
 
 
+def _exposure(quality: FrameQuality, local_mean: float, config: ReviewConfig) -> tuple[str, str] | None:
+    """("too dark" or "too bright", its sentence with the figures), or None when well exposed."""
+    mean, clipped = quality.mean_intensity, quality.clipped_fraction
+    if clipped > config.clipped_fraction:
+        word = "too dark" if mean < 128 else "too bright"
+        return word, f"{word}: {clipped:.0%} of pixels are black or clipped (grey level {mean:.0f})"
+    if not math.isfinite(local_mean):
+        return None
+    if mean < config.relative_exposure * local_mean:
+        return "too dark", f"too dark: grey level {mean:.0f}, its neighbours' {local_mean:.0f}"
+    if 255 - mean < config.relative_exposure * (255 - local_mean):
+        return "too bright", f"too bright: grey level {mean:.0f}, its neighbours' {local_mean:.0f}"
+    return None
+
+
 def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFindings:
     """Measure every keyframe of ``topo`` and flag the ones a trainer should look at."""
     config = config or ReviewConfig()
@@ -109,27 +146,38 @@ def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFind
     changes = [math.nan] + [float(np.mean(np.abs(b - a))) for a, b in zip(small[:-1], small[1:], strict=True)]
     median_change = float(np.nanmedian(changes)) if len(changes) > 1 else math.nan
     around = neighbour_medians([m.sharpness for m in measured], config.neighbours)
+    around_mean = neighbour_medians([m.mean_intensity for m in measured], config.neighbours)
     found = []
-    for kf, quality, change, local in zip(topo.keyframes, measured, changes, around, strict=True):
-        flags, reasons = [], []
+    for kf, quality, change, local, local_mean in zip(
+        topo.keyframes, measured, changes, around, around_mean, strict=True
+    ):
+        flags, reasons, words = [], [], []
         if not quality.passed:
             flags.append(f"gate: {quality.reason}")
             reasons.append(f"the quality gate would refuse it today ({quality.reason})")
-        if quality.sharpness < config.relative_sharpness * local:
+        exposure = _exposure(quality, local_mean, config)
+        ratio = quality.sharpness / local if local > 0 else math.nan
+        if exposure is None and ratio < config.relative_sharpness:
             flags.append("blurred")
             reasons.append(
-                f"blurred: sharpness {quality.sharpness:.0f} is {quality.sharpness / local:.2f}x "
+                f"blurred: sharpness {quality.sharpness:.0f} is {ratio:.2f}x "
                 f"that of its neighbours ({local:.0f})"
             )
-        if quality.clipped_fraction > config.clipped_fraction:
-            flags.append("exposure")
-            reasons.append(f"exposure: {quality.clipped_fraction:.0%} of pixels are black or clipped")
-        if math.isfinite(change) and median_change > 0 and change < config.relative_change * median_change:
-            flags.append("near-duplicate")
+            words.append("blurred")
+        elif exposure is None:
+            words.append("softer than its neighbours" if ratio < config.softer_sharpness else "sharp")
+        if exposure is not None:
+            flags.append(exposure[0])
+            reasons.append(exposure[1])
+        words.append(exposure[0] if exposure else "well exposed")
+        change_ratio = change / median_change if median_change > 0 else math.nan
+        if change_ratio < config.relative_change:
+            flags.append(SAME_AS_BEFORE)
             reasons.append(
-                f"near-duplicate of keyframe {kf.index - 1}: it changed {change:.1f} grey levels, "
-                f"{change / median_change:.2f}x the route's median step"
+                f"{SAME_AS_BEFORE} (keyframe {kf.index - 1}): it changed {change:.1f} grey levels, "
+                f"{change_ratio:.2f}x the route's median step"
             )
+            words.append(SAME_AS_BEFORE)
         found.append(
             KeyframeFindings(
                 index=kf.index,
@@ -137,10 +185,13 @@ def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFind
                 sharpness=quality.sharpness,
                 neighbour_sharpness=local,
                 mean_intensity=quality.mean_intensity,
+                neighbour_intensity=local_mean,
                 clipped_fraction=quality.clipped_fraction,
                 change=change,
+                change_ratio=change_ratio,
                 flags=tuple(flags),
                 reasons=tuple(reasons),
+                words=tuple(words),
             )
         )
     return RouteFindings(tuple(found), median_change)
