@@ -38,10 +38,12 @@ def test_the_steering_speed_is_follow_and_its_own_slowdowns_keep_their_names():
 def test_a_stale_stop_between_ticks_is_the_cause_until_the_speed_is_regained():
     step, now = _at_speed()
     safety = step.driver.safety
-    # the loop stalls: the watchdog brakes for the stale camera, as SafeDriver._watch_once does
-    for k in range(1, 5):
+    # the loop stalls: the watchdog brakes for the stale camera (on the speed profile, as every
+    # stop but the e-stop), as SafeDriver._watch_once does, for 1.5 s
+    for k in range(1, 76):
         safety.watch(now + 0.3 + 0.02 * k, 0.02)
     assert 0.0 < safety.last_command.v < 0.5 and safety.last_command.reason == "stale"
+    now += 1.5
     back = _drive(step, now + 0.4, FOLLOW)  # a fresh frame: no stop holds any more
     assert back.command.v < 0.6 and back.command.reason == "pursuit"  # the command's own reason...
     assert back.cause == "stale"  # ...is not what limited it
@@ -57,7 +59,8 @@ def test_a_stale_stop_between_ticks_is_the_cause_until_the_speed_is_regained():
 
 def test_a_stop_that_holds_names_itself_and_so_does_the_way_back():
     step, now = _at_speed()
-    paused = [_drive(step, now + 0.1 * k, FOLLOW, paused=True) for k in range(1, 4)]
-    assert [d.cause for d in paused] == ["paused"] * 3 and paused[-1].command.v < FOLLOW.v
-    resumed = _drive(step, now + 0.4, FOLLOW)
+    # a pause brakes on the speed profile: its jerk limit first lets the acceleration fade
+    paused = [_drive(step, now + 0.1 * k, FOLLOW, paused=True) for k in range(1, 11)]
+    assert [d.cause for d in paused] == ["paused"] * 10 and paused[-1].command.v < FOLLOW.v
+    resumed = _drive(step, now + 1.1, FOLLOW)
     assert resumed.command.v < FOLLOW.v and resumed.cause == "paused"

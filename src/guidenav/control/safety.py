@@ -267,9 +267,11 @@ class SafetyLayer:
         if self._last_now is None:
             return min(cfg.nominal_dt_s, cap)
         dt = now - self._last_now
-        if not math.isfinite(dt) or dt < 0:
+        if not math.isfinite(dt):
             return min(cfg.nominal_dt_s, cap)
-        return min(dt, cap)
+        # a tick that began before the watchdog's last command (the watchdog ran during it) is
+        # sent right after that command: it may change nothing, not a nominal tick's worth
+        return min(max(dt, 0.0), cap)
 
     def _conditions(self, proposal: Command | None, inputs: SafetyInputs, now: float) -> list[str]:
         """Stop conditions holding now, most urgent first; updates the frame clock and counters."""
