@@ -6,9 +6,13 @@ quality, as teach stores them): routes of 100 and 6000 keyframes (a 5 km route h
 own process, on loopback, as a trainer starts it, and asked over HTTP (one kept-alive
 connection, as a browser tab asks) for:
 
-- the route view (``GET /route``): the first open, which measures every keyframe of the
-  route, and a later one (the view is kept per route revision);
-- the keyframe view (``GET /keyframe``), at keyframes spread over the route;
+- the route view (``GET /route``): the first open, which reads the route's rows and decodes no
+  image, and a later one (the view is kept per route revision);
+- the keyframe view (``GET /keyframe``) asked at once after the first open, while the route's
+  findings are still measured (the panel then measures itself and its neighbours);
+- the findings: seconds from the first open until ``GET /findings`` (asked every 0.5 s, as the
+  page asks) says they are ready, measured apart from the requests;
+- the keyframe view once the findings are there, at keyframes spread over the route;
 - thumbnails (``GET /thumb``), each asked for the first time, so each is decoded and shrunk:
   thumbnails per second, the rate at which the page's strip fills.
 
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import http.client
+import json
 import re
 import shutil
 import statistics
@@ -109,13 +114,17 @@ class Page:
     def get(self, path: str) -> float:
         """Seconds until the whole answer to ``GET path`` is read; a failure is an error."""
         start = time.perf_counter()
+        self.read(path)
+        return time.perf_counter() - start
+
+    def read(self, path: str) -> bytes:
+        """The answer to ``GET path``; a failure is an error."""
         self.connection.request("GET", path)
         response = self.connection.getresponse()
         body = response.read()
-        elapsed = time.perf_counter() - start
         if response.status != 200:
             raise GuideNavError(f"GET {path}: HTTP {response.status}: {body[:200]!r}")
-        return elapsed
+        return body
 
 
 def _serve(path: Path) -> tuple[subprocess.Popen, int]:
@@ -148,7 +157,12 @@ def measure(path: Path, keyframes: int, thumbs: int) -> dict:
                 page = Page(port)
                 time.sleep(0.1)
         name = ROUTE.replace(" ", "%20")
+        opened = time.perf_counter()
         first = page.get(f"/route?name={name}")
+        early = page.get(f"/keyframe?name={name}&kf={keyframes // 2}")
+        while not json.loads(page.read(f"/findings?name={name}"))["ready"]:
+            time.sleep(0.5)
+        findings = time.perf_counter() - opened
         again = statistics.median(page.get(f"/route?name={name}&kf={keyframes // 2}") for _ in range(3))
         spread = np.linspace(0, keyframes - 1, 20).round().astype(int)
         keyframe_view = statistics.median(page.get(f"/keyframe?name={name}&kf={i}") for i in spread)
@@ -165,6 +179,8 @@ def measure(path: Path, keyframes: int, thumbs: int) -> dict:
         "map_mb": round(path.stat().st_size / 1e6, 1),
         "route_view_first_s": round(first, 3),
         "route_view_again_s": round(again, 3),
+        "keyframe_view_early_ms": round(early * 1e3, 2),
+        "findings_ready_s": round(findings, 2),
         "keyframe_view_ms": round(keyframe_view * 1e3, 2),
         "thumbnails": len(asked),
         "thumbnails_per_s": round(len(asked) / thumb_s, 1),
@@ -172,7 +188,13 @@ def measure(path: Path, keyframes: int, thumbs: int) -> dict:
     }
 
 
-RATIOS = ("route_view_first_s", "route_view_again_s", "keyframe_view_ms", "ms_per_thumbnail")
+RATIOS = (
+    "route_view_first_s",
+    "route_view_again_s",
+    "findings_ready_s",
+    "keyframe_view_ms",
+    "ms_per_thumbnail",
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -207,13 +229,16 @@ def main(argv: list[str] | None = None) -> int:
         row["ratio_to_smallest"] = {key: round(row[key] / base[row["odometry"]][key], 2) for key in RATIOS}
     print(
         f"{'keyframes':>9s} {'odometry':>8s} {'MB':>6s} {'route view s':>12s} {'again s':>8s} "
-        f"{'keyframe ms':>11s} {'thumbs/s':>9s} {'ms/thumb':>9s}  ratios to the smallest route"
+        f"{'early kf ms':>11s} {'findings s':>10s} {'keyframe ms':>11s} {'thumbs/s':>9s} {'ms/thumb':>9s}"
+        "  ratios to the smallest route"
     )
     for r in rows:
         ratios = " ".join(f"{k}={v:g}" for k, v in r["ratio_to_smallest"].items())
         print(
             f"{r['keyframes']:9d} {'yes' if r['odometry'] else 'no':>8s} {r['map_mb']:6.1f} "
-            f"{r['route_view_first_s']:12.3f} {r['route_view_again_s']:8.3f} {r['keyframe_view_ms']:11.2f} "
+            f"{r['route_view_first_s']:12.3f} {r['route_view_again_s']:8.3f} "
+            f"{r['keyframe_view_early_ms']:11.2f} {r['findings_ready_s']:10.2f} "
+            f"{r['keyframe_view_ms']:11.2f} "
             f"{r['thumbnails_per_s']:9.1f} {r['ms_per_thumbnail']:9.3f}  {ratios}"
         )
     write_json(json_out, {"image_size": list(IMAGE_SIZE), "routes": rows})

@@ -92,6 +92,7 @@ def serving(path: Path, route: str, *args: str):
 def photograph(browser, url: str, width: int, height: int, out: Path) -> None:
     page = browser.new_page(viewport={"width": width, "height": height})
     page.goto(url)
+    page.wait_for_selector('#suggestions-box[aria-busy="false"]', timeout=120_000)  # measured apart
     page.wait_for_load_state("networkidle")  # the panel's images and the strip's thumbnails
     page.screenshot(path=str(out))
     page.close()

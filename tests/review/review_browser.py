@@ -63,3 +63,10 @@ def open_keyframe(page, index: int) -> None:
     """Click keyframe ``index``'s dot and wait until its panel is shown."""
     page.click(f'#route-map circle.kf[data-kf="{index}"]')
     page.wait_for_selector(f'#keyframe-panel .keyframe[data-kf="{index}"]')
+
+
+def findings_shown(page) -> None:
+    """Wait until the page has its suggestions and its panel the route's findings (both are
+    measured apart from the route view, and the page asks for them)."""
+    page.wait_for_selector('#suggestions-box[aria-busy="false"]')
+    page.wait_for_selector('#keyframe-panel .keyframe[data-findings="route"]')

@@ -88,3 +88,15 @@ def page_state(base: str, route: str) -> tuple[str, str]:
     token = re.search(r'name="guidenav-token" content="([^"]+)"', text).group(1)
     revision = re.search(r'data-revision="([^"]+)"', text).group(1)
     return token, revision
+
+
+def ready_findings(base: str, route: str) -> dict:
+    """``GET /findings`` asked until the route is measured (the page asks every 0.5 s)."""
+    deadline = time.monotonic() + 30
+    while True:
+        status, body = get(f"{base}/findings?name={urllib.request.quote(route)}")
+        assert status == 200, body
+        found = json.loads(body)
+        if found["ready"] or time.monotonic() > deadline:
+            return found
+        time.sleep(0.05)

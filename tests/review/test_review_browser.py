@@ -13,6 +13,7 @@ import shutil
 import subprocess
 
 import pytest
+from review_browser import findings_shown
 from review_maps import BLURRED, FRAMES, ROUTE, teach_review_map
 from review_server import GUIDENAV, review_server
 
@@ -52,6 +53,7 @@ def _exported(path, folder) -> list[dict[str, str]]:
 
 
 def _open_blurred_suggestion(page) -> None:
+    findings_shown(page)
     suggestion = page.locator("#suggestions li", has_text="blurred")
     assert suggestion.count() == 1
     suggestion.locator("a.suggestion").click()
@@ -75,6 +77,7 @@ def test_trainer_cleans_and_marks_a_route(tmp_path, browser_page):
             page.click("#drop")
         assert page.locator("#message").inner_text().startswith(f"dropped keyframe(s) {BLURRED};")
         assert page.locator("#summary").inner_text().startswith(f"{FRAMES - 1} keyframes")
+        findings_shown(page)
         assert page.locator("#suggestions li", has_text="blurred").count() == 0
 
         with page.expect_navigation():

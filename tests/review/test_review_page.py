@@ -8,7 +8,15 @@ from __future__ import annotations
 import subprocess
 
 import pytest
-from review_browser import chromium_or_skip, copy_map, launched, new_page, open_keyframe, panel_keyframe
+from review_browser import (
+    chromium_or_skip,
+    copy_map,
+    findings_shown,
+    launched,
+    new_page,
+    open_keyframe,
+    panel_keyframe,
+)
 from review_maps import BLURRED, FRAMES, ROUTE, long_route_map, teach_review_map
 from review_server import GUIDENAV, review_server
 
@@ -203,6 +211,7 @@ def test_the_keyboard_alone_steps_opens_drops_and_renames(browser, review_map):
 def test_the_panel_speaks_a_trainers_words_with_the_figures_one_click_away(browser, shared_url):
     with new_page(browser) as (page, _):
         page.goto(f"{shared_url}&kf={BLURRED}")
+        findings_shown(page)
         words = page.locator("#keyframe-panel .verdict").inner_text()
         assert "blurred" in words and "sharpness" not in words
         figures = page.locator("#keyframe-panel details.figures")

@@ -9,7 +9,7 @@ import threading
 
 import pytest
 from review_maps import BLURRED, FRAMES, ROUTE, teach_review_map
-from review_server import GUIDENAV, base_of, get, page_state, post, review_server
+from review_server import GUIDENAV, base_of, get, page_state, post, ready_findings, review_server
 
 from guidenav.mapping.store import MapStore
 
@@ -30,7 +30,9 @@ def test_pages_images_and_refusals(review_map):
         assert url == f"{base}/route?name={ROUTE}"
         status, html = get(url)
         text = html.decode()
-        assert status == 200 and f"Keyframe {BLURRED}</a>" in text and "blurred" in text
+        assert status == 200 and "Looking for keyframes worth a look" in text  # measured apart
+        found = ready_findings(base, ROUTE)
+        assert [(s["index"], s["flags"]) for s in found["suggestions"]] == [(BLURRED, ["blurred"])]
         status, listing = get(base + "/")
         assert status == 200 and f"{FRAMES}</td>" in listing.decode()
         status, jpeg = get(f"{base}/image?name={ROUTE}&kf=3")

@@ -145,21 +145,3 @@ def _count_landmarks(conn: MapConnection, route_id: int) -> int:
         except (json.JSONDecodeError, AttributeError) as exc:
             raise MapFileError(f"{conn.path}: damaged keyframe annotations") from exc
     return total
-
-
-def keyframe_bytes(conn: MapConnection, route: str) -> list[int]:
-    """Stored bytes of each keyframe (image, descriptor and 3D points), in index order: what
-    dropping it saves."""
-    route_id = route_row(conn, route)[0]
-    points = (
-        "COALESCE((SELECT LENGTH(s.xyz) + LENGTH(s.keypoints) + LENGTH(s.descriptors) "
-        "FROM keyframe_structure s WHERE s.keyframe_id = k.id), 0)"
-        if conn.has_structure_tables
-        else "0"
-    )
-    rows = conn.query(
-        f"SELECT LENGTH(k.jpeg) + LENGTH(k.descriptor) + {points} FROM keyframes k "
-        "WHERE k.route_id=? ORDER BY k.idx",
-        (route_id,),
-    )
-    return [int(r[0]) for r in rows]

@@ -16,6 +16,7 @@ does that kind of work:
 - writer: what teach writes, and the repairs of ``map check --repair``;
 - checks: every problem of a route (``inspect_route``), what repeat and ``map check`` refuse;
 - statistics: a route's summary and sizes (``RouteInfo``);
+- route_outline: a route's keyframes from their rows, no blob decoded (the review page);
 - route_edits: drop and restore keyframes, landmarks, rename (guarded by the route's revision).
 
 Below them: map_file (how the file is opened, journalled and recovered after a crash),
@@ -30,7 +31,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from guidenav.mapping import checks, reader, route_edits, route_rows, statistics, writer
+from guidenav.mapping import checks, reader, route_edits, route_outline, route_rows, statistics, writer
 from guidenav.mapping.connection import MapConnection
 
 
@@ -80,7 +81,7 @@ class MapStore:
     keyframe_jpeg = _on_connection(reader.keyframe_jpeg)
     keyframe_jpegs = _on_connection(reader.keyframe_jpegs)
     route_info = _on_connection(statistics.route_info)
-    keyframe_bytes = _on_connection(statistics.keyframe_bytes)
+    route_outline = _on_connection(route_outline.route_outline)
 
     # -- checking ---------------------------------------------------------------------------
     inspect_route = _on_connection(checks.inspect_route)

@@ -15,7 +15,9 @@ the body size limit):
   nor undo another edit than the one the page's button names (see review.edits).
 
 All handlers are ``async`` and run on the server's one event loop, so the one SQLite
-connection is never used from two threads; an edit takes milliseconds.
+connection is never used from two threads; an edit takes milliseconds. The route view is read
+from the route's rows alone; the findings, which decode every image, are measured by
+review.measuring's thread, on its own connection, and the page asks for them (``/findings``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import math
 import re
 import secrets
 from collections import OrderedDict
@@ -44,9 +47,18 @@ from guidenav.mapping.map_schema import LANDMARKS
 from guidenav.mapping.route_names import MAX_ROUTE_NAME, check_route_name
 from guidenav.mapping.store import MapStore
 from guidenav.review.edits import EditSession
-from guidenav.review.findings import ReviewConfig
+from guidenav.review.findings import KeyframeFindings, ReviewConfig
 from guidenav.review.http_guards import BodyLimit, HostCheck, SecurityHeaders, ServeLimits
-from guidenav.review.route_view import VIEW_HEIGHT, VIEW_WIDTH, RouteView, route_rows, route_view
+from guidenav.review.measuring import FindingsWorker, MeasureCache, keyframe_findings
+from guidenav.review.route_view import (
+    VIEW_HEIGHT,
+    VIEW_WIDTH,
+    KeyframeDot,
+    RouteView,
+    findings_json,
+    route_rows,
+    route_view,
+)
 
 _HERE = Path(__file__).parent
 # Read once at start: the static files are fixed, never looked up by a request's path.
@@ -67,17 +79,29 @@ class ReviewState:
     config: ReviewConfig = field(default_factory=ReviewConfig)
     store: MapStore | None = None
     session: EditSession | None = None
+    worker: FindingsWorker | None = None
     views: OrderedDict = field(default_factory=OrderedDict)
     thumbs: OrderedDict = field(default_factory=OrderedDict)
 
     def view(self, route: str) -> RouteView:
-        """The route's view at its current revision (measured once per revision)."""
+        """The route's view at its current revision (read once per revision)."""
         key = (route, self.store.route_revision(route))
         if key not in self.views:
-            self.views[key] = route_view(self.store, route, key[1], self.config)
+            self.views[key] = route_view(self.store, route, key[1])
             while len(self.views) > _VIEW_CACHE:
                 self.views.popitem(last=False)
         return self.views[key]
+
+    def keyframe_findings(self, view: RouteView, dot: KeyframeDot) -> tuple[KeyframeFindings, bool]:
+        """(the keyframe's findings, whether they are the route's own): measured from the keyframe
+        and its neighbours where the route's are not ready, which then lack only "almost the same
+        as the one before" (it needs the route's median image change)."""
+        outcome = self.worker.outcome(view.info.name, view.revision)
+        if outcome is not None and outcome.findings is not None:
+            return outcome.findings.keyframes[dot.index], True
+        scores = [d.score for d in view.dots]
+        found = keyframe_findings(self.store, view.info.name, dot.index, scores, self.worker.cache, math.nan)
+        return found, False
 
 
 class _HttpError(Exception):
@@ -141,6 +165,7 @@ def create_app(
             "route.html",
             view=view,
             dot=view.dots[selected],
+            findings=None,  # the script asks for the panel's: the route view decodes no image
             landmarks=LANDMARKS,
             undo_label=state.session.undo_label,
             width=VIEW_WIDTH,
@@ -151,7 +176,30 @@ def create_app(
     async def keyframe_panel(request: Request) -> Response:
         view = state.view(_route_name(state, request.query_params.get("name")))
         dot = view.dots[_index(view, request.query_params.get("kf"))]
-        return page(request, "keyframe.html", view=view, dot=dot, landmarks=LANDMARKS)
+        findings, whole_route = state.keyframe_findings(view, dot)
+        return page(
+            request,
+            "keyframe.html",
+            view=view,
+            dot=dot,
+            findings=findings,
+            whole_route=whole_route,
+            landmarks=LANDMARKS,
+        )
+
+    async def route_findings(request: Request) -> Response:
+        view = state.view(_route_name(state, request.query_params.get("name")))
+        shown = request.query_params.get("revision", view.revision)
+        if shown != view.revision:
+            raise MapConflictError(
+                f"route {view.info.name!r} has changed since this page was loaded: reload it"
+            )
+        outcome = state.worker.outcome(view.info.name, view.revision)
+        if outcome is None:
+            return JSONResponse({"ready": False})
+        if outcome.findings is None:
+            raise GuideNavError(f"the keyframes could not be measured: {outcome.error}")
+        return JSONResponse(findings_json(outcome.findings))
 
     def _keyframe_of(request: Request) -> tuple[str, int]:
         name = _route_name(state, request.query_params.get("name"))
@@ -242,9 +290,12 @@ def create_app(
     async def lifespan(app: Starlette):
         state.store = MapStore(state.path, read_only=state.read_only)  # opened on the loop's thread
         state.session = EditSession(state.store)
+        state.worker = FindingsWorker(state.path, MeasureCache(state.config))
+        state.worker.start()
         try:
             yield
         finally:
+            state.worker.stop()
             state.store.close()
 
     async def http_error(request: Request, exc: _HttpError) -> Response:
@@ -260,6 +311,7 @@ def create_app(
         Route("/", index),
         Route("/route", route_page),
         Route("/keyframe", keyframe_panel),
+        Route("/findings", route_findings),
         Route("/image", image),
         Route("/thumb", thumb),
         Route("/static/{name:str}", static),

@@ -109,11 +109,6 @@ def _grey(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
-def _small_grey(image: np.ndarray) -> np.ndarray:
-    """The grey thumbnail that image changes are measured on."""
-    return cv2.resize(_grey(image), _CHANGE_SIZE, interpolation=cv2.INTER_AREA).astype(np.float32)
-
-
 def neighbour_medians(values: list[float], span: int) -> list[float]:
     """For each value, the median of up to ``span`` values on each side of it (itself left out)."""
     if len(values) < 2:
@@ -137,61 +132,116 @@ def _exposure(quality: FrameQuality, local_mean: float, config: ReviewConfig) ->
     return None
 
 
+@dataclass(frozen=True)
+class KeyframeMeasures:
+    """What one keyframe image measures on its own (``measure``): the costly part of the review,
+    a decode and two passes over the image. It depends on the image alone, so the review server
+    keeps it by the image's content and an edit elsewhere in the route measures nothing again."""
+
+    quality: FrameQuality  # as the teach gate, with today's settings, measures it
+    small_grey: np.ndarray  # the grey thumbnail (uint8, _CHANGE_SIZE) image changes are measured on
+
+
+def measure(image: np.ndarray, config: ReviewConfig | None = None) -> KeyframeMeasures:
+    config = config or ReviewConfig()
+    small = cv2.resize(_grey(image), _CHANGE_SIZE, interpolation=cv2.INTER_AREA)
+    return KeyframeMeasures(assess(image, config.quality), small)
+
+
+def image_changes(measured: list[KeyframeMeasures]) -> list[float]:
+    """The mean absolute grey change from the previous keyframe (nan for the first)."""
+    small = [m.small_grey.astype(np.float32) for m in measured]
+    return [math.nan] + [float(np.mean(np.abs(b - a))) for a, b in zip(small[:-1], small[1:], strict=True)]
+
+
+def median_change(measured: list[KeyframeMeasures]) -> float:
+    """The route's median image change from one keyframe to the next (nan below 2 keyframes)."""
+    return float(np.nanmedian(image_changes(measured))) if len(measured) > 1 else math.nan
+
+
 def review_route(topo: TopoMap, config: ReviewConfig | None = None) -> RouteFindings:
     """Measure every keyframe of ``topo`` and flag the ones a trainer should look at."""
     config = config or ReviewConfig()
-    measured = [assess(kf.image, config.quality) for kf in topo.keyframes]
-    small = [_small_grey(kf.image) for kf in topo.keyframes]
-    # mean absolute grey change from the previous keyframe
-    changes = [math.nan] + [float(np.mean(np.abs(b - a))) for a, b in zip(small[:-1], small[1:], strict=True)]
-    median_change = float(np.nanmedian(changes)) if len(changes) > 1 else math.nan
-    around = neighbour_medians([m.sharpness for m in measured], config.neighbours)
-    around_mean = neighbour_medians([m.mean_intensity for m in measured], config.neighbours)
-    found = []
-    for kf, quality, change, local, local_mean in zip(
-        topo.keyframes, measured, changes, around, around_mean, strict=True
-    ):
-        flags, reasons, words = [], [], []
-        if not quality.passed:
-            flags.append(f"gate: {quality.reason}")
-            reasons.append(f"the quality gate would refuse it today ({quality.reason})")
-        exposure = _exposure(quality, local_mean, config)
-        ratio = quality.sharpness / local if local > 0 else math.nan
-        if exposure is None and ratio < config.relative_sharpness:
-            flags.append("blurred")
-            reasons.append(
-                f"blurred: sharpness {quality.sharpness:.0f} is {ratio:.2f}x "
-                f"that of its neighbours ({local:.0f})"
-            )
-            words.append("blurred")
-        elif exposure is None:
-            words.append("softer than its neighbours" if ratio < config.softer_sharpness else "sharp")
-        if exposure is not None:
-            flags.append(exposure[0])
-            reasons.append(exposure[1])
-        words.append(exposure[0] if exposure else "well exposed")
-        change_ratio = change / median_change if median_change > 0 else math.nan
-        if change_ratio < config.relative_change:
-            flags.append(SAME_AS_BEFORE)
-            reasons.append(
-                f"{SAME_AS_BEFORE} (keyframe {kf.index - 1}): it changed {change:.1f} grey levels, "
-                f"{change_ratio:.2f}x the route's median step"
-            )
-            words.append(SAME_AS_BEFORE)
-        found.append(
-            KeyframeFindings(
-                index=kf.index,
-                score=float(kf.quality),
-                sharpness=quality.sharpness,
-                neighbour_sharpness=local,
-                mean_intensity=quality.mean_intensity,
-                neighbour_intensity=local_mean,
-                clipped_fraction=quality.clipped_fraction,
-                change=change,
-                change_ratio=change_ratio,
-                flags=tuple(flags),
-                reasons=tuple(reasons),
-                words=tuple(words),
-            )
+    measured = [measure(kf.image, config) for kf in topo.keyframes]
+    indices = [kf.index for kf in topo.keyframes]
+    return judge(measured, indices, [float(kf.quality) for kf in topo.keyframes], config)
+
+
+def judge(
+    measured: list[KeyframeMeasures],
+    indices: list[int],
+    scores: list[float],
+    config: ReviewConfig | None = None,
+    route_median_change: float | None = None,
+) -> RouteFindings:
+    """Flag the keyframes ``indices`` (a route in order, or a stretch of one) from their measures,
+    each against its neighbours and the route's median change: cheap, so it is redone whole
+    after every edit. ``route_median_change``: that of the whole route when ``measured`` is
+    only a stretch of it (nan where it is not known yet: nothing is then called the same as the
+    one before); None: the median of ``measured``."""
+    config = config or ReviewConfig()
+    changes = image_changes(measured)
+    median = median_change(measured) if route_median_change is None else route_median_change
+    quality = [m.quality for m in measured]
+    around = neighbour_medians([q.sharpness for q in quality], config.neighbours)
+    around_mean = neighbour_medians([q.mean_intensity for q in quality], config.neighbours)
+    found = [
+        _judge_one(
+            index, score, q, change, change / median if median > 0 else math.nan, local, local_mean, config
         )
-    return RouteFindings(tuple(found), median_change)
+        for index, score, q, change, local, local_mean in zip(
+            indices, scores, quality, changes, around, around_mean, strict=True
+        )
+    ]
+    return RouteFindings(tuple(found), median)
+
+
+def _judge_one(
+    index: int,
+    score: float,
+    quality: FrameQuality,
+    change: float,
+    change_ratio: float,
+    local: float,
+    local_mean: float,
+    config: ReviewConfig,
+) -> KeyframeFindings:
+    flags, reasons, words = [], [], []
+    if not quality.passed:
+        flags.append(f"gate: {quality.reason}")
+        reasons.append(f"the quality gate would refuse it today ({quality.reason})")
+    exposure = _exposure(quality, local_mean, config)
+    ratio = quality.sharpness / local if local > 0 else math.nan
+    if exposure is None and ratio < config.relative_sharpness:
+        flags.append("blurred")
+        reasons.append(
+            f"blurred: sharpness {quality.sharpness:.0f} is {ratio:.2f}x that of its neighbours ({local:.0f})"
+        )
+        words.append("blurred")
+    elif exposure is None:
+        words.append("softer than its neighbours" if ratio < config.softer_sharpness else "sharp")
+    if exposure is not None:
+        flags.append(exposure[0])
+        reasons.append(exposure[1])
+    words.append(exposure[0] if exposure else "well exposed")
+    if change_ratio < config.relative_change:
+        flags.append(SAME_AS_BEFORE)
+        reasons.append(
+            f"{SAME_AS_BEFORE} (keyframe {index - 1}): it changed {change:.1f} grey levels, "
+            f"{change_ratio:.2f}x the route's median step"
+        )
+        words.append(SAME_AS_BEFORE)
+    return KeyframeFindings(
+        index=index,
+        score=score,
+        sharpness=quality.sharpness,
+        neighbour_sharpness=local,
+        mean_intensity=quality.mean_intensity,
+        neighbour_intensity=local_mean,
+        clipped_fraction=quality.clipped_fraction,
+        change=change,
+        change_ratio=change_ratio,
+        flags=tuple(flags),
+        reasons=tuple(reasons),
+        words=tuple(words),
+    )

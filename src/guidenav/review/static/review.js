@@ -407,11 +407,6 @@
     part = Math.min(part + 1, Math.floor((count - 1) / PART));
     highlight();
   });
-  document.querySelectorAll("a.suggestion").forEach((link) =>
-    link.addEventListener("click", (event) => {
-      event.preventDefault();
-      select(parseInt(link.dataset.kf, 10), false);
-    }));
   const undoButton = document.getElementById("undo");
   if (undoButton) undoButton.addEventListener("click", () => post("undo", {}, null));
   const renameButton = document.getElementById("rename");
@@ -444,9 +439,109 @@
       if (window.confirm(`Drop ${what} from route ${route}? Undo can bring it back.`)) post("drop", { indices }, null);
     }
   });
+
+  // -- the findings: measured by the server apart from the page, asked for until they are there --
+  const findingsBox = document.getElementById("suggestions-box");
+  async function refreshPanel() {
+    // The panel's verdict and figures, once more measured than the panel shown (the rest of the
+    // panel stays, with whatever is typed in it).
+    const old = panel.querySelector(".keyframe");
+    if (old.dataset.findings === "route") return;
+    const kf = shown();
+    let response;
+    try {
+      response = await fetch(`/keyframe?name=${encodeURIComponent(route)}&kf=${kf}`);
+    } catch (err) {
+      showMessage(GONE, true);
+      return;
+    }
+    if (!response.ok) {
+      showMessage(await errorOf(response), true);
+      return;
+    }
+    const fresh = document.createElement("template");
+    fresh.innerHTML = await response.text(); // rendered and escaped by the server
+    const now = panel.querySelector(".keyframe");
+    if (shown() !== kf || now.dataset.findings === "route") return; // another panel came meanwhile
+    now.dataset.findings = fresh.content.querySelector(".keyframe").dataset.findings;
+    now.querySelector("#verdict").replaceWith(fresh.content.querySelector("#verdict"));
+    const figures = fresh.content.querySelector("details.figures");
+    figures.open = now.querySelector("details.figures").open;
+    now.querySelector("details.figures").replaceWith(figures);
+  }
+
+  function findingsFailed(text) {
+    const failed = document.createElement("p");
+    failed.id = "suggestions-error";
+    failed.className = "error";
+    failed.textContent = `The suggestions could not be made: ${text}`;
+    findingsBox.replaceChildren(failed);
+    findingsBox.setAttribute("aria-busy", "false");
+    showMessage(text, true);
+  }
+
+  function showFindings(found) {
+    data.flags = found.flags;
+    document.getElementById("suggestions-count").textContent = `(${found.suggestions.length} keyframe(s) worth a look)`;
+    if (found.suggestions.length) {
+      const list = document.createElement("ul");
+      list.id = "suggestions";
+      found.suggestions.forEach((s) => {
+        const link = document.createElement("a");
+        link.href = routeUrl(route, s.index);
+        link.className = "suggestion";
+        link.dataset.kf = s.index;
+        link.title = s.reasons.join("; ");
+        link.textContent = `Keyframe ${s.index}`;
+        link.addEventListener("click", (event) => {
+          event.preventDefault();
+          select(s.index, false);
+        });
+        const item = document.createElement("li");
+        item.append(link, `: ${s.flags.join(", ")}`);
+        list.appendChild(item);
+      });
+      findingsBox.replaceChildren(list);
+    } else {
+      const none = document.createElement("p");
+      none.id = "suggestions-none";
+      none.textContent = "Nothing flagged: every keyframe is as sharp, as well exposed and as distinct as the route's typical one.";
+      findingsBox.replaceChildren(none);
+    }
+    findingsBox.setAttribute("aria-busy", "false");
+    drawOverview();
+    drawnPart = -1; // the part is drawn again, with its flagged rings
+    highlight();
+    track.querySelectorAll("img").forEach((img) => {
+      const kf = parseInt(img.dataset.kf, 10);
+      img.classList.toggle("flagged", Boolean(data.flags[kf]));
+      img.alt = describe(kf);
+    });
+    refreshPanel();
+  }
+
+  async function loadFindings() {
+    let response;
+    try {
+      response = await fetch(`/findings?name=${encodeURIComponent(route)}&revision=${encodeURIComponent(revision)}`);
+    } catch (err) {
+      findingsFailed(GONE);
+      return;
+    }
+    if (!response.ok) {
+      findingsFailed(await errorOf(response));
+      return;
+    }
+    const found = await response.json();
+    if (found.ready) showFindings(found);
+    else setTimeout(loadFindings, 500);
+  }
+
   drawOverview();
   bindPanel();
   highlight();
   stripTo(current);
   preview();
+  refreshPanel();
+  loadFindings();
 })();
