@@ -78,6 +78,15 @@ def pooled(sequences: list[dict[str, Any]], modes: tuple[str, ...]) -> dict[str,
     return {m: summarise([r for s in sequences for r in s["modes"][m]["records"]]) for m in modes}
 
 
+# the localization errors every table of this evaluation ends with
+ERROR_COLUMNS = [
+    ("along_m_p50", "|along| p50 (m)"),
+    ("along_m_p95", "|along| p95 (m)"),
+    ("lateral_m_p50", "|lateral| p50 (m)"),
+    ("lateral_m_p95", "|lateral| p95 (m)"),
+    ("heading_deg_p50", "|heading| p50 (°)"),
+    ("heading_deg_p95", "|heading| p95 (°)"),
+]
 RESULT_COLUMNS = [
     ("sequence", "sequence"),
     ("mode", "mode"),
@@ -86,12 +95,7 @@ RESULT_COLUMNS = [
     ("accepted_share", "any accepted"),
     ("lost", "LOST"),
     ("starts", "starts"),
-    ("along_m_p50", "|along| p50 (m)"),
-    ("along_m_p95", "|along| p95 (m)"),
-    ("lateral_m_p50", "|lateral| p50 (m)"),
-    ("lateral_m_p95", "|lateral| p95 (m)"),
-    ("heading_deg_p50", "|heading| p50 (°)"),
-    ("heading_deg_p95", "|heading| p95 (°)"),
+    *ERROR_COLUMNS,
 ]
 STRUCTURE_COLUMNS = [
     ("sequence", "sequence"),
@@ -138,12 +142,7 @@ DEGRADED_COLUMNS = [
     ("position_fix_share", "position fix"),
     ("lost", "LOST"),
     ("starts", "starts"),
-    ("along_m_p50", "|along| p50 (m)"),
-    ("along_m_p95", "|along| p95 (m)"),
-    ("lateral_m_p50", "|lateral| p50 (m)"),
-    ("lateral_m_p95", "|lateral| p95 (m)"),
-    ("heading_deg_p50", "|heading| p50 (°)"),
-    ("heading_deg_p95", "|heading| p95 (°)"),
+    *ERROR_COLUMNS,
 ]
 
 

@@ -255,34 +255,11 @@ def evaluate_sequence(
         points = points_as_stored(points, encoding)
     results = {}
     timings = {"structure_s": round(structure_s, 2)}
-    for mode in modes:
-        t0 = time.perf_counter()
-        records = _run_mode(
+
+    def localize(mode: str, features: list) -> list:
+        """Every query frame localized in ``mode`` from ``features`` (its own or degraded)."""
+        return _run_mode(
             mode,
-            taught,
-            query_frames,
-            query_features,
-            repeat_odometry,
-            truth_all,
-            intrinsics,
-            mount,
-            pose_stage,
-            points,
-            settings,
-        )
-        timings[f"{mode}_s"] = round(time.perf_counter() - t0, 2)
-        results[mode] = {"summary": summarise(records), "records": records}
-    degraded = {}
-    t0 = time.perf_counter()
-    for level in levels:
-        if level.is_none:
-            continue
-        features = [
-            pose_stage.extractor.extract(degrade(images[f], level, intrinsics.fx, f"{seq.name}/{f}"))
-            for f in query_frames
-        ]
-        records = _run_mode(
-            "pnp",
             taught,
             query_frames,
             features,
@@ -294,6 +271,22 @@ def evaluate_sequence(
             points,
             settings,
         )
+
+    for mode in modes:
+        t0 = time.perf_counter()
+        records = localize(mode, query_features)
+        timings[f"{mode}_s"] = round(time.perf_counter() - t0, 2)
+        results[mode] = {"summary": summarise(records), "records": records}
+    degraded = {}
+    t0 = time.perf_counter()
+    for level in levels:
+        if level.is_none:
+            continue
+        features = [
+            pose_stage.extractor.extract(degrade(images[f], level, intrinsics.fx, f"{seq.name}/{f}"))
+            for f in query_frames
+        ]
+        records = localize("pnp", features)
         degraded[level.name] = {"summary": summarise(records), "records": records}
     if degraded:
         timings["degraded_s"] = round(time.perf_counter() - t0, 2)
