@@ -7,7 +7,7 @@ was sent. Once at speed, the run ends or stops one way (``CAUSES``). For each: t
 the deceleration profile (the peak deceleration between consecutive commands over the real
 time between them) and the pairs that stepped: changed faster than the speed profile's
 deceleration (or the acceleration limit, speeding up) allows over that time, plus
-``SEND_JITTER_S`` of scheduling jitter. Only the e-stop may step.
+``SEND_JITTER_S`` of scheduling jitter, by more than ``STEP_FLOOR_MPS``. Only the e-stop may step.
 
 ``run_slow_ticks`` is the same harness under load: from some tick on, every tick takes longer
 (the pose stage sleeps), optionally with a busy process on every core besides; it records the
@@ -48,6 +48,11 @@ AFTER_TICKS = 40  # how long a run goes on after a cause that does not end it, b
 # scheduling slack between a thread's clock reading and its send: twice Python's thread switch
 # interval (5 ms), the longest the other thread may run in between
 SEND_JITTER_S = 0.010
+# a change of speed between two commands smaller than this is no step: below what a base's
+# velocity loop resolves, and far below what a traveller feels through the harness. Two threads'
+# commands (the watchdog's and the loop's after a stall) can come a fraction of a millisecond
+# apart with a few mm/s between them, which no deceleration limit over that time allows
+STEP_FLOOR_MPS = 0.01
 STALL_S = 1.0  # the watchdog stall: one frame stuck this long in the pose stage
 # quick acceleration (within the settings' range) so that each run is at top speed in a fraction of a second
 SAFETY = SafetyConfig(accel_v=3.0)
@@ -246,7 +251,7 @@ def pair_steps(
         dt = max(0.0, b.t - a.t) + SEND_JITTER_S
         dv = abs(b.v) - abs(a.v)
         allowed = config.accel_v * dt if dv > 0 else decel * dt
-        if abs(dv) > allowed + 1e-9 or abs(b.w - a.w) > config.decel_w * dt + 1e-9:
+        if abs(dv) > max(allowed, STEP_FLOOR_MPS) or abs(b.w - a.w) > config.decel_w * dt + 1e-9:
             steps.append(
                 {
                     "from_mps": round(a.v, 3),
