@@ -14,7 +14,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-MAX_RESULT_FILES = 25
+# 25 at the house's tidy-up (the trials then went into one trials.json); issue 31's before table
+# of four more condition sets and issue 32's review bench took one each
+MAX_RESULT_FILES = 26
 
 
 def _results_module():
